@@ -1,0 +1,40 @@
+"""Mazes from labmaze, DeepMind Lab's own random maze generator (NOTES 3)."""
+
+from __future__ import annotations
+
+import labmaze
+import numpy as np
+
+from roughnav.errors import RoughnavError
+from roughnav.maze.core import Maze
+
+MIN_SIZE = 5
+MAX_SIZE = 21
+
+
+def check_size(size: int) -> int:
+    """Return size if it is an odd integer in MIN_SIZE..MAX_SIZE, else raise a one-line error."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise RoughnavError(f"maze size {size!r} is not an integer: use an odd size 5..21")
+    if size < MIN_SIZE or size > MAX_SIZE or size % 2 == 0:
+        raise RoughnavError(
+            f"maze size {size} is invalid: use an odd size from {MIN_SIZE} to {MAX_SIZE}"
+        )
+    return int(size)
+
+
+def generate_maze(size: int, seed: int) -> Maze:
+    """A labmaze maze of size x size tiles (border included), deterministic in (size, seed).
+
+    labmaze's defaults are kept (up to 4 rooms joined by 1-tile corridors); its spawn and goal
+    tokens are ignored, since tasks draw starts and goals themselves (NOTES 3).
+    """
+    size = check_size(size)
+    if int(seed) < 0:
+        raise RoughnavError(f"maze seed {seed} is invalid: use a non-negative integer")
+    generated = labmaze.RandomMaze(height=size, width=size, random_seed=int(seed))
+    layer = np.asarray(generated.entity_layer)
+    walls = layer == "*"
+    # labmaze mazes come with their border; a texture seed of (size, seed) keeps two sizes
+    # with the same seed from sharing wall textures.
+    return Maze(walls=walls, name=f"labmaze-{size}-{seed}", texture_seed=size * 1_000_003 + seed)
