@@ -35,6 +35,9 @@ def generate_maze(size: int, seed: int) -> Maze:
     generated = labmaze.RandomMaze(height=size, width=size, random_seed=int(seed))
     layer = np.asarray(generated.entity_layer)
     walls = layer == "*"
+    # labmaze quirk: at size 5 most seeds leave part of the border open. A DeepMind Lab maze
+    # is enclosed, so the border is closed here (it changes nothing at sizes >= 7).
+    walls[0, :] = walls[-1, :] = walls[:, 0] = walls[:, -1] = True
     # labmaze mazes come with their border; a texture seed of (size, seed) keeps two sizes
     # with the same seed from sharing wall textures.
     return Maze(walls=walls, name=f"labmaze-{size}-{seed}", texture_seed=size * 1_000_003 + seed)

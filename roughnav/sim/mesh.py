@@ -47,11 +47,13 @@ def build_maze_mesh(maze: Maze, atlas: TextureAtlas, wall_height: float = 1.0) -
 
     def quad(corners: list[list[float]], normal: list[float], slot: int) -> None:
         # corners: bottom-left, bottom-right, top-right, top-left, as seen from the front.
-        u0, v0, u1, v1 = atlas.uv_rect(slot)
+        # uv_rect is in image rows (top = 0); pybullet's v runs up from the image's bottom.
+        u0, top, u1, bottom = atlas.uv_rect(slot)
+        v_bottom, v_top = 1.0 - bottom, 1.0 - top
         base = len(verts)
         verts.extend(corners)
         norms.extend([normal] * 4)
-        uvs.extend([[u0, v1], [u1, v1], [u1, v0], [u0, v0]])
+        uvs.extend([[u0, v_bottom], [u1, v_bottom], [u1, v_top], [u0, v_top]])
         idx.extend([base, base + 1, base + 2, base, base + 2, base + 3])
 
     faces = wall_faces(maze)

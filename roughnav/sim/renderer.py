@@ -72,6 +72,11 @@ class PanoramaRenderer:
             self._projection,
             renderer=p.ER_TINY_RENDERER,
             flags=p.ER_NO_SEGMENTATION_MASK,
+            lightDirection=s.light_direction,
+            lightAmbientCoeff=s.light_ambient,
+            lightDiffuseCoeff=s.light_diffuse,
+            lightSpecularCoeff=0.0,
+            shadow=0,
             physicsClientId=self._client,
         )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(s.resolution, s.resolution, 4)

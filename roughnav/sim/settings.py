@@ -28,6 +28,12 @@ class RenderSettings:
     """Near clipping plane, in tiles."""
     far: float = 40.0
     """Far clipping plane, in tiles."""
+    light_direction: tuple[float, float, float] = (0.4, 0.7, 1.0)
+    """Direction towards the light; walls facing it are brighter, like DeepMind Lab's shading."""
+    light_ambient: float = 0.65
+    """Ambient light coefficient: faces turned from the light still show their texture."""
+    light_diffuse: float = 0.45
+    """Diffuse light coefficient."""
     yaw_offset_rad: float = 1e-3
     """Yaw offset that keeps mesh vertices off the camera plane (the renderer bug in NOTES 3)."""
     eye_offset: float = 1e-3

@@ -1,0 +1,7 @@
+"""``python -m roughnav``."""
+
+import sys
+
+from roughnav.cli import main
+
+sys.exit(main())

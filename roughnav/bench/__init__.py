@@ -1,0 +1,1 @@
+"""Benchmarks behind ``roughnav bench``: speed targets are checked here, not in tests."""

@@ -1,0 +1,58 @@
+"""The ``roughnav`` command line: a thin layer over the library."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+try:  # typer >= 0.20 runs on its own copy of click
+    from typer._click import exceptions as click_exceptions
+except ImportError:  # pragma: no cover - older typer uses click itself
+    from click import exceptions as click_exceptions
+
+from roughnav.cli.bench import bench_app
+from roughnav.cli.demo import demo
+from roughnav.cli.maze import maze_app
+from roughnav.errors import RoughnavError
+
+app = typer.Typer(
+    name="roughnav",
+    help="Hierarchical robot navigation with rough 2-D maps: mazes, studies and reports.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(maze_app, name="maze")
+app.add_typer(bench_app, name="bench")
+app.command("demo")(demo)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; bad input is reported as one line on stderr with exit status 2."""
+    command = typer.main.get_command(app)
+    try:
+        command.main(args=argv, prog_name="roughnav", standalone_mode=False)
+    except RoughnavError as exc:
+        print(f"roughnav: error: {exc}", file=sys.stderr)
+        return 2
+    except click_exceptions.NoArgsIsHelpError as exc:
+        print(exc.ctx.get_help() if exc.ctx else str(exc))
+        return 0
+    except click_exceptions.UsageError as exc:
+        where = f"{exc.ctx.command_path}: " if exc.ctx else ""
+        print(f"roughnav: error: {where}{exc.format_message()}", file=sys.stderr)
+        return 2
+    except click_exceptions.ClickException as exc:
+        print(f"roughnav: error: {exc.format_message()}", file=sys.stderr)
+        return 2
+    except click_exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click_exceptions.Abort:
+        print("roughnav: aborted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

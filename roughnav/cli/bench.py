@@ -1,0 +1,41 @@
+"""``roughnav bench``: speed benchmarks."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+bench_app = typer.Typer(help="Benchmarks (ratios and absolute speeds).", no_args_is_help=True)
+
+
+def print_result(title: str, result: dict, as_json: bool) -> None:
+    """Print a benchmark result as JSON or as a rich table with its targets."""
+    if as_json:
+        typer.echo(json.dumps(result, sort_keys=True))
+        return
+    table = Table(title=title)
+    table.add_column("key")
+    table.add_column("value", justify="right")
+    table.add_column("target")
+    targets = result.get("targets", {})
+    for key, value in result.items():
+        if key == "targets":
+            continue
+        target = targets.get(key)
+        mark = "" if target is None else f"{target['target']} {'ok' if target['met'] else 'MISSED'}"
+        table.add_row(key, str(value), mark)
+    Console().print(table)
+
+
+@bench_app.command("sim")
+def sim(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    quick: bool = typer.Option(False, "--quick", help="A shorter, noisier run."),
+) -> None:
+    """Rendering and env stepping speed: cached vs naive discrete env, continuous env."""
+    from roughnav.bench.sim import bench_sim
+
+    print_result("roughnav bench sim", bench_sim(quick=quick), as_json)

@@ -1,0 +1,104 @@
+"""``roughnav maze``: look at mazes, their rough maps and panoramas; export them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from roughnav.cli.parsing import parse_cell
+from roughnav.errors import RoughnavError
+from roughnav.maze import Maze, generate_maze, read_dmlab, write_dmlab
+from roughnav.roughmap import NoiseKind, RoughMap, add_noise, check_proportion, parse_noise_kind
+
+maze_app = typer.Typer(help="Mazes, rough maps and panoramas.", no_args_is_help=True)
+
+
+def load_maze(size: int | None, seed: int | None, file: Path | None) -> Maze:
+    """A maze from SIZE SEED or from a DeepMind Lab file."""
+    if file is not None:
+        if size is not None or seed is not None:
+            raise RoughnavError("give either SIZE SEED or --file, not both")
+        return read_dmlab(file)
+    if size is None or seed is None:
+        raise RoughnavError("give SIZE and SEED (for example: 13 0), or --file MAZE.txt")
+    return generate_maze(size, seed)
+
+
+def central_free_cell(maze: Maze) -> tuple[int, int]:
+    """The free cell nearest the grid's centre."""
+    centre = np.array([(maze.height - 1) / 2, (maze.width - 1) / 2])
+    cells = maze.free_cells
+    best = cells[np.argmin(((cells - centre) ** 2).sum(axis=1))]
+    return int(best[0]), int(best[1])
+
+
+def side_by_side(left: str, right: str, gap: str = "   ") -> str:
+    """Two text blocks of equal line counts, side by side."""
+    return "\n".join(
+        a + gap + b for a, b in zip(left.splitlines(), right.splitlines(), strict=True)
+    )
+
+
+def show_maze(
+    maze: Maze,
+    cell: tuple[int, int] | None,
+    noise: float,
+    noise_kind: str,
+    noise_seed: int,
+    out: Path,
+) -> tuple[str, Path]:
+    """The text of a maze beside its rough map, and the PNG written to out."""
+    from roughnav.report.maze_figures import maze_overview_figure
+    from roughnav.sim import default_cache
+
+    check_proportion(noise)
+    kind = parse_noise_kind(noise_kind)
+    cell = maze.require_free(cell, "--cell") if cell is not None else central_free_cell(maze)
+    roughmap = RoughMap.from_maze(maze)
+    if noise > 0:
+        roughmap = add_noise(roughmap, noise, kind, seed=noise_seed)
+    lines = maze.to_text().replace(" ", ".").replace("*", "#")
+    text = side_by_side(lines, roughmap.to_text())
+    panorama = default_cache().get(maze)[maze.cell_index[cell]]
+    title = f"{maze.name}, panorama at {cell[0]},{cell[1]}"
+    if noise > 0:
+        title += f", map noise {kind.value} q={noise:g}"
+    return text, maze_overview_figure(maze, roughmap, cell, panorama, out, title=title)
+
+
+@maze_app.command("show")
+def show(
+    size: int | None = typer.Argument(None, help="Odd maze size 5..21 (border included)."),
+    seed: int | None = typer.Argument(None, help="labmaze seed."),
+    file: Path | None = typer.Option(None, "--file", help="A DeepMind Lab maze file instead."),
+    cell: str | None = typer.Option(None, "--cell", help="ROW,COL of the panorama's cell."),
+    noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q in [0, 1]."),
+    noise_kind: str = typer.Option(
+        NoiseKind.FLIP.value,
+        "--noise-kind",
+        help="flip | mixed | wall-to-corridor | corridor-to-wall.",
+    ),
+    noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
+    out: Path | None = typer.Option(None, "--out", help="PNG path (default maze-SIZE-SEED.png)."),
+) -> None:
+    """Print a maze and its rough map as text, and write a PNG with the panorama at a cell."""
+    maze = load_maze(size, seed, file)
+    parsed = parse_cell(cell, "--cell") if cell is not None else None
+    out = out or Path(f"{maze.name}.png")
+    text, path = show_maze(maze, parsed, noise, noise_kind, noise_seed, out)
+    typer.echo(f"{maze.name}: true maze (left) and rough map (right), '#' wall, '.' free")
+    typer.echo(text)
+    typer.echo(f"wrote {path}")
+
+
+@maze_app.command("export")
+def export(
+    size: int = typer.Argument(..., help="Odd maze size 5..21."),
+    seed: int = typer.Argument(..., help="labmaze seed."),
+    out: Path = typer.Option(..., "--out", help="Where to write the DeepMind Lab text file."),
+) -> None:
+    """Write a generated maze as a DeepMind Lab text file ('*' wall, ' ' free)."""
+    path = write_dmlab(generate_maze(size, seed), out)
+    typer.echo(f"wrote {path}")

@@ -1,0 +1,17 @@
+"""Parsing CLI values into typed ones, with one-line errors that name the flag."""
+
+from __future__ import annotations
+
+from roughnav.errors import RoughnavError
+from roughnav.maze import Cell
+
+
+def parse_cell(text: str, flag: str) -> Cell:
+    """'R,C' to (row, col)."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return int(parts[0]), int(parts[1])
+    except ValueError:
+        raise RoughnavError(f"{flag} {text!r} is not ROW,COL (two integers)") from None

@@ -1,0 +1,57 @@
+import subprocess
+import sys
+
+import pytest
+
+from roughnav.cli import main
+
+
+def test_maze_show_prints_and_writes_png(tmp_path, capsys):
+    out = tmp_path / "m.png"
+    assert main(["maze", "show", "9", "1", "--noise", "0.2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert out.exists() and out.read_bytes()[:4] == b"\x89PNG"
+    assert "#" in text and f"wrote {out}" in text
+
+
+def test_maze_export_then_show_file(tmp_path, capsys):
+    path = tmp_path / "m.txt"
+    assert main(["maze", "export", "7", "2", "--out", str(path)]) == 0
+    assert main(["maze", "show", "--file", str(path), "--out", str(tmp_path / "m.png")]) == 0
+    assert (tmp_path / "m.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["maze", "show", "12", "0"], "maze size 12 is invalid"),
+        (["maze", "show", "3", "0"], "maze size 3 is invalid"),
+        (["maze", "show", "9", "0", "--cell", "0,0"], "--cell 0,0 is a wall"),
+        (["maze", "show", "9", "0", "--cell", "a,b"], "is not ROW,COL"),
+        (["maze", "show", "9", "0", "--noise", "1.5"], "outside [0, 1]"),
+        (["maze", "show", "9", "0", "--noise-kind", "salt"], "unknown noise kind 'salt'"),
+        (["maze", "show", "9", "0", "--bogus"], "No such option"),
+    ],
+)
+def test_bad_inputs_get_one_line_errors(args, message, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_bad_maze_file_names_file_and_line(tmp_path, capsys):
+    path = tmp_path / "bad.txt"
+    path.write_text("*****\n* ? *\n*****\n")
+    assert main(["maze", "show", "--file", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.txt line 2 column 3: unknown character '?'" in err
+
+
+def test_console_script_exits_nonzero_on_bad_input():
+    result = subprocess.run(
+        [sys.executable, "-m", "roughnav.cli", "maze", "show", "8", "0"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 2
+    assert "maze size 8 is invalid" in result.stderr

@@ -1,0 +1,108 @@
+from collections import deque
+
+import numpy as np
+import pytest
+
+from roughnav.errors import RoughnavError
+from roughnav.maze import (
+    UNREACHABLE,
+    Maze,
+    cvae_suite,
+    evaluation_suite,
+    generate_maze,
+    parse_dmlab,
+    read_dmlab,
+    write_dmlab,
+)
+
+
+def bfs(maze: Maze, start: tuple[int, int]) -> dict[tuple[int, int], int]:
+    dist = {start: 0}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        for action in range(4):
+            nxt = maze.step(cell, action)
+            if nxt not in dist:
+                dist[nxt] = dist[cell] + 1
+                queue.append(nxt)
+    return dist
+
+
+@pytest.mark.parametrize("size", [5, 7, 9, 11, 13, 15, 17, 19, 21])
+def test_generated_mazes_are_deterministic_and_connected(size):
+    for seed in range(3):
+        a, b = generate_maze(size, seed), generate_maze(size, seed)
+        assert a.shape == (size, size)
+        assert np.array_equal(a.walls, b.walls)
+        assert a.walls[0].all() and a.walls[-1].all() and a.walls[:, 0].all()
+        assert (a.distances != UNREACHABLE).all()  # connected: every pair has a path
+    if size > 5:  # every 5x5 labmaze maze is one 3x3 room; only its textures differ
+        assert not np.array_equal(generate_maze(size, 0).walls, generate_maze(size, 1).walls)
+    assert generate_maze(size, 0).texture_seed != generate_maze(size, 1).texture_seed
+
+
+def test_suites_have_the_papers_counts():
+    suite = evaluation_suite()
+    assert len(suite) == 100
+    assert sorted({m.height for m in suite}) == [13, 15, 17, 19, 21]
+    assert len({m.digest for m in suite}) == 100
+    cvae = cvae_suite()
+    assert len(cvae) == 50 and max(m.height for m in cvae) == 13
+
+
+def test_distances_match_breadth_first_search():
+    maze = generate_maze(11, 4)
+    start = tuple(int(v) for v in maze.free_cells[3])
+    expected = bfs(maze, start)
+    for cell, d in expected.items():
+        assert maze.distance(start, cell) == d
+    assert len(expected) == len(maze.free_cells)
+    assert np.array_equal(maze.distances, maze.distances.T)
+
+
+@pytest.mark.parametrize("size", [4, 12, 3, 23, 1])
+def test_bad_sizes_are_rejected(size):
+    with pytest.raises(RoughnavError, match=f"maze size {size} is invalid"):
+        generate_maze(size, 0)
+
+
+def test_disconnected_maze_is_rejected():
+    with pytest.raises(RoughnavError, match="disconnected"):
+        parse_dmlab("*****\n* * *\n*****\n", "two-rooms.txt")
+
+
+def test_dmlab_file_round_trips(tmp_path):
+    maze = generate_maze(15, 7)
+    path = write_dmlab(maze, tmp_path / "m.txt")
+    back = read_dmlab(path)
+    assert np.array_equal(back.walls, maze.walls)
+    assert path.read_text() == maze.to_text() + "\n"
+
+
+def test_dmlab_tokens_are_free():
+    maze = parse_dmlab("*****\n*P G*\n*A***\n*****\n")
+    assert maze.is_free((1, 1)) and maze.is_free((1, 3)) and maze.is_free((2, 1))
+    assert not maze.is_free((2, 2))
+
+
+def test_dmlab_unknown_character_names_file_and_line(tmp_path):
+    path = tmp_path / "bad.txt"
+    path.write_text("*****\n*   *\n* x *\n*****\n")
+    with pytest.raises(RoughnavError, match=r"bad.txt line 3 column 3: unknown character 'x'"):
+        read_dmlab(path)
+
+
+def test_dmlab_ragged_rows_name_file_and_line(tmp_path):
+    path = tmp_path / "ragged.txt"
+    path.write_text("*****\n*   *\n*  *\n*****\n")
+    with pytest.raises(RoughnavError, match=r"ragged.txt line 3: ragged row of 4"):
+        read_dmlab(path)
+
+
+def test_cells_on_walls_are_rejected():
+    maze = generate_maze(7, 0)
+    with pytest.raises(RoughnavError, match="is a wall"):
+        maze.require_free((0, 0), "start")
+    with pytest.raises(RoughnavError, match="outside"):
+        maze.require_free((99, 0), "goal")
