@@ -14,6 +14,7 @@ except ImportError:  # pragma: no cover - older typer uses click itself
 from roughnav.cli.bench import bench_app
 from roughnav.cli.demo import demo
 from roughnav.cli.maze import maze_app
+from roughnav.cli.navigate import evaluate, navigate
 from roughnav.errors import RoughnavError
 
 app = typer.Typer(
@@ -26,6 +27,8 @@ app = typer.Typer(
 app.add_typer(maze_app, name="maze")
 app.add_typer(bench_app, name="bench")
 app.command("demo")(demo)
+app.command("navigate")(navigate)
+app.command("evaluate")(evaluate)
 
 
 def main(argv: list[str] | None = None) -> int:

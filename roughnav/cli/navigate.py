@@ -1,0 +1,236 @@
+"""``roughnav navigate`` and ``roughnav evaluate``: the planner and the evaluation protocol."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from roughnav.cli.parsing import parse_cell, parse_int_list, parse_maze_spec
+from roughnav.errors import RoughnavError
+
+
+def _navigator_config(planner: str, reach_signal: str, steps_per_landmark: int, budget: int):
+    from roughnav.planning import NavigatorConfig, Planner, ReachSignal, parse_choice
+
+    return NavigatorConfig(
+        planner=parse_choice(Planner, planner, "planner"),
+        reach_signal=parse_choice(ReachSignal, reach_signal, "reach signal"),
+        steps_per_landmark=steps_per_landmark,
+        budget=budget,
+    )
+
+
+def navigate(
+    size: int = typer.Argument(..., help="Odd maze size 5..21."),
+    seed: int = typer.Argument(..., help="labmaze seed."),
+    start: str = typer.Option(..., "--start", help="ROW,COL of the start."),
+    goal: str = typer.Option(..., "--goal", help="ROW,COL of the goal."),
+    planner: str = typer.Option("dynamic", "--planner", help="dynamic | open-loop | none."),
+    controller: str = typer.Option("scripted", "--controller", help="scripted | random."),
+    reach_signal: str = typer.Option("oracle", "--reach-signal", help="oracle | pred."),
+    fail_edges: float = typer.Option(
+        0.0, "--fail-edges", help="Fraction of directed edges the scripted controller fails on."
+    ),
+    noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
+    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    run_seed: int = typer.Option(0, "--seed", help="Seed of failing edges, noise, randomness."),
+    budget: int = typer.Option(100, "--budget", help="Env steps."),
+    out: Path | None = typer.Option(None, "--out", help="Rollout figure (PNG)."),
+    topomap_out: Path | None = typer.Option(None, "--topomap-out", help="Topological map PNG."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Run one navigation episode with scripted instruments and draw its rollout."""
+    from roughnav.envs import DiscreteMazeEnv
+    from roughnav.evaluation import EvaluationConfig, rough_map_for
+    from roughnav.maze import generate_maze
+    from roughnav.planning import (
+        GroundTruthGenerator,
+        RandomController,
+        ScriptedController,
+        TopologicalMap,
+        run_lockstep,
+        sample_failing_edges,
+    )
+    from roughnav.planning import navigate as navigate_episode
+    from roughnav.report.planning_figures import rollout_figure, topomap_figure
+    from roughnav.roughmap import check_proportion, parse_noise_kind
+
+    maze = generate_maze(size, seed)
+    start_cell = maze.require_free(parse_cell(start, "--start"), "--start")
+    goal_cell = maze.require_free(parse_cell(goal, "--goal"), "--goal")
+    config = _navigator_config(planner, reach_signal, 1, budget)
+    check_proportion(fail_edges)
+    eval_config = EvaluationConfig(
+        noise=check_proportion(noise), noise_kind=parse_noise_kind(noise_kind), noise_seed=run_seed
+    )
+    env = DiscreteMazeEnv(maze=maze, max_steps=budget)
+    if controller == "scripted":
+        failing = sample_failing_edges(maze, fail_edges, run_seed)
+        agent = ScriptedController(maze, env.panoramas, failing, seed=run_seed)
+    elif controller == "random":
+        if fail_edges:
+            raise RoughnavError("--fail-edges applies to --controller scripted only")
+        agent = RandomController(seed=run_seed)
+    else:
+        raise RoughnavError(f"unknown controller {controller!r}: use scripted or random")
+    roughmap = rough_map_for(maze, eval_config)
+    topomap = TopologicalMap(roughmap, config.max_failures)
+    generator = GroundTruthGenerator(maze, env.panoramas)
+    episode = navigate_episode(env, topomap, generator, config, start_cell, goal_cell)
+    record = run_lockstep([episode], agent)[0]
+    written = []
+    if out is not None:
+        written.append(str(rollout_figure(maze, roughmap, record, out)))
+    if topomap_out is not None:
+        written.append(str(topomap_figure(maze, roughmap, topomap.export(), topomap_out)))
+    summary = {
+        "maze": maze.name,
+        "distance": maze.distance(start_cell, goal_cell),
+        "success": record.success,
+        "outcome": record.outcome,
+        "steps": record.steps,
+        "replans": record.replans,
+        "deleted_edges": record.deleted_edges,
+        "failed_landmarks": [list(c) for c in record.failed_landmarks],
+        "trajectory": [list(c) for c in record.trajectory],
+        "figures": written,
+    }
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    typer.echo(
+        f"{maze.name} {start_cell} -> {goal_cell} (distance {summary['distance']}): "
+        f"{'success' if record.success else 'failure'} ({record.outcome}) in {record.steps} "
+        f"steps, {record.replans} replans, {record.deleted_edges} edges deleted"
+    )
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def evaluate(
+    method: str = typer.Option(..., "--method", help="random | scripted."),
+    mazes: list[str] = typer.Option(..., "--mazes", help="SIZE:SEEDS, e.g. 15:0-4 (repeatable)."),
+    distances: str = typer.Option("1,5,10,15,20,25,30,35,40,45,50", "--distances"),
+    tasks: int = typer.Option(50, "--tasks", help="Start-goal pairs per distance and maze."),
+    task_seed: int = typer.Option(0, "--seed", help="Seed of the task sets."),
+    train_seeds: str = typer.Option("0", "--train-seeds", help="Training seeds, e.g. 0,1,2."),
+    planner: str | None = typer.Option(None, "--planner", help="dynamic | open-loop | none."),
+    reach_signal: str = typer.Option("oracle", "--reach-signal", help="oracle | pred."),
+    fail_edges: float | None = typer.Option(None, "--fail-edges", help="scripted: fail fraction."),
+    noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
+    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
+    out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
+    figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Evaluate a method on the paper's task sets; print success per distance."""
+    from roughnav.evaluation import (
+        EvaluationConfig,
+        make_method,
+        success_by_distance,
+        write_table,
+    )
+    from roughnav.evaluation import evaluate as run_evaluation
+    from roughnav.maze import generate_maze
+    from roughnav.roughmap import check_proportion, parse_noise_kind
+
+    specs = [parse_maze_spec(spec) for spec in mazes]
+    maze_list = [generate_maze(size, s) for size, seeds in specs for s in seeds]
+    steps = 20 if env == "continuous" else 1
+    options: dict = {}
+    if method == "scripted":
+        options["navigator"] = _navigator_config(planner or "dynamic", reach_signal, steps, budget)
+        options["fail_edges"] = check_proportion(fail_edges or 0.0)
+    elif method == "random":
+        if planner is not None or fail_edges is not None:
+            raise RoughnavError("--planner and --fail-edges apply to --method scripted only")
+    config = EvaluationConfig(
+        distances=parse_int_list(distances, "--distances"),
+        n_tasks=tasks,
+        task_seed=task_seed,
+        budget=budget,
+        noise=check_proportion(noise),
+        noise_kind=parse_noise_kind(noise_kind),
+        env=env,
+    )
+    result = run_evaluation(
+        make_method(method, **options),
+        maze_list,
+        config,
+        parse_int_list(train_seeds, "--train-seeds"),
+    )
+    pooled = success_by_distance(result.results, result.missing, by=("method",))
+    written = []
+    if out is not None:
+        written.append(str(write_table(result.results, out)))
+    if figures is not None:
+        written.extend(_block_figures(result, figures))
+    missing = sorted(
+        {(m, int(d)) for m, d in zip(result.missing.maze, result.missing.distance, strict=True)}
+    )
+    if as_json:
+        payload = {
+            "method": method,
+            "mazes": [m.name for m in maze_list],
+            "episodes": int(len(result.results)),
+            "success_by_distance": {
+                str(int(r.distance)): (None if r.missing else round(float(r["mean"]), 4))
+                for _, r in pooled.iterrows()
+            },
+            "stderr_by_distance": {
+                str(int(r.distance)): (None if r.missing else round(float(r.stderr), 4))
+                for _, r in pooled.iterrows()
+            },
+            "missing": [[m, d] for m, d in missing],
+            "files": written,
+        }
+        typer.echo(json.dumps(payload))
+        return
+    table = Table(title=f"{method}: success per distance over {len(maze_list)} mazes")
+    for column in ("distance", "success", "stderr", "episodes"):
+        table.add_column(column, justify="right")
+    for _, r in pooled.iterrows():
+        if r.missing:
+            table.add_row(str(int(r.distance)), "missing", "", "0")
+        else:
+            table.add_row(
+                str(int(r.distance)), f"{r['mean']:.3f}", f"{r.stderr:.3f}", str(int(r.episodes))
+            )
+    Console().print(table)
+    if missing:
+        typer.echo(f"{len(missing)} (maze, distance) pairs missing: the mazes lack those distances")
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def _block_figures(result, folder: Path) -> list[str]:
+    """Per maze: the topological map of its longest-distance block and one of its rollouts."""
+    from roughnav.report.planning_figures import rollout_figure, topomap_figure
+
+    written = []
+    longest: dict[tuple[str, int], object] = {}
+    for block in result.blocks:
+        key = (block.maze.name, block.train_seed)
+        if key not in longest or block.distance > longest[key].distance:
+            longest[key] = block
+    for (name, seed), block in sorted(longest.items()):
+        stem = f"{name}-seed{seed}-d{block.distance}"
+        written.append(
+            str(
+                topomap_figure(
+                    block.maze, block.roughmap, block.topomap, folder / f"{stem}-topomap.png"
+                )
+            )
+        )
+        # The most eventful episode: most replans, successes first.
+        record = max(block.records, key=lambda r: (r.replans > 0, r.success, r.replans))
+        written.append(
+            str(rollout_figure(block.maze, block.roughmap, record, folder / f"{stem}-rollout.png"))
+        )
+    return written

@@ -1,0 +1,192 @@
+"""The evaluation protocol (paper Section 5): every method on the same tasks and budget.
+
+Episodes are grouped in blocks, one per (maze, training seed, distance). A block runs its
+tasks in order on one topological map (deletions persist across them by default, as in the
+authors' code), so blocks, not episodes, run in lockstep: batched and one-at-a-time evaluation
+give identical results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from roughnav.envs import ContinuousMazeEnv, DiscreteMazeEnv
+from roughnav.errors import RoughnavError
+from roughnav.evaluation.methods import Method, MethodSetup
+from roughnav.evaluation.results import COLUMNS
+from roughnav.evaluation.tasks import DEFAULT_DISTANCES, DEFAULT_TASKS, Task, sample_tasks
+from roughnav.maze.core import Maze
+from roughnav.planning import EpisodeRecord, TopologicalMap, navigate, run_lockstep
+from roughnav.planning.topomap import TopoMapExport
+from roughnav.roughmap import NoiseKind, RoughMap, add_noise
+from roughnav.sim import default_cache
+
+ENVS = ("discrete", "continuous")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """The protocol's settings (defaults: the paper's)."""
+
+    distances: tuple[int, ...] = DEFAULT_DISTANCES
+    """True start-goal distances, in tiles."""
+    n_tasks: int = DEFAULT_TASKS
+    """Start-goal pairs per distance and maze."""
+    task_seed: int = 0
+    """Seed of the task sets (fixed across methods)."""
+    budget: int = 100
+    """Env steps per episode."""
+    noise: float = 0.0
+    """Map-noise proportion q."""
+    noise_kind: NoiseKind = NoiseKind.FLIP
+    """Map-noise kind."""
+    noise_seed: int = 0
+    """Seed of the map noise (combined with the maze)."""
+    batched: bool = True
+    """Run blocks in lockstep (batched controller calls) rather than one at a time."""
+    env: str = "discrete"
+    """discrete (tile moves) or continuous (acceleration actions; success within a radius)."""
+    reach_radius: float = 0.3
+    """continuous: the goal or a landmark is reached within this many tiles of its centre."""
+
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
+        if self.n_tasks < 1 or self.budget < 1:
+            raise RoughnavError("n_tasks and budget must be positive")
+
+
+@dataclass
+class BlockOutcome:
+    """One (maze, training seed, distance) block: its episodes and final topological map."""
+
+    maze: Maze
+    train_seed: int
+    distance: int
+    tasks: tuple[Task, ...]
+    records: list[EpisodeRecord] = field(default_factory=list)
+    topomap: TopoMapExport | None = None
+    roughmap: RoughMap | None = None
+
+
+@dataclass
+class EvaluationResult:
+    """The results table, the distances mazes lacked, and every block for figures."""
+
+    results: pd.DataFrame
+    missing: pd.DataFrame
+    blocks: list[BlockOutcome]
+
+
+def rough_map_for(maze: Maze, config: EvaluationConfig) -> RoughMap:
+    """The maze's rough map under the configured noise (seeded by noise seed and maze)."""
+    exact = RoughMap.from_maze(maze)
+    if config.noise <= 0:
+        return exact
+    seed = np.random.default_rng([config.noise_seed, int(maze.digest[:8], 16)])
+    return add_noise(exact, config.noise, config.noise_kind, seed=seed)
+
+
+def make_env(maze: Maze, panoramas: np.ndarray, config: EvaluationConfig) -> Any:
+    """The env a block runs in."""
+    if config.env == "continuous":
+        return ContinuousMazeEnv(
+            maze=maze, max_steps=config.budget, reach_radius=config.reach_radius
+        )
+    return DiscreteMazeEnv(maze=maze, panoramas=panoramas, max_steps=config.budget)
+
+
+def _block(
+    outcome: BlockOutcome,
+    setup: MethodSetup,
+    roughmap: RoughMap,
+    panoramas: np.ndarray,
+    config: EvaluationConfig,
+) -> Generator[Any, Any, BlockOutcome]:
+    nav = setup.navigator
+    env = make_env(outcome.maze, panoramas, config)
+    max_failures = nav.max_failures
+    topomap = TopologicalMap(roughmap, max_failures)
+    for task in outcome.tasks:
+        if not nav.persist_deletions:
+            topomap = TopologicalMap(roughmap, max_failures)
+        record = yield from navigate(env, topomap, setup.generator, nav, task.start, task.goal)
+        outcome.records.append(record)
+    outcome.topomap = topomap.export()
+    outcome.roughmap = roughmap
+    env.close()
+    return outcome
+
+
+def evaluate(
+    method: Method,
+    mazes: Sequence[Maze],
+    config: EvaluationConfig | None = None,
+    train_seeds: Sequence[int] = (0,),
+) -> EvaluationResult:
+    """Run a method on every maze's task sets; one results row per episode."""
+    config = config or EvaluationConfig()
+    cache = default_cache()
+    groups: dict[int, tuple[Any, list[Generator[Any, Any, BlockOutcome]]]] = {}
+    missing_rows = []
+    for maze in mazes:
+        panoramas = cache.get(maze)
+        roughmap = rough_map_for(maze, config)
+        taskset = sample_tasks(maze, config.distances, config.n_tasks, config.task_seed)
+        for train_seed in train_seeds:
+            setup = method.setup(maze, roughmap, panoramas, train_seed)
+            if setup.navigator.budget != config.budget:
+                navigator = replace(setup.navigator, budget=config.budget)
+                setup = replace(setup, navigator=navigator)
+            for d in taskset.missing:
+                missing_rows.append(
+                    {
+                        "method": method.name,
+                        "maze_size": maze.height,
+                        "maze": maze.name,
+                        "train_seed": train_seed,
+                        "distance": d,
+                    }
+                )
+            group = groups.setdefault(id(setup.controller), (setup.controller, []))
+            for d, tasks in taskset.tasks.items():
+                outcome = BlockOutcome(maze=maze, train_seed=train_seed, distance=d, tasks=tasks)
+                group[1].append(_block(outcome, setup, roughmap, panoramas, config))
+    blocks: list[BlockOutcome] = []
+    for controller, gens in groups.values():
+        if config.batched:
+            blocks.extend(run_lockstep(gens, controller))
+        else:
+            for key, gen in enumerate(gens):
+                blocks.extend(run_lockstep([gen], controller, keys=[key]))
+    rows = []
+    for block in blocks:
+        maze = block.maze
+        seed = maze.name.rsplit("-", 1)[-1]
+        for task, record in zip(block.tasks, block.records, strict=True):
+            rows.append(
+                {
+                    "method": method.name,
+                    "maze_size": maze.height,
+                    "maze_seed": int(seed) if seed.isdigit() else -1,
+                    "maze": maze.name,
+                    "train_seed": block.train_seed,
+                    "distance": block.distance,
+                    "task": task.index,
+                    "success": bool(record.success),
+                    "steps": record.steps,
+                    "replans": record.replans,
+                    "deleted_edges": record.deleted_edges,
+                    "outcome": record.outcome,
+                }
+            )
+    results = pd.DataFrame(rows, columns=list(COLUMNS))
+    missing = pd.DataFrame(
+        missing_rows, columns=["method", "maze_size", "maze", "train_seed", "distance"]
+    )
+    return EvaluationResult(results=results, missing=missing, blocks=blocks)

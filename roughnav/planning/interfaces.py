@@ -1,0 +1,55 @@
+"""The two boundaries the navigator plugs learned parts into (paper Sections 4.1-4.2).
+
+Both are batched: the evaluation runs episodes in lockstep, so one call serves many episodes.
+``keys`` name the episode stream of each row, so a stateful controller (a seeded random one)
+gives the same answers whether episodes run together or one at a time.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from roughnav.maze.core import Cell
+from roughnav.roughmap import N_DIRECTIONS, RoughMap
+
+
+@runtime_checkable
+class LandmarkGenerator(Protocol):
+    """Imagines the panorama at a landmark of the rough map."""
+
+    def landmark(self, roughmap: RoughMap, cell: Cell) -> np.ndarray:
+        """The (8, H, W, 3) uint8 panorama the robot should see at cell."""
+        ...
+
+
+@runtime_checkable
+class LocalController(Protocol):
+    """Drives the robot towards a goal panorama, one action per call."""
+
+    def act(self, observations: np.ndarray, goals: np.ndarray, keys: list[int]) -> np.ndarray:
+        """Actions (B,) for observation and goal panoramas of shape (B, 8, H, W, 3)."""
+        ...
+
+    def reach_probability(
+        self, observations: np.ndarray, goals: np.ndarray, keys: list[int]
+    ) -> np.ndarray | None:
+        """P(observation shows the goal), (B,), or None when the controller has no such head."""
+        ...
+
+
+class PatchGenerator:
+    """Base of generators that see only the 3x3 patch: (patch, direction) -> view."""
+
+    def view(self, patch: np.ndarray, direction: int) -> np.ndarray:
+        """One (H, W, 3) uint8 view for a 3x3 patch and a direction index."""
+        raise NotImplementedError
+
+    def panorama(self, patch: np.ndarray) -> np.ndarray:
+        """The 8 views of a patch, in roughnav's direction order."""
+        return np.stack([self.view(patch, d) for d in range(N_DIRECTIONS)])
+
+    def landmark(self, roughmap: RoughMap, cell: Cell) -> np.ndarray:
+        """The panorama of the landmark's local patch."""
+        return self.panorama(roughmap.patch(cell))

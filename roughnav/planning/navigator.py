@@ -1,0 +1,286 @@
+"""The hierarchical navigator: Algorithm 1 of the paper (Appendix A), and its ablations.
+
+An episode is written as a Python generator that reads top to bottom like Algorithm 1. Each
+time it needs the controller it yields a request (an action, or a reach probability) and is
+sent the answer. ``run_lockstep`` drives many such episodes at once and batches their requests
+into one controller call, so a learned controller's forward pass is batched (NOTES 3).
+
+Planners:
+- ``dynamic`` (our-dyna-map): replan with Dijkstra at every landmark; a failed landmark sends the
+  robot back to the previous landmark (its goal: the real observation recorded there) and
+  counts a failure on the edge, deleted past ``max_failures``; if the plan says the goal is
+  reached but the environment disagrees, the last edge is deleted.
+- ``open-loop`` (our-2d-map): plan once on the rough map and follow the path, with no updates;
+  a landmark not reached is tried again.
+- ``none`` (our-no-map): the controller is given the final goal's true panorama directly.
+
+Every env step counts against the budget, the way back after a failure included.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from roughnav.errors import RoughnavError
+from roughnav.maze.core import Cell
+from roughnav.planning.interfaces import LandmarkGenerator, LocalController
+from roughnav.planning.topomap import TILE_MAX_FAILURES, TopologicalMap
+
+
+class Planner(StrEnum):
+    """How landmarks are proposed."""
+
+    DYNAMIC = "dynamic"
+    OPEN_LOOP = "open-loop"
+    NONE = "none"
+
+
+class ReachSignal(StrEnum):
+    """Who says a landmark is reached: the environment (oracle) or the controller (pred)."""
+
+    ORACLE = "oracle"
+    PRED = "pred"
+
+
+def parse_choice(enum: type[StrEnum], value: str, what: str) -> Any:
+    """An enum member from its value, or a one-line error listing the allowed values."""
+    try:
+        return enum(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in enum)
+        raise RoughnavError(f"unknown {what} {value!r}: use one of {allowed}") from None
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Settings of the navigator (defaults: the authors' tile variant, NOTES 1)."""
+
+    planner: Planner = Planner.DYNAMIC
+    """dynamic (our-dyna-map), open-loop (our-2d-map) or none (our-no-map)."""
+    reach_signal: ReachSignal = ReachSignal.ORACLE
+    """oracle (environment) or pred (the controller's reach head)."""
+    steps_per_landmark: int = 1
+    """Controller steps allowed per landmark: 1 for tiles, about 20 for continuous control."""
+    max_failures: int = TILE_MAX_FAILURES
+    """An edge is deleted after more than this many failed traversals."""
+    persist_deletions: bool = True
+    """Keep deletions across the episodes of one (maze, distance) block (the authors' code)."""
+    budget: int = 100
+    """Env steps per episode."""
+    reach_threshold: float = 0.5
+    """pred: a landmark counts as reached when the head's probability exceeds this."""
+
+
+@dataclass(frozen=True)
+class ActRequest:
+    """The episode asks for one action towards goal."""
+
+    observation: np.ndarray
+    goal: np.ndarray
+
+
+@dataclass(frozen=True)
+class ReachRequest:
+    """The episode asks whether observation shows goal."""
+
+    observation: np.ndarray
+    goal: np.ndarray
+
+
+@dataclass
+class EpisodeRecord:
+    """What happened in one episode, for the results table and the figures."""
+
+    start: Cell
+    goal: Cell
+    success: bool = False
+    steps: int = 0
+    replans: int = 0
+    deleted_edges: int = 0
+    outcome: str = "budget"
+    trajectory: list[Cell] = field(default_factory=list)
+    initial_plan: list[Cell] | None = None
+    plans: list[list[Cell]] = field(default_factory=list)
+    failed_landmarks: list[Cell] = field(default_factory=list)
+
+
+Episode = Generator[ActRequest | ReachRequest, Any, EpisodeRecord]
+
+
+class _Robot:
+    """The env seen by one episode: the latest observation, info and step count."""
+
+    def __init__(self, env: Any, start: Cell, goal: Cell, budget: int) -> None:
+        self.env = env.unwrapped
+        self.env.max_steps = budget
+        self.obs, self.info = self.env.reset(options={"start": start, "goal": goal})
+        self.done = False
+        self.budget = budget
+        self.record = EpisodeRecord(start=start, goal=goal, trajectory=[self.info["cell"]])
+
+    @property
+    def out_of_budget(self) -> bool:
+        return self.record.steps >= self.budget
+
+    def at(self, cell: Cell) -> bool:
+        """Oracle: the environment says the robot is at the landmark."""
+        radius = getattr(self.env, "reach_radius", None)
+        if radius is None:
+            return self.info["cell"] == cell
+        x, y = self.info["position"]
+        cx, cy = cell[1] + 0.5, self.env.maze.height - cell[0] - 0.5
+        return bool(np.hypot(x - cx, y - cy) <= radius)
+
+    def step(self, action: int) -> None:
+        self.obs, _, terminated, truncated, self.info = self.env.step(int(action))
+        self.record.steps += 1
+        self.record.trajectory.append(self.info["cell"])
+        if terminated:
+            self.done = True
+            self.record.success = True
+            self.record.outcome = "goal"
+        elif truncated:
+            self.done = True
+
+
+def _reached(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: NavigatorConfig) -> Any:
+    if config.reach_signal is ReachSignal.ORACLE:
+        return robot.at(cell)
+    probability = yield ReachRequest(robot.obs, goal_view)
+    return probability > config.reach_threshold
+
+
+def _go_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: NavigatorConfig) -> Any:
+    """Up to steps_per_landmark actions towards goal_view; True once the landmark is reached."""
+    for _ in range(config.steps_per_landmark):
+        if robot.done or robot.out_of_budget:
+            return False
+        action = yield ActRequest(robot.obs, goal_view)
+        robot.step(action)
+        if robot.done:
+            return robot.record.success
+        if (yield from _reached(robot, goal_view, cell, config)):
+            return True
+    return False
+
+
+def _return_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: NavigatorConfig) -> Any:
+    """Back to the previous landmark, unless already there."""
+    if robot.done or (yield from _reached(robot, goal_view, cell, config)):
+        return True
+    return (yield from _go_to(robot, goal_view, cell, config))
+
+
+def navigate(
+    env: Any,
+    topomap: TopologicalMap,
+    generator: LandmarkGenerator,
+    config: NavigatorConfig,
+    start: Cell,
+    goal: Cell,
+) -> Episode:
+    """One episode of Algorithm 1 (or an ablation) as a request-yielding generator."""
+    robot = _Robot(env, start, goal, config.budget)
+    record = robot.record
+    if config.planner is Planner.NONE:
+        goal_view = robot.env.goal_panorama
+        while not robot.done and not robot.out_of_budget:
+            action = yield ActRequest(robot.obs, goal_view)
+            robot.step(action)
+        return record
+
+    # The robot knows where it starts and where it must go, whatever the rough map says.
+    topomap.add_node(start)
+    topomap.add_node(goal)
+    deleted_before = topomap.n_deleted
+    believed, previous = start, start
+    memory = {start: robot.obs}  # real observations recorded at reached landmarks
+    plan = topomap.shortest_path(start, goal)
+    record.initial_plan = plan
+    if plan is None:
+        record.outcome = "no-path"
+        return record
+    record.plans.append(plan)
+    position = 1
+    while not robot.done and not robot.out_of_budget:
+        if believed == goal:
+            # The plan says the goal is reached but the environment disagrees.
+            topomap.delete_edge(previous, goal)
+            record.failed_landmarks.append(goal)
+            believed = previous
+            yield from _return_to(robot, memory[believed], believed, config)
+            continue
+        if config.planner is Planner.DYNAMIC:
+            landmark = topomap.next_landmark(believed, goal)
+            if landmark is None:
+                record.outcome = "no-path"
+                break
+        else:
+            landmark = plan[position]
+        goal_view = generator.landmark(topomap.roughmap, landmark)
+        if (yield from _go_to(robot, goal_view, landmark, config)):
+            previous, believed = believed, landmark
+            memory[landmark] = robot.obs
+            position += 1
+            continue
+        if robot.done:
+            break
+        record.failed_landmarks.append(landmark)
+        if config.planner is Planner.DYNAMIC:
+            topomap.record_failure(believed, landmark)
+            yield from _return_to(robot, memory[believed], believed, config)
+            new_plan = topomap.shortest_path(believed, goal)
+            record.replans += 1
+            if new_plan is not None and new_plan != record.plans[-1]:
+                record.plans.append(new_plan)
+    record.deleted_edges = topomap.n_deleted - deleted_before
+    return record
+
+
+def run_lockstep(
+    episodes: Sequence[Generator[ActRequest | ReachRequest, Any, Any]],
+    controller: LocalController,
+    keys: Sequence[int] | None = None,
+) -> list[Any]:
+    """Drive episode generators together, batching their requests; returns their results."""
+    keys = list(range(len(episodes))) if keys is None else list(keys)
+    results: list[Any] = [None] * len(episodes)
+    pending: dict[int, ActRequest | ReachRequest] = {}
+
+    def advance(i: int, answer: Any) -> None:
+        try:
+            pending[i] = episodes[i].send(answer)
+        except StopIteration as stop:
+            pending.pop(i, None)
+            results[i] = stop.value
+
+    for i in range(len(episodes)):
+        advance(i, None)
+    while pending:
+        ids = sorted(pending)
+        acts = [i for i in ids if isinstance(pending[i], ActRequest)]
+        reaches = [i for i in ids if isinstance(pending[i], ReachRequest)]
+        answers: dict[int, Any] = {}
+        if acts:
+            obs = np.stack([pending[i].observation for i in acts])
+            goals = np.stack([pending[i].goal for i in acts])
+            actions = controller.act(obs, goals, [keys[i] for i in acts])
+            answers.update(zip(acts, (int(a) for a in actions), strict=True))
+        if reaches:
+            obs = np.stack([pending[i].observation for i in reaches])
+            goals = np.stack([pending[i].goal for i in reaches])
+            probs = controller.reach_probability(obs, goals, [keys[i] for i in reaches])
+            if probs is None:
+                raise RoughnavError(
+                    "reach signal 'pred' needs a controller with a reach head; "
+                    "this controller has none: use the oracle reach signal"
+                )
+            answers.update(zip(reaches, (float(p) for p in probs), strict=True))
+        for i in ids:
+            advance(i, answers[i])
+    return results
