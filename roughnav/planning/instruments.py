@@ -60,8 +60,16 @@ def sample_failing_edges(maze: Maze, fraction: float, seed: int) -> frozenset[Ed
     return frozenset(edges[i] for i in chosen)
 
 
+#: Index returned for a panorama that shows no cell (the blank view of a fake corridor).
+UNRECOGNISED = -1
+
+
 class PanoramaIndex:
-    """Recognises which cell a panorama shows: exact bytes, else the nearest (L2) panorama."""
+    """Recognises which cell a panorama shows: exact bytes, else the nearest (L2) panorama.
+
+    An all-black panorama (GroundTruthGenerator's view of a cell that is a wall in the true
+    maze) shows no cell and maps to UNRECOGNISED.
+    """
 
     def __init__(self, panoramas: np.ndarray) -> None:
         self._flat = panoramas.reshape(len(panoramas), -1).astype(np.float32)
@@ -74,7 +82,9 @@ class PanoramaIndex:
         misses = []
         for i, pano in enumerate(panoramas):
             hit = self._exact.get(np.ascontiguousarray(pano).tobytes())
-            if hit is None:
+            if hit is None and not pano.any():
+                out[i] = UNRECOGNISED
+            elif hit is None:
                 misses.append(i)
             else:
                 out[i] = hit
@@ -90,6 +100,7 @@ class ScriptedController:
 
     On a failing directed edge it never makes the intended move: it bumps into a wall when one
     is adjacent (staying put), otherwise it takes another open move fixed per edge by the seed.
+    A goal it cannot recognise (a fake corridor's blank view) is treated the same way.
     """
 
     def __init__(
@@ -131,7 +142,11 @@ class ScriptedController:
         free = self.maze.free_cells
         actions = np.empty(len(cells), dtype=np.int64)
         for i, (ci, gi) in enumerate(zip(cells, targets, strict=True)):
-            cell, goal = (int(free[ci][0]), int(free[ci][1])), (int(free[gi][0]), int(free[gi][1]))
+            cell = (int(free[ci][0]), int(free[ci][1]))
+            if gi == UNRECOGNISED:
+                actions[i] = self._failure_action(cell, -1)
+                continue
+            goal = (int(free[gi][0]), int(free[gi][1]))
             action = self._greedy(cell, goal)
             nxt = self.maze.step(cell, action)
             if (cell, nxt) in self.failing_edges:
@@ -143,7 +158,8 @@ class ScriptedController:
         self, observations: np.ndarray, goals: np.ndarray, keys: list[int]
     ) -> np.ndarray:
         """1 where the observation and the goal are recognised as the same cell, else 0."""
-        same = self.index.lookup(observations) == self.index.lookup(goals)
+        goal_cells = self.index.lookup(goals)
+        same = (self.index.lookup(observations) == goal_cells) & (goal_cells != UNRECOGNISED)
         return same.astype(np.float64)
 
 
