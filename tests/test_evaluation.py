@@ -36,7 +36,7 @@ def test_task_sets_are_at_exact_distances_and_reproducible():
 def test_success_by_distance_is_mean_and_stderr_over_training_seeds():
     rows = []
     for seed, successes in ((0, [1, 1, 0, 0]), (1, [1, 1, 1, 1])):
-        for k, s in enumerate(successes):
+        for s in successes:
             rows.append(
                 {"method": "m", "maze_size": 7, "distance": 1, "train_seed": seed, "success": s}
             )
