@@ -30,6 +30,7 @@ from roughnav.errors import RoughnavError
 from roughnav.maze.core import Cell
 from roughnav.planning.interfaces import LandmarkGenerator, LocalController
 from roughnav.planning.topomap import TILE_MAX_FAILURES, TopologicalMap
+from roughnav.sim.renderer import cell_centre
 
 
 class Planner(StrEnum):
@@ -133,7 +134,7 @@ class _Robot:
         if radius is None:
             return self.info["cell"] == cell
         x, y = self.info["position"]
-        cx, cy = cell[1] + 0.5, self.env.maze.height - cell[0] - 0.5
+        cx, cy = cell_centre(self.env.maze, cell)
         return bool(np.hypot(x - cx, y - cy) <= radius)
 
     def step(self, action: int) -> None:
