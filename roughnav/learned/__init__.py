@@ -1,0 +1,1 @@
+"""Learned parts: the CVAE landmark generator and the goal-conditioned double DQN controller."""

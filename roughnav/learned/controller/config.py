@@ -1,0 +1,130 @@
+"""Controller hyperparameters and their named configs (paper Appendix D vs the authors' code)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything that defines a controller training run."""
+
+    pred: bool = False
+    """Train the reach head too (the 'pred' variant)."""
+    total_steps: int = 1_000_000
+    """Env steps."""
+    learning_starts: int = 1_000
+    """Env steps before the first update."""
+    update_every: int = 10
+    """Env steps per update."""
+    batch_size: int = 128
+    """Transitions per update."""
+    lr: float = 1e-4
+    """Adam learning rate."""
+    gamma: float = 0.99
+    """Discount."""
+    target_update: str = "soft"
+    """soft (tau every update) or hard (copy every target_period env steps)."""
+    tau: float = 0.05
+    """Soft target update rate."""
+    target_period: int = 1_000
+    """Hard target update period, in env steps."""
+    buffer_size: int = 100_000
+    """Replay capacity, in transitions."""
+    eps_start: float = 1.0
+    """Initial exploration rate."""
+    eps_end: float = 0.01
+    """Final exploration rate."""
+    eps_fraction: float = 0.5
+    """Fraction of total_steps over which epsilon decays linearly."""
+    episode_length: int = 100
+    """Env steps per training episode (a local task ends early at its goal)."""
+    goal_distance: int = 1
+    """Goals are drawn at true distance 1..goal_distance from the start."""
+    relabel_proportion: float = 0.5
+    """Proportion p of sampled goals replaced by a generated panorama of the goal's patch."""
+    pool_size: int = 4
+    """Generated panoramas kept per cell for relabelling."""
+    pool_refresh: int = 10_000
+    """Env steps between regenerations of the pool."""
+    eval_every: int = 5_000
+    """Env steps between one-step evaluations (the training curve)."""
+    eval_tasks: int = 50
+    """Fixed one-step tasks per evaluation."""
+    loss: str = "huber"
+    """TD loss: huber or mse."""
+    reach_weight: float = 1.0
+    """Weight of the reach head's cross-entropy (pred)."""
+    switch_every: int = 100
+    """Multi-maze training: episodes per maze before switching (Appendix A)."""
+    fast: bool = True
+    """channels_last + bf16 autocast in the encoder (tested against float32)."""
+    seed: int = 0
+    """Seed of initialisation, exploration, sampling and relabelling."""
+    reach_radius: float = 0.3
+    """Continuous env: goal reached within this many tiles of its centre."""
+
+    def epsilon(self, step: int) -> float:
+        """Linear decay from eps_start to eps_end over eps_fraction of the run."""
+        span = max(1.0, self.eps_fraction * self.total_steps)
+        frac = min(1.0, step / span)
+        return self.eps_start + frac * (self.eps_end - self.eps_start)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict."""
+        return asdict(self)
+
+
+CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
+    # Appendix D: 1M steps, update every 10, soft target tau 0.05, memory 100K, gamma 0.99,
+    # batch 128, Adam 1e-4.
+    "paper": ControllerConfig(),
+    # NOTES 1: what the authors' code ran.
+    "authors": ControllerConfig(
+        lr=1e-3,
+        batch_size=64,
+        buffer_size=20_000,
+        target_update="hard",
+        target_period=1_000,
+        total_steps=50_000,
+        update_every=4,
+        eps_fraction=0.5,
+        eval_every=2_500,
+    ),
+    # roughnav's CPU profile (NOTES 3 feasibility run): short local episodes, lr 1e-3, hard
+    # target every 250 updates, 2 env steps an update; minutes on 2 cores.
+    "quick": ControllerConfig(
+        lr=1e-3,
+        total_steps=8_000,
+        learning_starts=500,
+        update_every=2,
+        target_update="hard",
+        target_period=500,
+        buffer_size=20_000,
+        eps_end=0.05,
+        eps_fraction=0.5,
+        episode_length=5,
+        pool_refresh=2_000,
+        eval_every=1_000,
+    ),
+    # Continuous control (Section 5.5): several steps per landmark, pixels in replay.
+    "continuous": ControllerConfig(
+        lr=1e-3,
+        total_steps=20_000,
+        learning_starts=1_000,
+        update_every=4,
+        target_update="hard",
+        target_period=2_000,
+        buffer_size=20_000,
+        eps_end=0.05,
+        episode_length=20,
+        eval_every=5_000,
+        eval_tasks=20,
+    ),
+}
+
+
+def with_changes(config: ControllerConfig, **changes: Any) -> ControllerConfig:
+    """A copy of a config with changes."""
+    return replace(config, **changes)

@@ -1,0 +1,97 @@
+"""The trained controller as the navigator's LocalController, and its checkpoints."""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from roughnav.learned.controller.config import ControllerConfig
+from roughnav.learned.controller.network import GoalQNetwork
+from roughnav.learned.controller.train import ControllerTrainResult
+from roughnav.storage import atomic_write_bytes
+
+
+def _distinct(panoramas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct panoramas (by bytes) and each row's index among them."""
+    index: dict[bytes, int] = {}
+    rows = np.empty(len(panoramas), dtype=np.int64)
+    keep = []
+    for i, pano in enumerate(panoramas):
+        key = np.ascontiguousarray(pano).tobytes()
+        if key not in index:
+            index[key] = len(keep)
+            keep.append(i)
+        rows[i] = index[key]
+    return panoramas[keep], rows
+
+
+class DQNController:
+    """Greedy actions from the Q-network; reach probabilities from the pred head.
+
+    Each batch encodes its distinct panoramas once (lockstep evaluation repeats goals and
+    observations a lot), then runs only the heads per row.
+    """
+
+    def __init__(self, network: GoalQNetwork) -> None:
+        self.network = network.eval()
+
+    @property
+    def has_reach_head(self) -> bool:
+        """Whether this is the pred variant."""
+        return self.network.reach_head is not None
+
+    def _features(self, observations: np.ndarray, goals: np.ndarray) -> tuple[torch.Tensor, ...]:
+        both = np.concatenate([observations, goals])
+        images, rows = _distinct(both)
+        feats = self.network.encode(images)[torch.as_tensor(rows)]
+        return feats[: len(observations)], feats[len(observations) :]
+
+    @torch.no_grad()
+    def act(self, observations: np.ndarray, goals: np.ndarray, keys: list[int]) -> np.ndarray:
+        """argmax_a Q(o, a, g) per row."""
+        f_obs, f_goal = self._features(observations, goals)
+        return self.network.q_values(f_obs, f_goal).argmax(dim=1).numpy()
+
+    @torch.no_grad()
+    def reach_probability(
+        self, observations: np.ndarray, goals: np.ndarray, keys: list[int]
+    ) -> np.ndarray | None:
+        """P(observation is the goal) from the pred head, or None for the oracle variant."""
+        if not self.has_reach_head:
+            return None
+        f_obs, f_goal = self._features(observations, goals)
+        return self.network.reach_logits(f_obs, f_goal)[:, 1].exp().numpy()
+
+
+def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str]) -> Path:
+    """A checkpoint carrying the config, training mazes and curves, written atomically."""
+    buffer = io.BytesIO()
+    torch.save(
+        {
+            "state_dict": result.network.state_dict(),
+            "config": result.config.to_dict(),
+            "mazes": list(result.maze_specs),
+            "history": result.history,
+        },
+        buffer,
+    )
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_controller(path: str | os.PathLike[str]) -> ControllerTrainResult:
+    """Load a checkpoint written by save_controller."""
+    data = torch.load(path, map_location="cpu", weights_only=False)
+    config = ControllerConfig(**data["config"])
+    network = GoalQNetwork(pred=config.pred, fast=config.fast)
+    network.load_state_dict(data["state_dict"])
+    network.eval()
+    return ControllerTrainResult(
+        network=network,
+        config=config,
+        maze_specs=tuple(data["mazes"]),
+        history=list(data["history"]),
+    )

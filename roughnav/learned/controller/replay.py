@@ -1,0 +1,145 @@
+"""Replay buffers of the controller.
+
+Discrete env (``IndexReplay``): every observation is one of a maze's cached panoramas, so a
+transition is a handful of integers: maze, cell, action, next cell, goal cell. That is about
+40 bytes a transition where SB3's Dict buffer holds two observations and two goals in pixels
+(~147 KB; NOTES 3). Goal relabelling happens at sampling time.
+
+Continuous env (``PixelReplay``): observations are rendered at arbitrary positions, so pixels
+are stored, uint8, each frame once: a transition points at its frame and the next frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class IndexBatch:
+    """A sampled batch of index transitions."""
+
+    maze: np.ndarray
+    cell: np.ndarray
+    action: np.ndarray
+    next_cell: np.ndarray
+    goal_cell: np.ndarray
+    reward: np.ndarray
+    done: np.ndarray
+
+
+class IndexReplay:
+    """A ring buffer of (maze, cell, action, next cell, goal cell) integer transitions."""
+
+    FIELDS = ("maze", "cell", "action", "next_cell", "goal_cell")
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = int(capacity)
+        self._data = {f: np.zeros(self.capacity, dtype=np.int32) for f in self.FIELDS}
+        self._size = 0
+        self._next = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    @property
+    def bytes_per_transition(self) -> int:
+        """Memory a transition takes."""
+        return sum(a.itemsize for a in self._data.values())
+
+    def add(self, maze: int, cell: int, action: int, next_cell: int, goal_cell: int) -> None:
+        """Store one transition (cells are indices into the maze's free cells)."""
+        i = self._next
+        for name, value in zip(
+            self.FIELDS, (maze, cell, action, next_cell, goal_cell), strict=True
+        ):
+            self._data[name][i] = value
+        self._next = (i + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> IndexBatch:
+        """A uniform batch; reward -1, or 0 with done where the next cell is the goal."""
+        idx = rng.integers(0, self._size, size=batch_size)
+        d = {name: arr[idx] for name, arr in self._data.items()}
+        done = d["next_cell"] == d["goal_cell"]
+        return IndexBatch(**d, reward=np.where(done, 0.0, -1.0).astype(np.float32), done=done)
+
+
+@dataclass(frozen=True)
+class PixelBatch:
+    """A sampled batch of pixel transitions (goals as maze and cell indices)."""
+
+    obs: np.ndarray
+    action: np.ndarray
+    next_obs: np.ndarray
+    maze: np.ndarray
+    goal_cell: np.ndarray
+    reward: np.ndarray
+    done: np.ndarray
+
+
+class PixelReplay:
+    """Frames stored once, uint8; transitions index a frame and its successor."""
+
+    def __init__(self, capacity: int, frame_shape: tuple[int, ...]) -> None:
+        self.capacity = int(capacity)
+        # A transition adds one frame and an episode start one more, so 2 * capacity + 1 frame
+        # slots guarantee that no stored transition loses its frames. np.zeros pages are only
+        # resident once written, so memory follows the frames actually stored.
+        self._frames = np.zeros((2 * self.capacity + 1, *frame_shape), dtype=np.uint8)
+        self._frames_written = 0
+        self._obs = np.zeros(self.capacity, dtype=np.int64)
+        self._next_obs = np.zeros(self.capacity, dtype=np.int64)
+        self._ints = np.zeros((self.capacity, 4), dtype=np.int32)  # action, maze, goal, done
+        self._frame = 0
+        self._size = 0
+        self._next = 0
+        self._last_frame: int | None = None
+
+    def __len__(self) -> int:
+        return self._size
+
+    @property
+    def bytes_per_transition(self) -> float:
+        """Memory per stored transition: frames written per transition, plus indices."""
+        frames = min(self._frames_written, len(self._frames)) / max(self._size, 1)
+        return float(frames * self._frames[0].nbytes + 8 * 2 + 4 * 4)
+
+    def _store(self, frame: np.ndarray) -> int:
+        slot = self._frame
+        self._frames[slot] = frame
+        self._frame = (slot + 1) % len(self._frames)
+        self._frames_written += 1
+        return slot
+
+    def start_episode(self, obs: np.ndarray) -> None:
+        """Store the first frame of an episode."""
+        self._last_frame = self._store(obs)
+
+    def add(self, action: int, next_obs: np.ndarray, maze: int, goal_cell: int, done: bool) -> None:
+        """Store a step from the last frame to next_obs."""
+        if self._last_frame is None:
+            raise RuntimeError("call start_episode before add")
+        nxt = self._store(next_obs)
+        i = self._next
+        self._obs[i], self._next_obs[i] = self._last_frame, nxt
+        self._ints[i] = (action, maze, goal_cell, int(done))
+        self._last_frame = nxt
+        self._next = (i + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> PixelBatch:
+        """A uniform batch of stored transitions."""
+        idx = rng.integers(0, self._size, size=batch_size)
+        ints = self._ints[idx]
+        done = ints[:, 3].astype(bool)
+        return PixelBatch(
+            obs=self._frames[self._obs[idx]],
+            action=ints[:, 0],
+            next_obs=self._frames[self._next_obs[idx]],
+            maze=ints[:, 1],
+            goal_cell=ints[:, 2],
+            reward=np.where(done, 0.0, -1.0).astype(np.float32),
+            done=done,
+        )

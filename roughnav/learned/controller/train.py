@@ -1,0 +1,323 @@
+"""Training the goal-conditioned double DQN controller on local tasks (Section 4.2, App. D).
+
+Local tasks: a random start and a goal at true distance 1..k. Multi-maze training alternates
+mazes every ``switch_every`` episodes (Appendix A). With proportion p a sampled transition's
+true goal panorama is replaced by a generated panorama of the goal cell's patch, from a pool
+of generated panoramas per cell, refreshed periodically (Appendix D).
+
+Speed levers (NOTES 3), discrete env: the replay stores indices; each update encodes every
+distinct panorama of the batch once; with hard target updates the target network's features
+of every cell (and of every pooled generated goal) are computed once per target copy.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from roughnav.envs import DiscreteMazeEnv
+from roughnav.learned.controller.config import ControllerConfig
+from roughnav.learned.controller.dqn import double_dqn_targets, hard_update, soft_update, td_loss
+from roughnav.learned.controller.network import GoalQNetwork
+from roughnav.learned.controller.replay import IndexReplay
+from roughnav.maze import Maze
+from roughnav.roughmap import RoughMap
+from roughnav.sim import default_cache
+
+Progress = Callable[[int, int, dict[str, float]], None]
+
+
+def generate_pool(generator: Any, maze: Maze, pool_size: int, seed: int) -> np.ndarray:
+    """(n_cells, pool_size, 8, H, W, 3) generated panoramas of every cell's exact patch."""
+    rough = RoughMap.from_maze(maze)
+    cells = maze.free_cells
+    patches = rough.patches[cells[:, 0], cells[:, 1]].reshape(len(cells), 9)
+    draws = []
+    for k in range(pool_size):
+        if hasattr(generator, "panoramas"):
+            g = torch.Generator().manual_seed(seed * 1_000 + k)
+            draws.append(_panoramas_with(generator, patches, g))
+        else:
+            draws.append(np.stack([generator.panorama(p.reshape(3, 3)) for p in patches]))
+    return np.stack(draws, axis=1)
+
+
+def _panoramas_with(generator: Any, patches: np.ndarray, g: torch.Generator) -> np.ndarray:
+    try:
+        return generator.panoramas(patches, generator=g)
+    except TypeError:
+        return generator.panoramas(patches)
+
+
+@dataclass
+class TaskSampler:
+    """Local tasks in one maze: start uniformly, goal at true distance 1..k."""
+
+    maze: Maze
+    max_distance: int
+
+    def __post_init__(self) -> None:
+        d = self.maze.distances
+        self._pairs = [
+            np.flatnonzero((d[i] >= 1) & (d[i] <= self.max_distance)) for i in range(len(d))
+        ]
+
+    def sample(self, rng: np.random.Generator) -> tuple[int, int]:
+        """(start index, goal index) into the maze's free cells."""
+        while True:
+            start = int(rng.integers(len(self._pairs)))
+            if len(self._pairs[start]):
+                return start, int(rng.choice(self._pairs[start]))
+
+
+def one_step_tasks(maze: Maze, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """n fixed (start, adjacent goal) index pairs for the training curve."""
+    rng = np.random.default_rng([seed, int(maze.digest[:8], 16)])
+    i, j = np.nonzero(maze.distances == 1)
+    pick = rng.choice(len(i), size=n, replace=len(i) < n)
+    return i[pick], j[pick]
+
+
+@dataclass
+class ControllerTrainResult:
+    """The trained network, its config, the training mazes and the curves."""
+
+    network: GoalQNetwork
+    config: ControllerConfig
+    maze_specs: tuple[str, ...]
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+class _Features:
+    """Encodes distinct panoramas of a batch once; keys are (maze, cell, pool slot or -1)."""
+
+    def __init__(self, panoramas: list[np.ndarray], pools: list[np.ndarray | None]) -> None:
+        self.panoramas = panoramas
+        self.pools = pools
+
+    def gather(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distinct panoramas for keys (N, 3), and each key's row among them."""
+        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        images = np.stack(
+            [
+                self.panoramas[m][c] if k < 0 else self.pools[m][c, k]  # type: ignore[index]
+                for m, c, k in unique
+            ]
+        )
+        return images, inverse.reshape(-1)
+
+
+def _greedy_actions(
+    network: GoalQNetwork, observations: np.ndarray, goals: np.ndarray
+) -> np.ndarray:
+    with torch.no_grad():
+        return network(observations, goals).argmax(dim=1).numpy()
+
+
+def evaluate_one_step(
+    network: GoalQNetwork,
+    maze: Maze,
+    panoramas: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    goal_views: np.ndarray | None = None,
+) -> float:
+    """Greedy one-step success on fixed tasks (goal views default to the true panoramas)."""
+    views = panoramas[goals] if goal_views is None else goal_views
+    actions = _greedy_actions(network, panoramas[starts], views)
+    cells = maze.free_cells
+    ok = [
+        maze.step(tuple(cells[s]), int(a)) == tuple(cells[g])
+        for s, a, g in zip(starts, actions, goals, strict=True)
+    ]
+    return float(np.mean(ok))
+
+
+def train_controller(
+    mazes: Sequence[Maze],
+    config: ControllerConfig,
+    generator: Any | None = None,
+    progress: Progress | None = None,
+) -> ControllerTrainResult:
+    """Train on the discrete env of the mazes; returns the network and its curves."""
+    if config.relabel_proportion > 0 and generator is None:
+        raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    cache = default_cache()
+    panoramas = [cache.get(m) for m in mazes]
+    envs = [
+        DiscreteMazeEnv(maze=m, panoramas=p, max_steps=config.episode_length)
+        for m, p in zip(mazes, panoramas, strict=True)
+    ]
+    samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
+    network = GoalQNetwork(pred=config.pred, fast=config.fast)
+    target = copy.deepcopy(network)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr)
+    replay = IndexReplay(config.buffer_size)
+    pools: list[np.ndarray | None] = [None] * len(mazes)
+    eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
+    eval_views: list[np.ndarray | None] = [None] * len(mazes)
+
+    def refresh_pools(round_: int) -> None:
+        if generator is None:
+            return
+        for i, maze in enumerate(mazes):
+            pools[i] = generate_pool(generator, maze, config.pool_size, config.seed + round_)
+            if eval_views[i] is None:
+                eval_views[i] = pools[i][eval_sets[i][1], 0]
+
+    features = _Features(panoramas, pools)
+    target_cache: dict[tuple[int, int, int], int] | None = None
+    target_table: torch.Tensor | None = None
+
+    def rebuild_target_cache() -> None:
+        nonlocal target_cache, target_table
+        keys = [(m, c, -1) for m, p in enumerate(panoramas) for c in range(len(p))]
+        for m, pool in enumerate(pools):
+            if pool is not None:
+                keys += [(m, c, k) for c in range(pool.shape[0]) for k in range(pool.shape[1])]
+        images, _ = features.gather(np.asarray(keys))
+        with torch.no_grad():
+            table = torch.cat(
+                [target.encode(images[i : i + 512]) for i in range(0, len(images), 512)]
+            )
+        uniq = np.unique(np.asarray(keys), axis=0)
+        target_cache = {tuple(int(v) for v in k): i for i, k in enumerate(uniq)}
+        target_table = table
+
+    def target_features(keys: np.ndarray) -> torch.Tensor:
+        if config.target_update == "hard" and target_cache is not None:
+            rows = [target_cache[tuple(int(v) for v in k)] for k in keys]
+            return target_table[rows]  # type: ignore[index]
+        images, inverse = features.gather(keys)
+        with torch.no_grad():
+            return target.encode(images)[inverse]
+
+    refresh_pools(0)
+    history: list[dict[str, float]] = []
+    maze_i, episode, steps_in_episode = 0, 0, 0
+    start_i, goal_i = samplers[0].sample(rng)
+    envs[0].reset(
+        options={
+            "start": tuple(mazes[0].free_cells[start_i]),
+            "goal": tuple(mazes[0].free_cells[goal_i]),
+        }
+    )
+    cell_i = start_i
+    losses: list[float] = []
+    reach_acc: list[float] = []
+    started = time.perf_counter()
+    updates = 0
+    for step in range(1, config.total_steps + 1):
+        env = envs[maze_i]
+        eps = config.epsilon(step)
+        if rng.random() < eps:
+            action = int(rng.integers(4))
+        else:
+            action = int(
+                _greedy_actions(network, panoramas[maze_i][[cell_i]], panoramas[maze_i][[goal_i]])[
+                    0
+                ]
+            )
+        _, _, terminated, truncated, info = env.step(action)
+        next_i = int(info["cell_index"])
+        replay.add(maze_i, cell_i, action, next_i, goal_i)
+        cell_i = next_i
+        steps_in_episode += 1
+        if terminated or truncated:
+            episode += 1
+            if len(mazes) > 1 and episode % config.switch_every == 0:
+                maze_i = (maze_i + 1) % len(mazes)
+            start_i, goal_i = samplers[maze_i].sample(rng)
+            cells = mazes[maze_i].free_cells
+            envs[maze_i].reset(
+                options={"start": tuple(cells[start_i]), "goal": tuple(cells[goal_i])}
+            )
+            cell_i, steps_in_episode = start_i, 0
+        if generator is not None and step % config.pool_refresh == 0:
+            refresh_pools(step // config.pool_refresh)
+            target_cache = None
+        if step >= config.learning_starts and step % config.update_every == 0:
+            if config.target_update == "hard" and target_cache is None:
+                rebuild_target_cache()
+            batch = replay.sample(config.batch_size, rng)
+            relabel = rng.random(config.batch_size) < config.relabel_proportion
+            slot = np.where(relabel, rng.integers(0, config.pool_size, config.batch_size), -1)
+            obs_keys = np.stack([batch.maze, batch.cell, np.full_like(batch.cell, -1)], 1)
+            next_keys = np.stack([batch.maze, batch.next_cell, np.full_like(batch.cell, -1)], 1)
+            goal_keys = np.stack([batch.maze, batch.goal_cell, slot], 1)
+            keys = np.concatenate([obs_keys, next_keys, goal_keys])
+            images, inverse = features.gather(keys)
+            feats = network.encode(images)[inverse]
+            b = config.batch_size
+            f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
+            q = network.q_values(f_obs, f_goal)
+            with torch.no_grad():
+                next_online = network.q_values(f_next.detach(), f_goal.detach())
+                tf_next = target_features(next_keys)
+                tf_goal = target_features(goal_keys)
+                next_target = target.q_values(tf_next, tf_goal)
+            y = double_dqn_targets(
+                torch.as_tensor(batch.reward),
+                torch.as_tensor(batch.done),
+                next_online,
+                next_target,
+                config.gamma,
+            )
+            loss = td_loss(q, torch.as_tensor(batch.action), y, config.loss)
+            if config.pred:
+                logp = network.reach_logits(f_next, f_goal)
+                label = torch.as_tensor(batch.done).long()
+                loss = loss + config.reach_weight * F.nll_loss(logp, label)
+                reach_acc.append(float((logp.argmax(1) == label).float().mean()))
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            losses.append(float(loss.detach()))
+            updates += 1
+            if config.target_update == "soft":
+                soft_update(target, network, config.tau)
+        if config.target_update == "hard" and step % config.target_period == 0:
+            hard_update(target, network)
+            target_cache = None
+        if step % config.eval_every == 0 or step == config.total_steps:
+            row = {
+                "step": float(step),
+                "train/updates": float(updates),
+                "train/epsilon": eps,
+                "train/loss": float(np.mean(losses)) if losses else float("nan"),
+                "time/elapsed_s": time.perf_counter() - started,
+            }
+            if reach_acc:
+                row["train/reach_accuracy"] = float(np.mean(reach_acc))
+            true_rates, gen_rates = [], []
+            for i, maze in enumerate(mazes):
+                starts, goals = eval_sets[i]
+                true_rates.append(evaluate_one_step(network, maze, panoramas[i], starts, goals))
+                if eval_views[i] is not None:
+                    gen_rates.append(
+                        evaluate_one_step(network, maze, panoramas[i], starts, goals, eval_views[i])
+                    )
+            row["eval/one_step_success_true_goal"] = float(np.mean(true_rates))
+            if gen_rates:
+                row["eval/one_step_success"] = float(np.mean(gen_rates))
+            else:
+                row["eval/one_step_success"] = row["eval/one_step_success_true_goal"]
+            history.append(row)
+            losses, reach_acc = [], []
+            if progress is not None:
+                progress(step, config.total_steps, row)
+    network.eval()
+    return ControllerTrainResult(
+        network=network, config=config, maze_specs=tuple(m.name for m in mazes), history=history
+    )

@@ -1,0 +1,282 @@
+"""Training the CVAE, its named configs, checkpoints and the generator built from it.
+
+Named configs (``CVAE_CONFIGS``):
+- ``paper``: the paper's table and Appendix B: Adam lr 1e-4, batch 8, 100 epochs, plain ELBO.
+- ``authors``: what the authors' code ran (NOTES 1): BatchNorm in the encoder, Adam lr 1e-3 with
+  weight decay 5e-4, batch 8, 10 epochs, KL weight = the epoch index (their warm-up bug).
+- ``default``: roughnav's: conditions fed into every decoder layer and a strong KL weight, so
+  the geometry cannot hide in z and the decoder must read the patch (NOTES 3 measured the paper's
+  CVAE ignoring its conditions); generation decodes at z = 0.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from roughnav.learned.cvae.data import ViewDataset
+from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_terms
+from roughnav.learned.encoder import views_to_tensor
+from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
+from roughnav.storage import atomic_write_bytes
+
+
+@dataclass(frozen=True)
+class CVAEConfig:
+    """Everything that defines a CVAE training run."""
+
+    arch: CVAEArch = field(default_factory=CVAEArch)
+    """Network switches."""
+    lr: float = 1e-4
+    """Adam learning rate."""
+    weight_decay: float = 0.0
+    """Adam weight decay."""
+    batch_size: int = 8
+    """Views per update."""
+    epochs: int = 100
+    """Passes over the data."""
+    beta: float = 1.0
+    """KL weight (after warm-up); 1 is the plain ELBO."""
+    kl_schedule: str = "constant"
+    """constant | linear (0 -> beta over warmup_epochs) | epoch-index (the authors' bug)."""
+    warmup_epochs: int = 0
+    """Epochs of the linear KL warm-up."""
+    decode_at_zero: bool = False
+    """Generate at z = 0 (the prior's mean) instead of z ~ N(0, I)."""
+    mean_weight: float = 0.0
+    """Weight of a regression term: the decoder at z = 0 fits the view (BCE), which makes
+    decode(0, c) the conditional mean of the views given c (NOTES 3's lead; 0 = the paper)."""
+    max_updates: int | None = None
+    """Stop after this many updates (quick and smoke runs)."""
+    seed: int = 0
+    """Seed of initialisation, shuffling and sampling."""
+
+    def kl_weight(self, epoch: int, progress: float) -> float:
+        """The KL weight at an epoch (progress: fraction of the epoch done)."""
+        if self.kl_schedule == "epoch-index":
+            return float(epoch)
+        if self.kl_schedule == "linear" and self.warmup_epochs > 0:
+            return self.beta * min(1.0, (epoch + progress) / self.warmup_epochs)
+        return self.beta
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (for checkpoints and tracking)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> CVAEConfig:
+        """Inverse of to_dict."""
+        data = dict(data)
+        data["arch"] = CVAEArch(**data["arch"])
+        return cls(**data)
+
+
+CVAE_CONFIGS: dict[str, CVAEConfig] = {
+    "paper": CVAEConfig(),
+    "authors": CVAEConfig(
+        arch=CVAEArch(batch_norm=True),
+        lr=1e-3,
+        weight_decay=5e-4,
+        epochs=10,
+        kl_schedule="epoch-index",
+    ),
+    "default": CVAEConfig(
+        arch=CVAEArch(condition_every_layer=True),
+        lr=1e-3,
+        batch_size=64,
+        epochs=20,
+        beta=1.0,
+        kl_schedule="linear",
+        warmup_epochs=2,
+        decode_at_zero=True,
+        mean_weight=1.0,
+    ),
+}
+
+
+class CVAEGenerator:
+    """The trained decoder as a landmark generator: (patch, direction[, z]) -> view."""
+
+    name = "cvae"
+
+    def __init__(self, model: CVAE, config: CVAEConfig, seed: int = 0) -> None:
+        self.model = model.eval()
+        self.config = config
+        self._generator = torch.Generator().manual_seed(seed)
+
+    @torch.no_grad()
+    def views(
+        self,
+        patches: np.ndarray,
+        directions: np.ndarray,
+        z: np.ndarray | None = None,
+        generator: torch.Generator | None = None,
+    ) -> np.ndarray:
+        """Batched: patches (B, 3, 3) or (B, 9), directions (B,) -> uint8 views (B, H, W, 3)."""
+        patch = torch.as_tensor(np.asarray(patches).reshape(len(patches), 9), dtype=torch.float32)
+        direction = torch.as_tensor(direction_one_hot(np.asarray(directions)))
+        c = condition_vector(patch, direction)
+        latent = self.model.arch.latent
+        if z is not None:
+            zt = torch.as_tensor(z, dtype=torch.float32)
+        elif self.config.decode_at_zero:
+            zt = torch.zeros(len(patch), latent)
+        else:
+            zt = torch.randn(len(patch), latent, generator=generator or self._generator)
+        images = self.model.decode(zt, c)
+        return (images.permute(0, 2, 3, 1) * 255.0).round().to(torch.uint8).numpy()
+
+    def view(self, patch: np.ndarray, direction: int) -> np.ndarray:
+        """One view."""
+        return self.views(np.asarray(patch)[None], np.asarray([direction]))[0]
+
+    def panorama(self, patch: np.ndarray) -> np.ndarray:
+        """The 8 views of a patch (each generated independently, as in the paper)."""
+        patches = np.repeat(np.asarray(patch).reshape(1, 9), N_DIRECTIONS, axis=0)
+        return self.views(patches, np.arange(N_DIRECTIONS))
+
+    def panoramas(self, patches: np.ndarray) -> np.ndarray:
+        """Batched panoramas: (B, 9) patches -> (B, 8, H, W, 3)."""
+        b = len(patches)
+        flat = np.repeat(np.asarray(patches).reshape(b, 9), N_DIRECTIONS, axis=0)
+        views = self.views(flat, np.tile(np.arange(N_DIRECTIONS), b))
+        return views.reshape(b, N_DIRECTIONS, *views.shape[1:])
+
+    def landmark(self, roughmap: RoughMap, cell: tuple[int, int]) -> np.ndarray:
+        """The panorama of the landmark's patch."""
+        return self.panorama(roughmap.patch(cell))
+
+
+@dataclass
+class CVAETrainResult:
+    """A trained model with its config and per-epoch metrics."""
+
+    model: CVAE
+    config: CVAEConfig
+    history: list[dict[str, float]]
+
+    def generator(self, seed: int = 0) -> CVAEGenerator:
+        """The trained decoder as a generator."""
+        return CVAEGenerator(self.model, self.config, seed)
+
+
+@torch.no_grad()
+def reconstruction_error(model: CVAE, dataset: ViewDataset, batch: int = 512) -> float:
+    """Mean per-view BCE (summed over pixels) of reconstructions through q's mean."""
+    model.eval()
+    total, n = 0.0, 0
+    for start in range(0, len(dataset), batch):
+        idx = np.arange(start, min(start + batch, len(dataset)))
+        views, patches, dirs = dataset.batch(idx)
+        x = views_to_tensor(views)
+        c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs))
+        mu, _ = model.encode(x, c)
+        recon = model.decode(mu, c)
+        rec = torch.nn.functional.binary_cross_entropy(recon, x, reduction="sum")
+        total += float(rec)
+        n += len(idx)
+    model.train()
+    return total / n
+
+
+def train_cvae(
+    dataset: ViewDataset,
+    config: CVAEConfig,
+    evaluate: Callable[[CVAE, int], dict[str, float]] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CVAETrainResult:
+    """Train with Adam on the negative ELBO; ``evaluate(model, epoch)`` adds metrics per epoch."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    sample_gen = torch.Generator().manual_seed(config.seed)
+    model = CVAE(config.arch)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    history: list[dict[str, float]] = []
+    updates = 0
+    per_epoch = int(np.ceil(len(dataset) / config.batch_size))
+    total = per_epoch * config.epochs
+    if config.max_updates is not None:
+        total = min(total, config.max_updates)
+    for epoch in range(config.epochs):
+        start = time.perf_counter()
+        order = rng.permutation(len(dataset))
+        sums = {"rec": 0.0, "kl": 0.0}
+        batches = 0
+        for b in range(per_epoch):
+            if config.max_updates is not None and updates >= config.max_updates:
+                break
+            idx = order[b * config.batch_size : (b + 1) * config.batch_size]
+            views, patches, dirs = dataset.batch(idx)
+            x = views_to_tensor(views)
+            c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs))
+            recon, mu, logvar = model(x, c, generator=sample_gen)
+            rec, kl = elbo_terms(recon, x, mu, logvar)
+            loss = rec + config.kl_weight(epoch, b / per_epoch) * kl
+            if config.mean_weight > 0:
+                at_zero = model.decode(torch.zeros_like(mu), c)
+                mean_term = F.binary_cross_entropy(at_zero, x, reduction="none").flatten(1)
+                loss = loss + config.mean_weight * mean_term.sum(1).mean()
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            sums["rec"] += float(rec.detach())
+            sums["kl"] += float(kl.detach())
+            batches += 1
+            updates += 1
+            if progress is not None:
+                progress(updates, total)
+        if batches == 0:
+            break
+        row = {
+            "epoch": float(epoch),
+            "train/reconstruction": sums["rec"] / batches,
+            "train/kl": sums["kl"] / batches,
+            "train/kl_weight": config.kl_weight(epoch, 1.0),
+            "train/epoch_s": time.perf_counter() - start,
+        }
+        if evaluate is not None:
+            model.eval()
+            row.update(evaluate(model, epoch))
+            model.train()
+        history.append(row)
+    model.eval()
+    return CVAETrainResult(model=model, config=config, history=history)
+
+
+def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
+    """A checkpoint that carries its config and history, written atomically."""
+    import io
+
+    buffer = io.BytesIO()
+    torch.save(
+        {
+            "state_dict": result.model.state_dict(),
+            "config": result.config.to_dict(),
+            "history": result.history,
+        },
+        buffer,
+    )
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
+    """Load a checkpoint written by save_cvae."""
+    data = torch.load(path, map_location="cpu", weights_only=False)
+    config = CVAEConfig.from_dict(data["config"])
+    model = CVAE(config.arch)
+    model.load_state_dict(data["state_dict"])
+    model.eval()
+    return CVAETrainResult(model=model, config=config, history=list(data["history"]))
+
+
+def quick(config: CVAEConfig, **changes: Any) -> CVAEConfig:
+    """A copy of a config with changes (for profiles)."""
+    return replace(config, **changes)
