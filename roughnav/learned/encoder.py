@@ -34,6 +34,10 @@ class ViewEncoder(nn.Module):
 
 def views_to_tensor(views: np.ndarray | torch.Tensor) -> torch.Tensor:
     """uint8 (..., H, W, 3) views to float (N, 3, H, W) in [0, 1]."""
-    t = torch.as_tensor(views)
+    if isinstance(views, np.ndarray):
+        # Cached panoramas are read-only; converting to float copies them anyway.
+        t = torch.from_numpy(views if views.flags.writeable else views.copy())
+    else:
+        t = views
     t = t.reshape(-1, *t.shape[-3:]).permute(0, 3, 1, 2)
     return t.float().div_(255.0)

@@ -27,6 +27,7 @@ from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.dqn import double_dqn_targets, hard_update, soft_update, td_loss
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.replay import IndexReplay
+from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
 from roughnav.roughmap import RoughMap
 from roughnav.sim import default_cache
@@ -114,6 +115,63 @@ class _Features:
         return images, inverse.reshape(-1)
 
 
+def relabel_slots(
+    batch_size: int, proportion: float, pool_size: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Per row: -1 keeps the true goal; k >= 0 uses generated pool entry k (proportion p)."""
+    relabel = rng.random(batch_size) < proportion
+    return np.where(relabel, rng.integers(0, pool_size, batch_size), -1)
+
+
+def index_batch_loss(
+    network: GoalQNetwork,
+    target: GoalQNetwork,
+    features: _Features,
+    target_features: Callable[[np.ndarray], torch.Tensor],
+    batch: Any,
+    slots: np.ndarray,
+    config: ControllerConfig,
+    deduplicate: bool = True,
+) -> tuple[torch.Tensor, float | None]:
+    """Double-DQN TD loss (+ the reach head's NLL for pred) of an index batch.
+
+    With ``deduplicate`` every distinct panorama of the batch is encoded once; without it every
+    row is encoded as it comes (the plain implementation, kept to test the equivalence).
+    """
+    minus = np.full_like(batch.cell, -1)
+    obs_keys = np.stack([batch.maze, batch.cell, minus], 1)
+    next_keys = np.stack([batch.maze, batch.next_cell, minus], 1)
+    goal_keys = np.stack([batch.maze, batch.goal_cell, slots], 1)
+    keys = np.concatenate([obs_keys, next_keys, goal_keys])
+    if deduplicate:
+        images, inverse = features.gather(keys)
+        feats = network.encode(images)[torch.as_tensor(inverse)]
+    else:
+        images, inverse = features.gather(keys)
+        feats = network.encode(images[inverse])
+    b = len(batch.cell)
+    f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
+    q = network.q_values(f_obs, f_goal)
+    with torch.no_grad():
+        next_online = network.q_values(f_next.detach(), f_goal.detach())
+        next_target = target.q_values(target_features(next_keys), target_features(goal_keys))
+    y = double_dqn_targets(
+        torch.as_tensor(batch.reward),
+        torch.as_tensor(batch.done),
+        next_online,
+        next_target,
+        config.gamma,
+    )
+    loss = td_loss(q, torch.as_tensor(batch.action), y, config.loss)
+    accuracy = None
+    if config.pred:
+        logp = network.reach_logits(f_next, f_goal)
+        label = torch.as_tensor(batch.done).long()
+        loss = loss + config.reach_weight * F.nll_loss(logp, label)
+        accuracy = float((logp.argmax(1) == label).float().mean())
+    return loss, accuracy
+
+
 def _greedy_actions(
     network: GoalQNetwork, observations: np.ndarray, goals: np.ndarray
 ) -> np.ndarray:
@@ -147,6 +205,16 @@ def train_controller(
     progress: Progress | None = None,
 ) -> ControllerTrainResult:
     """Train on the discrete env of the mazes; returns the network and its curves."""
+    with deterministic_torch():
+        return _train_controller(mazes, config, generator, progress)
+
+
+def _train_controller(
+    mazes: Sequence[Maze],
+    config: ControllerConfig,
+    generator: Any | None,
+    progress: Progress | None,
+) -> ControllerTrainResult:
     if config.relabel_proportion > 0 and generator is None:
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
     torch.manual_seed(config.seed)
@@ -162,7 +230,7 @@ def train_controller(
     target = copy.deepcopy(network)
     for p in target.parameters():
         p.requires_grad_(False)
-    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr, fused=True)
     replay = IndexReplay(config.buffer_size)
     pools: list[np.ndarray | None] = [None] * len(mazes)
     eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
@@ -251,35 +319,14 @@ def train_controller(
             if config.target_update == "hard" and target_cache is None:
                 rebuild_target_cache()
             batch = replay.sample(config.batch_size, rng)
-            relabel = rng.random(config.batch_size) < config.relabel_proportion
-            slot = np.where(relabel, rng.integers(0, config.pool_size, config.batch_size), -1)
-            obs_keys = np.stack([batch.maze, batch.cell, np.full_like(batch.cell, -1)], 1)
-            next_keys = np.stack([batch.maze, batch.next_cell, np.full_like(batch.cell, -1)], 1)
-            goal_keys = np.stack([batch.maze, batch.goal_cell, slot], 1)
-            keys = np.concatenate([obs_keys, next_keys, goal_keys])
-            images, inverse = features.gather(keys)
-            feats = network.encode(images)[inverse]
-            b = config.batch_size
-            f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
-            q = network.q_values(f_obs, f_goal)
-            with torch.no_grad():
-                next_online = network.q_values(f_next.detach(), f_goal.detach())
-                tf_next = target_features(next_keys)
-                tf_goal = target_features(goal_keys)
-                next_target = target.q_values(tf_next, tf_goal)
-            y = double_dqn_targets(
-                torch.as_tensor(batch.reward),
-                torch.as_tensor(batch.done),
-                next_online,
-                next_target,
-                config.gamma,
+            slots = relabel_slots(
+                config.batch_size, config.relabel_proportion, config.pool_size, rng
             )
-            loss = td_loss(q, torch.as_tensor(batch.action), y, config.loss)
-            if config.pred:
-                logp = network.reach_logits(f_next, f_goal)
-                label = torch.as_tensor(batch.done).long()
-                loss = loss + config.reach_weight * F.nll_loss(logp, label)
-                reach_acc.append(float((logp.argmax(1) == label).float().mean()))
+            loss, accuracy = index_batch_loss(
+                network, target, features, target_features, batch, slots, config
+            )
+            if accuracy is not None:
+                reach_acc.append(accuracy)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from roughnav.learned.cvae.data import ViewDataset
 from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_terms
 from roughnav.learned.encoder import views_to_tensor
+from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
 from roughnav.storage import atomic_write_bytes
 
@@ -194,6 +195,16 @@ def train_cvae(
     progress: Callable[[int, int], None] | None = None,
 ) -> CVAETrainResult:
     """Train with Adam on the negative ELBO; ``evaluate(model, epoch)`` adds metrics per epoch."""
+    with deterministic_torch():
+        return _train_cvae(dataset, config, evaluate, progress)
+
+
+def _train_cvae(
+    dataset: ViewDataset,
+    config: CVAEConfig,
+    evaluate: Callable[[CVAE, int], dict[str, float]] | None,
+    progress: Callable[[int, int], None] | None,
+) -> CVAETrainResult:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     sample_gen = torch.Generator().manual_seed(config.seed)

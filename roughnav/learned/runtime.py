@@ -1,0 +1,27 @@
+"""Torch run-time settings for reproducible training."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import torch
+
+
+@contextmanager
+def deterministic_torch(threads: int | None = None) -> Iterator[None]:
+    """Deterministic kernels (and optionally a thread count) inside the block, then restored.
+
+    Without deterministic kernels, two seeded runs on 2 threads differed in the 4th decimal of
+    the loss after a few dozen updates (measured here); with them they are identical.
+    """
+    previous = torch.are_deterministic_algorithms_enabled()
+    previous_threads = torch.get_num_threads()
+    torch.use_deterministic_algorithms(True)
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(previous)
+        torch.set_num_threads(previous_threads)

@@ -1,0 +1,192 @@
+import numpy as np
+import pytest
+import torch
+
+from roughnav.learned.controller import (
+    CONTROLLER_CONFIGS,
+    DQNController,
+    GoalQNetwork,
+    IndexReplay,
+    PixelReplay,
+    double_dqn_targets,
+    load_controller,
+    save_controller,
+    train_controller,
+    with_changes,
+)
+from roughnav.learned.controller.train import _Features, index_batch_loss, relabel_slots
+from roughnav.maze import generate_maze
+from roughnav.sim import default_cache
+
+
+def test_double_dqn_target_matches_a_hand_computed_example():
+    rewards = torch.tensor([-1.0, 0.0, -1.0])
+    dones = torch.tensor([False, True, False])
+    online = torch.tensor([[1.0, 3.0, 2.0, 0.0], [5.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 9.0]])
+    target = torch.tensor(
+        [[10.0, 20.0, 30.0, 40.0], [7.0, 7.0, 7.0, 7.0], [-1.0, -2.0, -3.0, -4.0]]
+    )
+    y = double_dqn_targets(rewards, dones, online, target, gamma=0.5)
+    # Row 0: argmax online = 1, target 20 -> -1 + 0.5 * 20 = 9. Row 1: done -> 0.
+    # Row 2: argmax online = 3, target -4 -> -1 + 0.5 * -4 = -3.
+    assert y.tolist() == [9.0, 0.0, -3.0]
+
+
+@pytest.mark.parametrize("p", [0.0, 0.5, 1.0])
+def test_relabel_proportion_is_honoured(p):
+    slots = relabel_slots(20_000, p, pool_size=4, rng=np.random.default_rng(0))
+    share = (slots >= 0).mean()
+    assert share == pytest.approx(p, abs=0.01)
+    if p > 0:
+        assert set(np.unique(slots[slots >= 0])) == {0, 1, 2, 3}
+
+
+def test_index_replay_is_tiny_and_rewards_goals():
+    replay = IndexReplay(10)
+    for i in range(15):  # wraps around
+        replay.add(0, i % 5, i % 4, (i + 1) % 5, 3)
+    assert len(replay) == 10 and replay.bytes_per_transition == 20
+    batch = replay.sample(64, np.random.default_rng(0))
+    assert ((batch.next_cell == 3) == batch.done).all()
+    assert (batch.reward[batch.done] == 0).all() and (batch.reward[~batch.done] == -1).all()
+
+
+def test_pixel_replay_keeps_frames_of_stored_transitions():
+    replay = PixelReplay(4, (2,))
+    frames = []
+    for episode in range(6):
+        first = np.full(2, episode * 10, dtype=np.uint8)
+        replay.start_episode(first)
+        prev = first
+        for t in range(1, 3):
+            nxt = np.full(2, episode * 10 + t, dtype=np.uint8)
+            replay.add(t % 4, nxt, 0, 1, t == 2)
+            frames.append((prev.copy(), nxt.copy()))
+            prev = nxt
+    batch = replay.sample(50, np.random.default_rng(0))
+    stored = {(a[0], b[0]) for a, b in frames[-4:]}
+    pairs = zip(batch.obs, batch.next_obs, strict=True)
+    assert {(int(a[0]), int(b[0])) for a, b in pairs} <= stored
+
+
+def _index_setup(fast: bool):
+    maze = generate_maze(7, 0)
+    panoramas = default_cache().get(maze)
+    torch.manual_seed(0)
+    network = GoalQNetwork(pred=True, fast=fast)
+    target = GoalQNetwork(pred=True, fast=fast)
+    target.load_state_dict(network.state_dict())
+    features = _Features([panoramas], [None])
+    replay = IndexReplay(100)
+    rng = np.random.default_rng(0)
+    n = len(maze.free_cells)
+    for _ in range(100):
+        c = int(rng.integers(n))
+        replay.add(0, c, int(rng.integers(4)), int(rng.integers(n)), int(rng.integers(n)))
+    batch = replay.sample(32, rng)
+
+    def target_features(keys):
+        images, inverse = features.gather(keys)
+        with torch.no_grad():
+            return target.encode(images)[inverse]
+
+    return network, target, features, target_features, batch
+
+
+def test_deduplicated_and_naive_encoding_give_identical_losses():
+    network, target, features, target_features, batch = _index_setup(fast=False)
+    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
+    slots = np.full(len(batch.cell), -1)
+    a, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+    b, _ = index_batch_loss(
+        network, target, features, target_features, batch, slots, config, deduplicate=False
+    )
+    assert float(a.detach()) == pytest.approx(float(b.detach()), rel=1e-5, abs=1e-6)
+
+
+def test_bf16_channels_last_stays_within_tolerance_of_float32():
+    network, target, features, target_features, batch = _index_setup(fast=False)
+    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
+    slots = np.full(len(batch.cell), -1)
+    exact, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+    network.fast = target.fast = True
+    network.encoder = network.encoder.to(memory_format=torch.channels_last)
+    fast, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+    assert float(fast.detach()) == pytest.approx(float(exact.detach()), rel=0.05)
+
+
+def test_pred_head_learns_a_toy_problem():
+    # Toy problem: is the observation the goal, among the panoramas of a small maze?
+    torch.manual_seed(0)
+    network = GoalQNetwork(pred=True, fast=False)
+    panoramas = default_cache().get(generate_maze(7, 0))
+    optimiser = torch.optim.Adam(network.parameters(), lr=3e-4)
+    rng = np.random.default_rng(0)
+    n = len(panoramas)
+
+    def pairs(size):
+        obs = rng.integers(n, size=size)
+        goal = np.where(rng.random(size) < 0.5, obs, rng.integers(n, size=size))
+        return obs, goal, torch.as_tensor(obs == goal).long()
+
+    def logits(obs, goal):
+        feats = network.encode(panoramas)
+        return network.reach_logits(feats[obs], feats[goal])
+
+    for _ in range(150):
+        obs, goal, label = pairs(64)
+        loss = torch.nn.functional.nll_loss(logits(obs, goal), label)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    obs, goal, label = pairs(400)
+    with torch.no_grad():
+        accuracy = (logits(obs, goal).argmax(1) == label).float().mean()
+    assert accuracy > 0.9
+
+
+def _tiny_config(**changes):
+    base = dict(
+        total_steps=160,
+        learning_starts=64,
+        batch_size=16,
+        eval_every=80,
+        relabel_proportion=0.0,
+        eval_tasks=10,
+    )
+    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+
+
+def test_seeded_training_is_deterministic_and_checkpoints_round_trip(tmp_path):
+    mazes = [generate_maze(5, 0)]
+    a = train_controller(mazes, _tiny_config(pred=True))
+    b = train_controller(mazes, _tiny_config(pred=True))
+    untimed = [
+        [{k: v for k, v in r.items() if not k.startswith("time/")} for r in h]
+        for h in (a.history, b.history)
+    ]
+    assert untimed[0] == untimed[1]
+    for pa, pb in zip(a.network.parameters(), b.network.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    back = load_controller(save_controller(a, tmp_path / "c.pt"))
+    assert back.config == a.config and back.history == a.history
+    panoramas = default_cache().get(mazes[0])
+    controller, restored = DQNController(a.network), DQNController(back.network)
+    acts = controller.act(panoramas, panoramas[::-1], [0] * len(panoramas))
+    assert np.array_equal(acts, restored.act(panoramas, panoramas[::-1], [0] * len(panoramas)))
+    probs = restored.reach_probability(panoramas, panoramas, [0] * len(panoramas))
+    assert probs.shape == (len(panoramas),) and ((probs >= 0) & (probs <= 1)).all()
+
+
+def test_relabelling_needs_a_generator():
+    with pytest.raises(ValueError, match="needs a generator"):
+        train_controller([generate_maze(5, 0)], _tiny_config(relabel_proportion=0.5))
+
+
+@pytest.mark.slow
+def test_training_on_a_small_maze_learns_one_step_moves():
+    mazes = [generate_maze(7, 2)]
+    config = _tiny_config(total_steps=1_500, batch_size=32, eval_every=1_500, eval_tasks=50)
+    result = train_controller(mazes, config)
+    # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35.
+    assert result.history[-1]["eval/one_step_success_true_goal"] >= 0.6
