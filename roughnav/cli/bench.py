@@ -39,3 +39,14 @@ def sim(
     from roughnav.bench.sim import bench_sim
 
     print_result("roughnav bench sim", bench_sim(quick=quick), as_json)
+
+
+@bench_app.command("train")
+def train(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    quick: bool = typer.Option(False, "--quick", help="Fewer updates; CVAE epoch extrapolated."),
+) -> None:
+    """Controller updates/s and replay bytes against SB3 DQN; CVAE epoch time."""
+    from roughnav.bench.train import bench_train
+
+    print_result("roughnav bench train", bench_train(quick=quick), as_json)

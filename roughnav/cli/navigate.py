@@ -112,7 +112,7 @@ def navigate(
 
 
 def evaluate(
-    method: str = typer.Option(..., "--method", help="random | scripted."),
+    method: str = typer.Option(..., "--method", help="random | scripted | our-oracle | our-pred."),
     mazes: list[str] = typer.Option(..., "--mazes", help="SIZE:SEEDS, e.g. 15:0-4 (repeatable)."),
     distances: str = typer.Option("1,5,10,15,20,25,30,35,40,45,50", "--distances"),
     tasks: int = typer.Option(50, "--tasks", help="Start-goal pairs per distance and maze."),
@@ -125,6 +125,8 @@ def evaluate(
     noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
     env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
     budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
+    controller: Path | None = typer.Option(None, "--controller", help="our-*: controller .pt."),
+    cvae: Path | None = typer.Option(None, "--cvae", help="our-*: CVAE checkpoint."),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -147,6 +149,12 @@ def evaluate(
     if method == "scripted":
         options["navigator"] = _navigator_config(planner or "dynamic", reach_signal, steps, budget)
         options["fail_edges"] = check_proportion(fail_edges or 0.0)
+    elif method in ("our-oracle", "our-pred"):
+        if fail_edges is not None:
+            raise RoughnavError("--fail-edges applies to --method scripted only")
+        options["navigator"] = _navigator_config(planner or "dynamic", reach_signal, steps, budget)
+        options["controller"] = controller
+        options["cvae"] = cvae
     elif method == "random":
         if planner is not None or fail_edges is not None:
             raise RoughnavError("--planner and --fail-edges apply to --method scripted only")

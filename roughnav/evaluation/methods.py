@@ -8,7 +8,7 @@ components (the learned controller, the baselines) register here too.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -22,6 +22,7 @@ from roughnav.planning import (
     NavigatorConfig,
     Planner,
     RandomController,
+    ReachSignal,
     ScriptedController,
     sample_failing_edges,
 )
@@ -86,9 +87,74 @@ class ScriptedMethod:
         return MethodSetup(controller, GroundTruthGenerator(maze, panoramas), self.navigator)
 
 
+@dataclass(frozen=True)
+class LearnedMethod:
+    """Our hierarchical method from checkpoints: the CVAE generator and the DQN controller.
+
+    ``our-oracle`` takes the landmark-reached signal from the environment, ``our-pred`` from
+    the controller's reach head. The planner setting gives the ablations (open-loop is
+    our-2d-map, none is our-no-map). Checkpoints load once and are shared across mazes, so
+    the evaluation batches all mazes' episodes into one forward pass.
+    """
+
+    name: str
+    controller: str
+    cvae: str | None = None
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+
+    def _parts(self) -> tuple[Any, Any]:
+        return _load_parts(self.controller, self.cvae)
+
+    def setup(
+        self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
+    ) -> MethodSetup:
+        """The loaded controller and generator; the reach signal follows the method's name."""
+        controller, generator = self._parts()
+        if generator is None and self.navigator.planner is not Planner.NONE:
+            raise RoughnavError(f"method {self.name!r} needs a CVAE checkpoint (--cvae)")
+        return MethodSetup(controller, generator, self.navigator)
+
+
+_PARTS: dict[tuple[str, str | None], tuple[Any, Any]] = {}
+
+
+def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
+    from pathlib import Path
+
+    from roughnav.learned.controller import DQNController, load_controller
+    from roughnav.learned.cvae import load_cvae
+
+    key = (controller_path, cvae_path)
+    if key not in _PARTS:
+        for path in (controller_path, cvae_path):
+            if path is not None and not Path(path).is_file():
+                raise RoughnavError(f"checkpoint {path} does not exist")
+        controller = DQNController(load_controller(controller_path).network)
+        generator = load_cvae(cvae_path).generator() if cvae_path else None
+        _PARTS[key] = (controller, generator)
+    return _PARTS[key]
+
+
+def _learned(reach: ReachSignal) -> Callable[..., Method]:
+    def build(
+        controller: str | None = None,
+        cvae: str | None = None,
+        navigator: NavigatorConfig | None = None,
+        name: str | None = None,
+    ) -> Method:
+        if controller is None:
+            raise RoughnavError(f"method our-{reach.value} needs a controller checkpoint")
+        nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
+        return LearnedMethod(name or f"our-{reach.value}", str(controller), cvae and str(cvae), nav)
+
+    return build
+
+
 METHODS: dict[str, Callable[..., Method]] = {
     "random": RandomMethod,
     "scripted": ScriptedMethod,
+    "our-oracle": _learned(ReachSignal.ORACLE),
+    "our-pred": _learned(ReachSignal.PRED),
 }
 
 

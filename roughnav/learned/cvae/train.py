@@ -112,6 +112,7 @@ class CVAEGenerator:
         self.model = model.eval()
         self.config = config
         self._generator = torch.Generator().manual_seed(seed)
+        self._memo: dict[bytes, np.ndarray] = {}
 
     @torch.no_grad()
     def views(
@@ -152,8 +153,14 @@ class CVAEGenerator:
         return views.reshape(b, N_DIRECTIONS, *views.shape[1:])
 
     def landmark(self, roughmap: RoughMap, cell: tuple[int, int]) -> np.ndarray:
-        """The panorama of the landmark's patch."""
-        return self.panorama(roughmap.patch(cell))
+        """The panorama of the landmark's patch (memoised when decoding at z = 0)."""
+        patch = roughmap.patch(cell)
+        if not self.config.decode_at_zero:
+            return self.panorama(patch)  # a fresh z for every view, as in the paper
+        key = patch.tobytes()
+        if key not in self._memo:
+            self._memo[key] = self.panorama(patch)
+        return self._memo[key]
 
 
 @dataclass

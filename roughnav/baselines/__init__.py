@@ -1,0 +1,1 @@
+"""Baselines: random policy, SB3 HER and Map Planner (issue 5)."""

@@ -1,0 +1,44 @@
+"""An SB3 features extractor with our controller's per-view encoder (SB3's NatureCNN needs
+at least 36x36 images; ours are 32x32; NOTES 3)."""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from roughnav.learned.encoder import VIEW_FEATURES, ViewEncoder
+from roughnav.roughmap import N_DIRECTIONS
+
+
+class PanoramaGoalExtractor(BaseFeaturesExtractor):
+    """Dict(observation, desired_goal) of (24, H, W) stacks -> 8192 features.
+
+    One ViewEncoder is shared over the 8 views of the observation and of the goal, like our
+    controller; ``fast`` runs it channels_last under bf16 autocast, like our controller.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Dict, fast: bool = True) -> None:
+        super().__init__(observation_space, features_dim=2 * N_DIRECTIONS * VIEW_FEATURES)
+        self.encoder = ViewEncoder()
+        self.fast = fast
+        if fast:
+            self.encoder = self.encoder.to(memory_format=torch.channels_last)
+
+    def _encode(self, stacked: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = stacked.shape
+        views = stacked.reshape(b * (c // 3), 3, h, w)  # SB3 already scaled images to [0, 1]
+        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.fast else nullcontext()
+        if self.fast:
+            views = views.contiguous(memory_format=torch.channels_last)
+        with context:
+            features = self.encoder(views)
+        return features.float().reshape(b, -1)
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Observation and goal features, concatenated."""
+        obs = self._encode(observations["observation"])
+        goal = self._encode(observations["desired_goal"])
+        return torch.cat([obs, goal], dim=1)

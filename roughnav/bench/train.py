@@ -1,0 +1,159 @@
+"""``roughnav bench train``: our controller's update speed and replay memory against SB3's.
+
+Both sides use the same per-view encoder with the same precision settings (channels_last,
+bf16 autocast), the paper's 8192 -> 1024 -> 4 head and batch 128, on the same maze. Ours:
+index replay, each distinct panorama of a batch encoded once, target features cached between
+hard target updates, fused Adam. SB3: DQN with a Dict replay buffer on the goal-conditioned env.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from roughnav.maze import generate_maze
+
+BATCH = 128
+
+
+def _fill_index_replay(maze: Any, n: int, rng: np.random.Generator) -> Any:
+    from roughnav.learned.controller import IndexReplay
+
+    replay = IndexReplay(n)
+    cells = maze.free_cells
+    for _ in range(n):
+        i = int(rng.integers(len(cells)))
+        a = int(rng.integers(4))
+        j = int(maze.cell_index[maze.step(tuple(cells[i]), a)])
+        goal = j if rng.random() < 0.3 else int(rng.integers(len(cells)))
+        replay.add(0, i, a, j, goal)
+    return replay
+
+
+def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
+    """Updates per second of our training step on a maze (after a warm-up)."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, GoalQNetwork, with_changes
+    from roughnav.learned.controller.train import _Features, index_batch_loss
+    from roughnav.sim import default_cache
+
+    maze = generate_maze(size, 0)
+    panoramas = default_cache().get(maze)
+    config = with_changes(CONTROLLER_CONFIGS["quick"], batch_size=BATCH)
+    rng = np.random.default_rng(0)
+    replay = _fill_index_replay(maze, 5_000, rng)
+    torch.manual_seed(0)
+    network = GoalQNetwork()
+    target = copy.deepcopy(network)
+    optimiser = torch.optim.Adam(network.parameters(), lr=1e-3, fused=True)
+    features = _Features([panoramas], [None])
+    with torch.no_grad():
+        table = target.encode(panoramas)  # hard target: every cell's features, once
+
+    def target_features(keys: np.ndarray) -> torch.Tensor:
+        return table[torch.as_tensor(keys[:, 1])]
+
+    def step() -> None:
+        batch = replay.sample(BATCH, rng)
+        slots = np.full(BATCH, -1)
+        loss, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+
+    for _ in range(3):
+        step()
+    start = time.perf_counter()
+    for _ in range(updates):
+        step()
+    return {
+        "updates_per_s": updates / (time.perf_counter() - start),
+        "replay_bytes_per_transition": float(replay.bytes_per_transition),
+    }
+
+
+def sb3_updates_per_s(size: int, updates: int) -> dict[str, float]:
+    """SB3 DQN's gradient steps per second on the Dict env with the same extractor and head."""
+    from stable_baselines3 import DQN
+
+    from roughnav.baselines.extractor import PanoramaGoalExtractor
+    from roughnav.envs import GoalMazeEnv
+
+    env = GoalMazeEnv(maze=generate_maze(size, 0))
+    model = DQN(
+        "MultiInputPolicy",
+        env,
+        batch_size=BATCH,
+        buffer_size=2_000,
+        learning_starts=0,
+        policy_kwargs={
+            "features_extractor_class": PanoramaGoalExtractor,
+            "net_arch": [1024],
+            "share_features_extractor": True,
+        },
+        seed=0,
+        device="cpu",
+    )
+    model.learn(total_timesteps=600)  # fills the buffer with real transitions
+    buffer = model.replay_buffer
+    stored = sum(a.nbytes for a in buffer.observations.values())
+    stored += sum(a.nbytes for a in buffer.next_observations.values())
+    stored += buffer.actions.nbytes + buffer.rewards.nbytes + buffer.dones.nbytes
+    model.train(gradient_steps=2, batch_size=BATCH)  # warm-up
+    start = time.perf_counter()
+    model.train(gradient_steps=updates, batch_size=BATCH)
+    return {
+        "sb3_updates_per_s": updates / (time.perf_counter() - start),
+        "sb3_replay_bytes_per_transition": stored / buffer.buffer_size,
+    }
+
+
+def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
+    """Seconds for one CVAE epoch over 22,000 views at batch 8 (timed on a fraction if < 1)."""
+    from dataclasses import replace
+
+    from roughnav.learned.cvae import CVAE_CONFIGS, collect_views, train_cvae
+    from roughnav.learned.entry import CVAE_DATA_MAZES
+
+    dataset = collect_views(CVAE_DATA_MAZES, 22_000, seed=0)
+    per_epoch = int(np.ceil(len(dataset) / 8))
+    updates = max(10, int(per_epoch * fraction))
+    config = replace(CVAE_CONFIGS["paper"], epochs=1, max_updates=updates)
+    start = time.perf_counter()
+    train_cvae(dataset, config)
+    elapsed = time.perf_counter() - start
+    return {
+        "cvae_epoch_s": elapsed * per_epoch / updates,
+        "cvae_epoch_timed_fraction": updates / per_epoch,
+    }
+
+
+def bench_train(quick: bool = False) -> dict[str, Any]:
+    """All keys of the training benchmark (13x13, and the ratio on 21x21)."""
+    torch.set_num_threads(2)
+    n = 10 if quick else 30
+    result: dict[str, Any] = {}
+    result.update(ours_updates_per_s(13, n))
+    result.update(sb3_updates_per_s(13, n))
+    result["speedup_vs_sb3"] = result["updates_per_s"] / result["sb3_updates_per_s"]
+    ours21 = ours_updates_per_s(21, n)["updates_per_s"]
+    sb21 = sb3_updates_per_s(21, n)["sb3_updates_per_s"]
+    result["updates_per_s_21"] = ours21
+    result["sb3_updates_per_s_21"] = sb21
+    result["speedup_vs_sb3_21"] = ours21 / sb21
+    result["replay_fraction_of_sb3"] = (
+        result["replay_bytes_per_transition"] / result["sb3_replay_bytes_per_transition"]
+    )
+    result.update(cvae_epoch_seconds(0.1 if quick else 1.0))
+    result = {k: round(float(v), 4) for k, v in result.items()}
+    result["targets"] = {
+        "speedup_vs_sb3": {"target": ">= 5", "met": result["speedup_vs_sb3"] >= 5},
+        "replay_fraction_of_sb3": {
+            "target": "< 0.01",
+            "met": result["replay_fraction_of_sb3"] < 0.01,
+        },
+    }
+    return result

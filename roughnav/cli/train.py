@@ -1,0 +1,117 @@
+"""``roughnav train``: the CVAE generator and the controller, with progress bars."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from roughnav.cli.parsing import parse_maze_spec
+from roughnav.errors import RoughnavError
+
+train_app = typer.Typer(help="Train the learned components.", no_args_is_help=True)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+
+
+@train_app.command("cvae")
+def cvae(
+    config: str = typer.Option("default", "--config", help="default | paper | authors."),
+    epochs: int | None = typer.Option(None, "--epochs", help="Override the config's epochs."),
+    views: int = typer.Option(22_000, "--views", help="Training views to collect."),
+    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    out: Path = typer.Option(Path("runs/cvae"), "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Collect random-policy views, train the CVAE and report its quality."""
+    from dataclasses import replace
+
+    from roughnav.learned.cvae import CVAE_CONFIGS, load_cvae
+    from roughnav.learned.entry import HELD_OUT_MAZES, run_cvae_training
+    from roughnav.maze import generate_maze
+    from roughnav.report.cvae_figures import generation_figure
+
+    if config not in CVAE_CONFIGS:
+        raise RoughnavError(f"unknown CVAE config {config!r}: use one of {', '.join(CVAE_CONFIGS)}")
+    cfg = replace(CVAE_CONFIGS[config], seed=seed)
+    if epochs is not None:
+        cfg = replace(cfg, epochs=epochs)
+    with _progress() as bar:
+        task = bar.add_task(f"cvae ({config})", total=None)
+        summary = run_cvae_training(
+            cfg, out, n_views=views, progress=lambda n, t: bar.update(task, completed=n, total=t)
+        )
+    maze = generate_maze(*HELD_OUT_MAZES[0])
+    cells = [tuple(int(v) for v in c) for c in maze.free_cells[:: len(maze.free_cells) // 5]][:5]
+    generator = load_cvae(summary["checkpoint"]).generator()
+    summary["figure"] = str(
+        generation_figure(maze, cells, generator.panorama, out / "cvae-generation.png")
+    )
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+        return
+    for key, value in summary["metrics"].items():
+        typer.echo(f"{key}: {value:.4f}")
+    typer.echo(f"wrote {summary['checkpoint']}\nwrote {summary['figure']}")
+
+
+@train_app.command("controller")
+def controller(
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    config: str = typer.Option("quick", "--config", help="quick | paper | authors."),
+    cvae_checkpoint: Path | None = typer.Option(None, "--cvae", help="CVAE for relabelling."),
+    relabel: float | None = typer.Option(None, "--relabel", help="Relabel proportion p."),
+    pred: bool = typer.Option(False, "--pred", help="Train the reach head (our-pred)."),
+    steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
+    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    out: Path = typer.Option(Path("runs/controller"), "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train the goal-conditioned double DQN on local tasks in the training mazes."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
+    from roughnav.learned.entry import run_controller_training
+    from roughnav.roughmap import check_proportion
+
+    if config not in CONTROLLER_CONFIGS or config == "continuous":
+        allowed = ", ".join(k for k in CONTROLLER_CONFIGS if k != "continuous")
+        raise RoughnavError(f"unknown controller config {config!r}: use one of {allowed}")
+    cfg = with_changes(CONTROLLER_CONFIGS[config], pred=pred, seed=seed)
+    if relabel is not None:
+        cfg = with_changes(cfg, relabel_proportion=check_proportion(relabel))
+    if cvae_checkpoint is None:
+        cfg = with_changes(cfg, relabel_proportion=0.0) if relabel is None else cfg
+    if cfg.relabel_proportion > 0 and cvae_checkpoint is None:
+        raise RoughnavError("--relabel > 0 needs --cvae CHECKPOINT for the generated goals")
+    if steps is not None:
+        cfg = with_changes(cfg, total_steps=steps)
+    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    with _progress() as bar:
+        task = bar.add_task(f"controller ({config})", total=cfg.total_steps)
+        summary = run_controller_training(
+            cfg,
+            specs,
+            out,
+            cvae_checkpoint,
+            progress=lambda n, t, row: bar.update(task, completed=n),
+            name="controller-pred" if pred else "controller",
+        )
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+        return
+    for row in summary["history"]:
+        typer.echo(
+            f"step {int(row['step'])}: one-step success {row['eval/one_step_success']:.2f} "
+            f"(true goals {row['eval/one_step_success_true_goal']:.2f}), "
+            f"loss {row['train/loss']:.3f}"
+        )
+    typer.echo(f"wrote {summary['checkpoint']}")

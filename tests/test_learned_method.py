@@ -1,0 +1,67 @@
+"""Our method end to end from checkpoints: tiny CVAE + tiny controller -> evaluate."""
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from roughnav.cli import main
+from roughnav.errors import RoughnavError
+from roughnav.evaluation import EvaluationConfig, evaluate, make_method
+from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
+from roughnav.learned.cvae import CVAE_CONFIGS
+from roughnav.learned.entry import run_controller_training, run_cvae_training
+from roughnav.maze import generate_maze
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    out = tmp_path_factory.mktemp("learned")
+    cvae_cfg = replace(CVAE_CONFIGS["default"], epochs=1, max_updates=20)
+    cvae = run_cvae_training(
+        cvae_cfg, out, n_views=400, data_mazes=((5, 0), (7, 0)), held_out=((7, 1),)
+    )
+    ctrl_cfg = with_changes(
+        CONTROLLER_CONFIGS["quick"],
+        total_steps=150,
+        learning_starts=64,
+        batch_size=16,
+        eval_every=150,
+        eval_tasks=5,
+        pool_size=2,
+        pred=True,
+    )
+    ctrl = run_controller_training(ctrl_cfg, [(7, 0)], out, cvae["checkpoint"])
+    return cvae, ctrl
+
+
+def test_entry_points_return_checkpoints_and_metrics(checkpoints):
+    cvae, ctrl = checkpoints
+    assert {"patch_fidelity", "reference_patch_fidelity", "chance"} <= set(cvae["metrics"])
+    assert "eval/one_step_success" in ctrl["metrics"]
+    assert "eval/patch_fidelity" in cvae["history"][-1]
+
+
+@pytest.mark.parametrize("name", ["our-oracle", "our-pred"])
+def test_our_method_evaluates_from_checkpoints(checkpoints, name):
+    cvae, ctrl = checkpoints
+    method = make_method(name, controller=ctrl["checkpoint"], cvae=cvae["checkpoint"])
+    result = evaluate(method, [generate_maze(7, 0)], EvaluationConfig(distances=(1, 3), n_tasks=3))
+    assert len(result.results) == 6 and set(result.results.method) == {name}
+    assert (result.results.steps <= 100).all()
+
+
+def test_cli_evaluate_our_oracle(checkpoints, capsys):
+    cvae, ctrl = checkpoints
+    args = ["evaluate", "--method", "our-oracle", "--mazes", "7:0", "--distances", "1"]
+    args += ["--tasks", "2", "--controller", ctrl["checkpoint"], "--cvae", cvae["checkpoint"]]
+    assert main([*args, "--json"]) == 0
+    assert "1" in json.loads(capsys.readouterr().out)["success_by_distance"]
+
+
+def test_missing_checkpoints_are_reported(tmp_path):
+    with pytest.raises(RoughnavError, match="needs a controller checkpoint"):
+        make_method("our-oracle")
+    method = make_method("our-oracle", controller=str(tmp_path / "none.pt"))
+    with pytest.raises(RoughnavError, match="does not exist"):
+        evaluate(method, [generate_maze(7, 0)], EvaluationConfig(distances=(1,), n_tasks=1))
