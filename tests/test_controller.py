@@ -190,3 +190,24 @@ def test_training_on_a_small_maze_learns_one_step_moves():
     result = train_controller(mazes, config)
     # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35.
     assert result.history[-1]["eval/one_step_success_true_goal"] >= 0.6
+
+
+def test_continuous_training_stores_compact_pixels_and_learns_curves():
+    from roughnav.learned.controller import train_controller_continuous
+
+    config = with_changes(
+        CONTROLLER_CONFIGS["continuous"],
+        total_steps=120,
+        learning_starts=40,
+        batch_size=8,
+        eval_every=120,
+        eval_tasks=2,
+        relabel_proportion=0.0,
+        episode_length=10,
+    )
+    result = train_controller_continuous([generate_maze(5, 0)], config)
+    row = result.history[-1]
+    assert row["train/updates"] == (120 - 40) // config.update_every + 1
+    # One uint8 panorama per transition plus a frame per episode start, not four panoramas.
+    assert row["train/replay_bytes_per_transition"] < 1.2 * 8 * 32 * 32 * 3
+    assert 0.0 <= row["eval/one_step_success"] <= 1.0

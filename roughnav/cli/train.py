@@ -68,7 +68,13 @@ def cvae(
 @train_app.command("controller")
 def controller(
     mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
-    config: str = typer.Option("quick", "--config", help="quick | paper | authors."),
+    config: str | None = typer.Option(
+        None,
+        "--config",
+        help="quick | paper | authors | continuous (default: quick, or "
+        "continuous with --env continuous).",
+    ),
+    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
     cvae_checkpoint: Path | None = typer.Option(None, "--cvae", help="CVAE for relabelling."),
     relabel: float | None = typer.Option(None, "--relabel", help="Relabel proportion p."),
     pred: bool = typer.Option(False, "--pred", help="Train the reach head (our-pred)."),
@@ -82,8 +88,11 @@ def controller(
     from roughnav.learned.entry import run_controller_training
     from roughnav.roughmap import check_proportion
 
-    if config not in CONTROLLER_CONFIGS or config == "continuous":
-        allowed = ", ".join(k for k in CONTROLLER_CONFIGS if k != "continuous")
+    if env not in ("discrete", "continuous"):
+        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
+    config = config or ("continuous" if env == "continuous" else "quick")
+    if config not in CONTROLLER_CONFIGS:
+        allowed = ", ".join(CONTROLLER_CONFIGS)
         raise RoughnavError(f"unknown controller config {config!r}: use one of {allowed}")
     cfg = with_changes(CONTROLLER_CONFIGS[config], pred=pred, seed=seed)
     if relabel is not None:
@@ -104,6 +113,7 @@ def controller(
             cvae_checkpoint,
             progress=lambda n, t, row: bar.update(task, completed=n),
             name="controller-pred" if pred else "controller",
+            env=env,
         )
     if as_json:
         typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))

@@ -13,7 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from roughnav.learned.controller import ControllerConfig, save_controller, train_controller
+from roughnav.learned.controller import (
+    ControllerConfig,
+    save_controller,
+    train_controller,
+    train_controller_continuous,
+)
 from roughnav.learned.cvae import (
     CVAEConfig,
     CVAEGenerator,
@@ -87,11 +92,13 @@ def run_controller_training(
     cvae_checkpoint: str | os.PathLike[str] | None = None,
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     name: str = "controller",
+    env: str = "discrete",
 ) -> dict[str, Any]:
     """Train the controller on the mazes (relabelling with the CVAE if given); checkpoint it."""
     mazes = [generate_maze(size, seed) for size, seed in maze_specs]
     generator = load_cvae(cvae_checkpoint).generator(seed=config.seed) if cvae_checkpoint else None
-    result = train_controller(mazes, config, generator=generator, progress=progress)
+    train = train_controller_continuous if env == "continuous" else train_controller
+    result = train(mazes, config, generator=generator, progress=progress)
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")
     last = result.history[-1] if result.history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float, np.floating))}

@@ -11,6 +11,7 @@ from roughnav.learned.controller.train import (
     generate_pool,
     one_step_tasks,
     train_controller,
+    train_controller_continuous,
 )
 
 __all__ = [
@@ -31,5 +32,6 @@ __all__ = [
     "soft_update",
     "td_loss",
     "train_controller",
+    "train_controller_continuous",
     "with_changes",
 ]

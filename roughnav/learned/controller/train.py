@@ -368,3 +368,163 @@ def _train_controller(
     return ControllerTrainResult(
         network=network, config=config, maze_specs=tuple(m.name for m in mazes), history=history
     )
+
+
+def evaluate_landmark_continuous(
+    network: GoalQNetwork,
+    env: Any,
+    tasks: Sequence[tuple[int, int]],
+    steps: int,
+    goal_views: np.ndarray | None = None,
+) -> float:
+    """Greedy success at reaching an adjacent landmark within ``steps`` continuous steps."""
+    cells = env.maze.free_cells
+    wins = 0
+    for k, (start, goal) in enumerate(tasks):
+        obs, _ = env.reset(options={"start": tuple(cells[start]), "goal": tuple(cells[goal])})
+        view = env.goal_panorama if goal_views is None else goal_views[k]
+        for _ in range(steps):
+            action = int(_greedy_actions(network, obs[None], view[None])[0])
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated:
+                wins += 1
+                break
+            if truncated:
+                break
+    return wins / max(1, len(tasks))
+
+
+def train_controller_continuous(
+    mazes: Sequence[Maze],
+    config: ControllerConfig,
+    generator: Any | None = None,
+    progress: Progress | None = None,
+) -> ControllerTrainResult:
+    """Train on the continuous env: pixels in replay, goals reached within a radius."""
+    with deterministic_torch():
+        return _train_continuous(mazes, config, generator, progress)
+
+
+def _train_continuous(
+    mazes: Sequence[Maze],
+    config: ControllerConfig,
+    generator: Any | None,
+    progress: Progress | None,
+) -> ControllerTrainResult:
+    from roughnav.envs import ContinuousMazeEnv
+    from roughnav.learned.controller.replay import PixelReplay
+
+    if config.relabel_proportion > 0 and generator is None:
+        raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    envs = [
+        ContinuousMazeEnv(maze=m, max_steps=config.episode_length, reach_radius=config.reach_radius)
+        for m in mazes
+    ]
+    panoramas = [env.panoramas for env in envs]
+    samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
+    network = GoalQNetwork(pred=config.pred, fast=config.fast)
+    target = copy.deepcopy(network)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr, fused=True)
+    replay = PixelReplay(config.buffer_size, panoramas[0].shape[1:])
+    pools: list[np.ndarray | None] = [
+        generate_pool(generator, m, config.pool_size, config.seed) if generator else None
+        for m in mazes
+    ]
+    features = _Features(panoramas, pools)
+    eval_tasks = [
+        list(zip(*one_step_tasks(m, config.eval_tasks, config.seed), strict=True)) for m in mazes
+    ]
+
+    def reset(i: int) -> tuple[np.ndarray, int]:
+        start, goal = samplers[i].sample(rng)
+        cells = mazes[i].free_cells
+        obs, _ = envs[i].reset(options={"start": tuple(cells[start]), "goal": tuple(cells[goal])})
+        replay.start_episode(obs)
+        return obs, goal
+
+    history: list[dict[str, float]] = []
+    maze_i, episode, updates = 0, 0, 0
+    obs, goal_i = reset(0)
+    losses: list[float] = []
+    started = time.perf_counter()
+    for step in range(1, config.total_steps + 1):
+        eps = config.epsilon(step)
+        if rng.random() < eps:
+            action = int(rng.integers(4))
+        else:
+            action = int(_greedy_actions(network, obs[None], panoramas[maze_i][[goal_i]])[0])
+        obs, _, terminated, truncated, _ = envs[maze_i].step(action)
+        replay.add(action, obs, maze_i, goal_i, terminated)
+        if terminated or truncated:
+            episode += 1
+            if len(mazes) > 1 and episode % config.switch_every == 0:
+                maze_i = (maze_i + 1) % len(mazes)
+            obs, goal_i = reset(maze_i)
+        if step >= config.learning_starts and step % config.update_every == 0:
+            batch = replay.sample(config.batch_size, rng)
+            slots = relabel_slots(
+                config.batch_size, config.relabel_proportion, config.pool_size, rng
+            )
+            goal_keys = np.stack([batch.maze, batch.goal_cell, slots], 1)
+            goal_images, inverse = features.gather(goal_keys)
+            b = config.batch_size
+            f_both = network.encode(np.concatenate([batch.obs, batch.next_obs]))
+            f_obs, f_next = f_both[:b], f_both[b:]
+            f_goal = network.encode(goal_images)[torch.as_tensor(inverse)]
+            q = network.q_values(f_obs, f_goal)
+            with torch.no_grad():
+                next_online = network.q_values(f_next, f_goal)
+                tf_goal = target.encode(goal_images)[torch.as_tensor(inverse)]
+                next_target = target.q_values(target.encode(batch.next_obs), tf_goal)
+            y = double_dqn_targets(
+                torch.as_tensor(batch.reward),
+                torch.as_tensor(batch.done),
+                next_online,
+                next_target,
+                config.gamma,
+            )
+            loss = td_loss(q, torch.as_tensor(batch.action), y, config.loss)
+            if config.pred:
+                label = torch.as_tensor(batch.done).long()
+                loss = loss + config.reach_weight * F.nll_loss(
+                    network.reach_logits(f_next, f_goal), label
+                )
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            losses.append(float(loss.detach()))
+            updates += 1
+            if config.target_update == "soft":
+                soft_update(target, network, config.tau)
+        if config.target_update == "hard" and step % config.target_period == 0:
+            hard_update(target, network)
+        if step % config.eval_every == 0 or step == config.total_steps:
+            rates = [
+                evaluate_landmark_continuous(network, env, tasks, config.episode_length)
+                for env, tasks in zip(envs, eval_tasks, strict=True)
+            ]
+            row = {
+                "step": float(step),
+                "train/updates": float(updates),
+                "train/epsilon": eps,
+                "train/loss": float(np.mean(losses)) if losses else float("nan"),
+                "eval/one_step_success": float(np.mean(rates)),
+                "eval/one_step_success_true_goal": float(np.mean(rates)),
+                "train/replay_bytes_per_transition": replay.bytes_per_transition,
+                "time/elapsed_s": time.perf_counter() - started,
+            }
+            history.append(row)
+            losses = []
+            obs, goal_i = reset(maze_i)  # evaluation moved the env
+            if progress is not None:
+                progress(step, config.total_steps, row)
+    for env in envs:
+        env.close()
+    network.eval()
+    return ControllerTrainResult(
+        network=network, config=config, maze_specs=tuple(m.name for m in mazes), history=history
+    )
