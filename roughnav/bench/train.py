@@ -92,7 +92,6 @@ def sb3_updates_per_s(size: int, updates: int) -> dict[str, float]:
         policy_kwargs={
             "features_extractor_class": PanoramaGoalExtractor,
             "net_arch": [1024],
-            "share_features_extractor": True,
         },
         seed=0,
         device="cpu",

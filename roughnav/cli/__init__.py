@@ -51,9 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     except click_exceptions.ClickException as exc:
         print(f"roughnav: error: {exc.format_message()}", file=sys.stderr)
         return 2
-    except click_exceptions.Exit as exc:
+    except typer.Exit as exc:
         return int(exc.exit_code)
-    except click_exceptions.Abort:
+    except typer.Abort:
         print("roughnav: aborted", file=sys.stderr)
         return 130
     return 0

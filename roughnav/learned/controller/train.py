@@ -123,6 +123,27 @@ def relabel_slots(
     return np.where(relabel, rng.integers(0, pool_size, batch_size), -1)
 
 
+def _next_features(
+    network: GoalQNetwork,
+    features: _Features,
+    known_keys: np.ndarray,
+    next_keys: np.ndarray,
+    known_features: torch.Tensor,
+) -> torch.Tensor:
+    """Online features of next observations, reusing rows already encoded with gradients."""
+    lookup = {tuple(int(v) for v in k): i for i, k in enumerate(known_keys)}
+    rows = np.array([lookup.get(tuple(int(v) for v in k), -1) for k in next_keys])
+    out = torch.empty(len(next_keys), known_features.shape[1])
+    hit = rows >= 0
+    if hit.any():
+        out[torch.as_tensor(hit)] = known_features.detach()[torch.as_tensor(rows[hit])]
+    if (~hit).any():
+        images, inverse = features.gather(next_keys[~hit])
+        with torch.no_grad():
+            out[torch.as_tensor(~hit)] = network.encode(images)[torch.as_tensor(inverse)]
+    return out
+
+
 def index_batch_loss(
     network: GoalQNetwork,
     target: GoalQNetwork,
@@ -142,15 +163,20 @@ def index_batch_loss(
     obs_keys = np.stack([batch.maze, batch.cell, minus], 1)
     next_keys = np.stack([batch.maze, batch.next_cell, minus], 1)
     goal_keys = np.stack([batch.maze, batch.goal_cell, slots], 1)
-    keys = np.concatenate([obs_keys, next_keys, goal_keys])
+    b = len(batch.cell)
     if deduplicate:
-        images, inverse = features.gather(keys)
+        # Gradients flow only through observations and goals; next observations (used for
+        # the double-DQN argmax) that are neither are encoded without building a graph.
+        grad_keys = np.concatenate([obs_keys, goal_keys])
+        images, inverse = features.gather(grad_keys)
         feats = network.encode(images)[torch.as_tensor(inverse)]
+        f_obs, f_goal = feats[:b], feats[b:]
+        f_next = _next_features(network, features, grad_keys, next_keys, feats)
     else:
+        keys = np.concatenate([obs_keys, next_keys, goal_keys])
         images, inverse = features.gather(keys)
         feats = network.encode(images[inverse])
-    b = len(batch.cell)
-    f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
+        f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
     q = network.q_values(f_obs, f_goal)
     with torch.no_grad():
         next_online = network.q_values(f_next.detach(), f_goal.detach())
@@ -198,6 +224,22 @@ def evaluate_one_step(
     return float(np.mean(ok))
 
 
+def _setup(
+    config: ControllerConfig, generator: Any | None
+) -> tuple[np.random.Generator, GoalQNetwork, GoalQNetwork, torch.optim.Optimizer]:
+    """Seeding, the online and target networks and the optimiser of a training run."""
+    if config.relabel_proportion > 0 and generator is None:
+        raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    network = GoalQNetwork(pred=config.pred, fast=config.fast)
+    target = copy.deepcopy(network)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr, fused=True)
+    return rng, network, target, optimiser
+
+
 def train_controller(
     mazes: Sequence[Maze],
     config: ControllerConfig,
@@ -215,10 +257,7 @@ def _train_controller(
     generator: Any | None,
     progress: Progress | None,
 ) -> ControllerTrainResult:
-    if config.relabel_proportion > 0 and generator is None:
-        raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
+    rng, network, target, optimiser = _setup(config, generator)
     cache = default_cache()
     panoramas = [cache.get(m) for m in mazes]
     envs = [
@@ -226,11 +265,6 @@ def _train_controller(
         for m, p in zip(mazes, panoramas, strict=True)
     ]
     samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
-    network = GoalQNetwork(pred=config.pred, fast=config.fast)
-    target = copy.deepcopy(network)
-    for p in target.parameters():
-        p.requires_grad_(False)
-    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr, fused=True)
     replay = IndexReplay(config.buffer_size)
     pools: list[np.ndarray | None] = [None] * len(mazes)
     eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
@@ -414,21 +448,13 @@ def _train_continuous(
     from roughnav.envs import ContinuousMazeEnv
     from roughnav.learned.controller.replay import PixelReplay
 
-    if config.relabel_proportion > 0 and generator is None:
-        raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
+    rng, network, target, optimiser = _setup(config, generator)
     envs = [
         ContinuousMazeEnv(maze=m, max_steps=config.episode_length, reach_radius=config.reach_radius)
         for m in mazes
     ]
     panoramas = [env.panoramas for env in envs]
     samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
-    network = GoalQNetwork(pred=config.pred, fast=config.fast)
-    target = copy.deepcopy(network)
-    for p in target.parameters():
-        p.requires_grad_(False)
-    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr, fused=True)
     replay = PixelReplay(config.buffer_size, panoramas[0].shape[1:])
     pools: list[np.ndarray | None] = [
         generate_pool(generator, m, config.pool_size, config.seed) if generator else None
