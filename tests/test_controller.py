@@ -211,3 +211,22 @@ def test_continuous_training_stores_compact_pixels_and_learns_curves():
     # One uint8 panorama per transition plus a frame per episode start, not four panoramas.
     assert row["train/replay_bytes_per_transition"] < 1.2 * 8 * 32 * 32 * 3
     assert 0.0 <= row["eval/one_step_success"] <= 1.0
+
+
+def test_multi_maze_training_alternates_mazes(monkeypatch):
+    from roughnav.learned.controller import train as train_module
+
+    seen = []
+    original = train_module.IndexReplay.add
+
+    def spy(self, maze, cell, action, next_cell, goal_cell):
+        seen.append(maze)
+        original(self, maze, cell, action, next_cell, goal_cell)
+
+    monkeypatch.setattr(train_module.IndexReplay, "add", spy)
+    config = _tiny_config(total_steps=60, learning_starts=1_000, episode_length=3, switch_every=2)
+    result = train_controller([generate_maze(5, 0), generate_maze(7, 1)], config)
+    assert set(seen) == {0, 1}
+    switches = sum(1 for a, b in zip(seen, seen[1:], strict=False) if a != b)
+    assert switches >= 5  # every 2 episodes of at most 3 steps
+    assert len(result.history) >= 1 and result.maze_specs == ("labmaze-5-0", "labmaze-7-1")
