@@ -14,7 +14,12 @@ from roughnav.learned.controller import (
     train_controller,
     with_changes,
 )
-from roughnav.learned.controller.train import _Features, index_batch_loss, relabel_slots
+from roughnav.learned.controller.train import (
+    TargetProjector,
+    _Features,
+    index_batch_loss,
+    relabel_slots,
+)
 from roughnav.maze import generate_maze
 from roughnav.sim import default_cache
 
@@ -85,33 +90,35 @@ def _index_setup(fast: bool):
         replay.add(0, c, int(rng.integers(4)), int(rng.integers(n)), int(rng.integers(n)))
     batch = replay.sample(32, rng)
 
-    def target_features(keys):
-        images, inverse = features.gather(keys)
-        with torch.no_grad():
-            return target.encode(images)[inverse]
-
-    return network, target, features, target_features, batch
+    return network, TargetProjector(target, features), features, batch
 
 
 def test_deduplicated_and_naive_encoding_give_identical_losses():
-    network, target, features, target_features, batch = _index_setup(fast=False)
+    network, target_q, features, batch = _index_setup(fast=False)
     config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
     slots = np.full(len(batch.cell), -1)
-    a, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
-    b, _ = index_batch_loss(
-        network, target, features, target_features, batch, slots, config, deduplicate=False
+    a, acc_a = index_batch_loss(network, target_q, features, batch, slots, config)
+    b, acc_b = index_batch_loss(
+        network, target_q, features, batch, slots, config, deduplicate=False
     )
+    assert acc_a == acc_b
+    keys = np.stack([np.zeros(len(features.panoramas[0]), int)] * 3, 1)
+    keys[:, 1] = np.arange(len(keys))
+    keys[:, 2] = -1
+    target_q.rebuild(keys)  # cached target projections give the same loss
+    c, _ = index_batch_loss(network, target_q, features, batch, slots, config)
+    assert float(c.detach()) == pytest.approx(float(a.detach()), rel=1e-5, abs=1e-6)
     assert float(a.detach()) == pytest.approx(float(b.detach()), rel=1e-5, abs=1e-6)
 
 
 def test_bf16_channels_last_stays_within_tolerance_of_float32():
-    network, target, features, target_features, batch = _index_setup(fast=False)
+    network, target_q, features, batch = _index_setup(fast=False)
     config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
     slots = np.full(len(batch.cell), -1)
-    exact, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
-    network.fast = target.fast = True
+    exact, _ = index_batch_loss(network, target_q, features, batch, slots, config)
+    network.fast = target_q.target.fast = True
     network.encoder = network.encoder.to(memory_format=torch.channels_last)
-    fast, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+    fast, _ = index_batch_loss(network, target_q, features, batch, slots, config)
     assert float(fast.detach()) == pytest.approx(float(exact.detach()), rel=0.05)
 
 

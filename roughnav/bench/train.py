@@ -2,8 +2,9 @@
 
 Both sides use the same per-view encoder with the same precision settings (channels_last,
 bf16 autocast), the paper's 8192 -> 1024 -> 4 head and batch 128, on the same maze. Ours:
-index replay, each distinct panorama of a batch encoded once, target features cached between
-hard target updates, fused Adam. SB3: DQN with a Dict replay buffer on the goal-conditioned env.
+index replay, each distinct panorama of a batch encoded and projected once through the heads'
+first layers, the target's projections of every cell cached between hard target updates, fused
+Adam. SB3: DQN with a Dict replay buffer on the goal-conditioned env.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def _fill_index_replay(maze: Any, n: int, rng: np.random.Generator) -> Any:
 def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
     """Updates per second of our training step on a maze (after a warm-up)."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, GoalQNetwork, with_changes
-    from roughnav.learned.controller.train import _Features, index_batch_loss
+    from roughnav.learned.controller.train import TargetProjector, _Features, index_batch_loss
     from roughnav.sim import default_cache
 
     maze = generate_maze(size, 0)
@@ -50,16 +51,22 @@ def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
     target = copy.deepcopy(network)
     optimiser = torch.optim.Adam(network.parameters(), lr=1e-3, fused=True)
     features = _Features([panoramas], [None])
-    with torch.no_grad():
-        table = target.encode(panoramas)  # hard target: every cell's features, once
-
-    def target_features(keys: np.ndarray) -> torch.Tensor:
-        return table[torch.as_tensor(keys[:, 1])]
+    target_q = TargetProjector(target, features)
+    target_q.rebuild(
+        np.stack(
+            [
+                np.zeros(len(panoramas), int),
+                np.arange(len(panoramas)),
+                -np.ones(len(panoramas), int),
+            ],
+            1,
+        )
+    )
 
     def step() -> None:
         batch = replay.sample(BATCH, rng)
         slots = np.full(BATCH, -1)
-        loss, _ = index_batch_loss(network, target, features, target_features, batch, slots, config)
+        loss, _ = index_batch_loss(network, target_q, features, batch, slots, config)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()

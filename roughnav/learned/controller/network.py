@@ -15,6 +15,7 @@ from contextlib import nullcontext
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from roughnav.learned.encoder import VIEW_FEATURES, ViewEncoder, views_to_tensor
@@ -70,6 +71,30 @@ class GoalQNetwork(nn.Module):
             raise RuntimeError("this network has no reach head (oracle variant)")
         logits = self.reach_head(torch.cat([obs_features, goal_features], dim=1))
         return torch.log_softmax(logits, dim=1)
+
+    # The first layer of each head acts on [obs, goal]; W [obs | goal] x = W_obs obs + W_goal goal.
+    # Projecting each distinct panorama once and adding projections per row is the same
+    # function, and it needs one 4096-wide product per distinct panorama instead of one
+    # 8192-wide product per batch row; the target network's projections of every cell can be
+    # cached between hard target updates.
+    def project(self, features: torch.Tensor, part: str, head: str = "q") -> torch.Tensor:
+        """First-layer partial product of a head for observation or goal features."""
+        layer = (self.q_head if head == "q" else self.reach_head)[0]  # type: ignore[index]
+        if part == "obs":
+            return F.linear(features, layer.weight[:, :PANORAMA_FEATURES])
+        return F.linear(features, layer.weight[:, PANORAMA_FEATURES:], layer.bias)
+
+    def q_from_projections(self, obs_proj: torch.Tensor, goal_proj: torch.Tensor) -> torch.Tensor:
+        """Q-values from per-row observation and goal projections."""
+        return self.q_head[2](F.relu(obs_proj + goal_proj))
+
+    def reach_from_projections(
+        self, obs_proj: torch.Tensor, goal_proj: torch.Tensor
+    ) -> torch.Tensor:
+        """Reach log-probabilities from per-row projections of the reach head."""
+        if self.reach_head is None:
+            raise RuntimeError("this network has no reach head (oracle variant)")
+        return torch.log_softmax(self.reach_head[2](F.relu(obs_proj + goal_proj)), dim=1)
 
     def forward(self, observations: np.ndarray, goals: np.ndarray) -> torch.Tensor:
         """Q-values for raw panoramas (no deduplication)."""

@@ -123,32 +123,61 @@ def relabel_slots(
     return np.where(relabel, rng.integers(0, pool_size, batch_size), -1)
 
 
-def _next_features(
-    network: GoalQNetwork,
-    features: _Features,
-    known_keys: np.ndarray,
-    next_keys: np.ndarray,
-    known_features: torch.Tensor,
-) -> torch.Tensor:
-    """Online features of next observations, reusing rows already encoded with gradients."""
-    lookup = {tuple(int(v) for v in k): i for i, k in enumerate(known_keys)}
-    rows = np.array([lookup.get(tuple(int(v) for v in k), -1) for k in next_keys])
-    out = torch.empty(len(next_keys), known_features.shape[1])
-    hit = rows >= 0
-    if hit.any():
-        out[torch.as_tensor(hit)] = known_features.detach()[torch.as_tensor(rows[hit])]
-    if (~hit).any():
-        images, inverse = features.gather(next_keys[~hit])
-        with torch.no_grad():
-            out[torch.as_tensor(~hit)] = network.encode(images)[torch.as_tensor(inverse)]
-    return out
+class TargetProjector:
+    """The target network's first-layer projections for batch keys.
+
+    With hard target updates every cell's (and pooled goal's) projections are computed once
+    per target copy (``rebuild``); otherwise each call encodes the batch's distinct panoramas.
+    """
+
+    def __init__(self, target: GoalQNetwork, features: _Features) -> None:
+        self.target = target
+        self.features = features
+        self._rows: dict[tuple[int, int, int], int] | None = None
+        self._obs: torch.Tensor | None = None
+        self._goal: torch.Tensor | None = None
+
+    def invalidate(self) -> None:
+        """Forget the cached projections (the target or the goal pool changed)."""
+        self._rows = None
+
+    @property
+    def cached(self) -> bool:
+        """Whether projections are cached."""
+        return self._rows is not None
+
+    @torch.no_grad()
+    def rebuild(self, keys: np.ndarray) -> None:
+        """Cache the projections of every key (distinct rows of keys)."""
+        images, _ = self.features.gather(keys)
+        feats = torch.cat(
+            [self.target.encode(images[i : i + 512]) for i in range(0, len(images), 512)]
+        )
+        unique = np.unique(keys, axis=0)
+        self._rows = {tuple(int(v) for v in k): i for i, k in enumerate(unique)}
+        self._obs = self.target.project(feats, "obs")
+        self._goal = self.target.project(feats, "goal")
+
+    @torch.no_grad()
+    def __call__(self, next_keys: np.ndarray, goal_keys: np.ndarray) -> torch.Tensor:
+        """Target Q-values Q_target(s', ., g) for the batch."""
+        if self._rows is not None:
+            n = torch.as_tensor([self._rows[tuple(int(v) for v in k)] for k in next_keys])
+            g = torch.as_tensor([self._rows[tuple(int(v) for v in k)] for k in goal_keys])
+            return self.target.q_from_projections(self._obs[n], self._goal[g])  # type: ignore[index]
+        keys = np.concatenate([next_keys, goal_keys])
+        images, inverse = self.features.gather(keys)
+        feats = self.target.encode(images)
+        b = len(next_keys)
+        obs = self.target.project(feats, "obs")[torch.as_tensor(inverse[:b])]
+        goal = self.target.project(feats, "goal")[torch.as_tensor(inverse[b:])]
+        return self.target.q_from_projections(obs, goal)
 
 
 def index_batch_loss(
     network: GoalQNetwork,
-    target: GoalQNetwork,
+    target_q: Callable[[np.ndarray, np.ndarray], torch.Tensor],
     features: _Features,
-    target_features: Callable[[np.ndarray], torch.Tensor],
     batch: Any,
     slots: np.ndarray,
     config: ControllerConfig,
@@ -156,31 +185,54 @@ def index_batch_loss(
 ) -> tuple[torch.Tensor, float | None]:
     """Double-DQN TD loss (+ the reach head's NLL for pred) of an index batch.
 
-    With ``deduplicate`` every distinct panorama of the batch is encoded once; without it every
-    row is encoded as it comes (the plain implementation, kept to test the equivalence).
+    With ``deduplicate`` every distinct panorama of the batch is encoded and projected once;
+    without it every row is encoded as it comes and the heads run on concatenated features
+    (the plain implementation, kept to test the equivalence).
     """
     minus = np.full_like(batch.cell, -1)
     obs_keys = np.stack([batch.maze, batch.cell, minus], 1)
     next_keys = np.stack([batch.maze, batch.next_cell, minus], 1)
     goal_keys = np.stack([batch.maze, batch.goal_cell, slots], 1)
     b = len(batch.cell)
+    next_target = target_q(next_keys, goal_keys)
     if deduplicate:
-        # Gradients flow only through observations and goals; next observations (used for
-        # the double-DQN argmax) that are neither are encoded without building a graph.
-        grad_keys = np.concatenate([obs_keys, goal_keys])
+        # Gradients flow through observations and goals (and next observations for the reach
+        # head); other next observations only feed the double-DQN argmax, without a graph.
+        parts = [obs_keys, goal_keys] + ([next_keys] if config.pred else [])
+        grad_keys = np.concatenate(parts)
         images, inverse = features.gather(grad_keys)
-        feats = network.encode(images)[torch.as_tensor(inverse)]
-        f_obs, f_goal = feats[:b], feats[b:]
-        f_next = _next_features(network, features, grad_keys, next_keys, feats)
+        feats = network.encode(images)
+        p_obs, p_goal = network.project(feats, "obs"), network.project(feats, "goal")
+        i_obs = torch.as_tensor(inverse[:b])
+        i_goal = torch.as_tensor(inverse[b : 2 * b])
+        q = network.q_from_projections(p_obs[i_obs], p_goal[i_goal])
+        with torch.no_grad():
+            rows = {tuple(int(v) for v in k): i for k, i in zip(grad_keys, inverse, strict=True)}
+            found = np.array([rows.get(tuple(int(v) for v in k), -1) for k in next_keys])
+            p_next = torch.empty(b, p_obs.shape[1])
+            hit = torch.as_tensor(found >= 0)
+            if hit.any():
+                p_next[hit] = p_obs.detach()[torch.as_tensor(found[found >= 0])]
+            if (~hit).any():
+                extra, extra_inv = features.gather(next_keys[found < 0])
+                extra_proj = network.project(network.encode(extra), "obs")
+                p_next[~hit] = extra_proj[torch.as_tensor(extra_inv)]
+            next_online = network.q_from_projections(p_next, p_goal.detach()[i_goal])
+        logp = None
+        if config.pred:
+            i_next = torch.as_tensor(inverse[2 * b :])
+            r_obs = network.project(feats, "obs", head="reach")[i_next]
+            r_goal = network.project(feats, "goal", head="reach")[i_goal]
+            logp = network.reach_from_projections(r_obs, r_goal)
     else:
         keys = np.concatenate([obs_keys, next_keys, goal_keys])
         images, inverse = features.gather(keys)
         feats = network.encode(images[inverse])
         f_obs, f_next, f_goal = feats[:b], feats[b : 2 * b], feats[2 * b :]
-    q = network.q_values(f_obs, f_goal)
-    with torch.no_grad():
-        next_online = network.q_values(f_next.detach(), f_goal.detach())
-        next_target = target.q_values(target_features(next_keys), target_features(goal_keys))
+        q = network.q_values(f_obs, f_goal)
+        with torch.no_grad():
+            next_online = network.q_values(f_next, f_goal)
+        logp = network.reach_logits(f_next, f_goal) if config.pred else None
     y = double_dqn_targets(
         torch.as_tensor(batch.reward),
         torch.as_tensor(batch.done),
@@ -190,8 +242,7 @@ def index_batch_loss(
     )
     loss = td_loss(q, torch.as_tensor(batch.action), y, config.loss)
     accuracy = None
-    if config.pred:
-        logp = network.reach_logits(f_next, f_goal)
+    if logp is not None:
         label = torch.as_tensor(batch.done).long()
         loss = loss + config.reach_weight * F.nll_loss(logp, label)
         accuracy = float((logp.argmax(1) == label).float().mean())
@@ -279,31 +330,14 @@ def _train_controller(
                 eval_views[i] = pools[i][eval_sets[i][1], 0]
 
     features = _Features(panoramas, pools)
-    target_cache: dict[tuple[int, int, int], int] | None = None
-    target_table: torch.Tensor | None = None
+    target_q = TargetProjector(target, features)
 
-    def rebuild_target_cache() -> None:
-        nonlocal target_cache, target_table
+    def all_keys() -> np.ndarray:
         keys = [(m, c, -1) for m, p in enumerate(panoramas) for c in range(len(p))]
         for m, pool in enumerate(pools):
             if pool is not None:
                 keys += [(m, c, k) for c in range(pool.shape[0]) for k in range(pool.shape[1])]
-        images, _ = features.gather(np.asarray(keys))
-        with torch.no_grad():
-            table = torch.cat(
-                [target.encode(images[i : i + 512]) for i in range(0, len(images), 512)]
-            )
-        uniq = np.unique(np.asarray(keys), axis=0)
-        target_cache = {tuple(int(v) for v in k): i for i, k in enumerate(uniq)}
-        target_table = table
-
-    def target_features(keys: np.ndarray) -> torch.Tensor:
-        if config.target_update == "hard" and target_cache is not None:
-            rows = [target_cache[tuple(int(v) for v in k)] for k in keys]
-            return target_table[rows]  # type: ignore[index]
-        images, inverse = features.gather(keys)
-        with torch.no_grad():
-            return target.encode(images)[inverse]
+        return np.asarray(keys)
 
     refresh_pools(0)
     history: list[dict[str, float]] = []
@@ -348,17 +382,15 @@ def _train_controller(
             cell_i, steps_in_episode = start_i, 0
         if generator is not None and step % config.pool_refresh == 0:
             refresh_pools(step // config.pool_refresh)
-            target_cache = None
+            target_q.invalidate()
         if step >= config.learning_starts and step % config.update_every == 0:
-            if config.target_update == "hard" and target_cache is None:
-                rebuild_target_cache()
+            if config.target_update == "hard" and not target_q.cached:
+                target_q.rebuild(all_keys())
             batch = replay.sample(config.batch_size, rng)
             slots = relabel_slots(
                 config.batch_size, config.relabel_proportion, config.pool_size, rng
             )
-            loss, accuracy = index_batch_loss(
-                network, target, features, target_features, batch, slots, config
-            )
+            loss, accuracy = index_batch_loss(network, target_q, features, batch, slots, config)
             if accuracy is not None:
                 reach_acc.append(accuracy)
             optimiser.zero_grad(set_to_none=True)
@@ -370,7 +402,7 @@ def _train_controller(
                 soft_update(target, network, config.tau)
         if config.target_update == "hard" and step % config.target_period == 0:
             hard_update(target, network)
-            target_cache = None
+            target_q.invalidate()
         if step % config.eval_every == 0 or step == config.total_steps:
             row = {
                 "step": float(step),
