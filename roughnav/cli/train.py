@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import typer
+from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from roughnav.cli.parsing import parse_maze_spec
@@ -15,12 +16,14 @@ train_app = typer.Typer(help="Train the learned components.", no_args_is_help=Tr
 
 
 def _progress() -> Progress:
+    """Progress bars on stderr, so that --json output stays clean on stdout."""
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total}"),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
+        console=Console(stderr=True),
     )
 
 
