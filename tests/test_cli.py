@@ -31,6 +31,10 @@ def test_maze_export_then_show_file(tmp_path, capsys):
         (["maze", "show", "9", "0", "--noise", "1.5"], "outside [0, 1]"),
         (["maze", "show", "9", "0", "--noise-kind", "salt"], "unknown noise kind 'salt'"),
         (["maze", "show", "9", "0", "--bogus"], "No such option"),
+        (["train", "cvae", "--config", "nope"], "unknown CVAE config 'nope'"),
+        (["train", "controller", "--config", "nope"], "unknown controller config 'nope'"),
+        (["train", "controller", "--relabel", "0.5"], "--relabel > 0 needs --cvae"),
+        (["train", "controller", "--env", "water"], "unknown env 'water'"),
     ],
 )
 def test_bad_inputs_get_one_line_errors(args, message, capsys):
