@@ -167,13 +167,12 @@ def evaluate(
     rows = []
     for block in blocks:
         maze = block.maze
-        seed = maze.name.rsplit("-", 1)[-1]
         for task, record in zip(block.tasks, block.records, strict=True):
             rows.append(
                 {
                     "method": method.name,
                     "maze_size": maze.height,
-                    "maze_seed": int(seed) if seed.isdigit() else -1,
+                    "maze_seed": maze.seed,
                     "maze": maze.name,
                     "train_seed": block.train_seed,
                     "distance": block.distance,

@@ -35,6 +35,8 @@ class Maze:
     walls: np.ndarray
     name: str
     texture_seed: int = field(default=0)
+    seed: int = field(default=-1)
+    """The generator seed (labmaze); -1 for a maze read from a file."""
 
     def __post_init__(self) -> None:
         walls = np.array(self.walls, dtype=bool, copy=True)

@@ -40,4 +40,9 @@ def generate_maze(size: int, seed: int) -> Maze:
     walls[0, :] = walls[-1, :] = walls[:, 0] = walls[:, -1] = True
     # labmaze mazes come with their border; a texture seed of (size, seed) keeps two sizes
     # with the same seed from sharing wall textures.
-    return Maze(walls=walls, name=f"labmaze-{size}-{seed}", texture_seed=size * 1_000_003 + seed)
+    return Maze(
+        walls=walls,
+        name=f"labmaze-{size}-{seed}",
+        texture_seed=size * 1_000_003 + seed,
+        seed=int(seed),
+    )

@@ -93,10 +93,11 @@ CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
         eval_every=2_500,
     ),
     # roughnav's CPU profile (NOTES 3 feasibility run): short local episodes, lr 1e-3, hard
-    # target every 250 updates, 2 env steps an update; minutes on 2 cores.
+    # target every 250 updates, 2 env steps an update; about 10 minutes on 2 cores. (Measured:
+    # one-step success 1.0 by 3,000 steps on a 13x13 maze, with or without the reach head.)
     "quick": ControllerConfig(
         lr=1e-3,
-        total_steps=8_000,
+        total_steps=4_000,
         learning_starts=500,
         update_every=2,
         target_update="hard",
