@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -293,8 +293,3 @@ def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
     model.load_state_dict(data["state_dict"])
     model.eval()
     return CVAETrainResult(model=model, config=config, history=list(data["history"]))
-
-
-def quick(config: CVAEConfig, **changes: Any) -> CVAEConfig:
-    """A copy of a config with changes (for profiles)."""
-    return replace(config, **changes)
