@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -137,19 +138,25 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
     }
 
 
+def _best_of(measure: Callable[[], dict[str, float]], key: str, repeats: int) -> dict[str, float]:
+    """The measurement with the highest ``key`` of ``repeats`` runs (timeit's best-of rule)."""
+    return max((measure() for _ in range(repeats)), key=lambda r: r[key])
+
+
 def bench_train(quick: bool = False) -> dict[str, Any]:
     """All keys of the training benchmark (13x13, and the ratio on 21x21)."""
     torch.set_num_threads(2)
-    n = 10 if quick else 30
+    n, repeats = (10, 1) if quick else (30, 2)
     result: dict[str, Any] = {}
-    result.update(ours_updates_per_s(13, n))
-    result.update(sb3_updates_per_s(13, n))
-    result["speedup_vs_sb3"] = result["updates_per_s"] / result["sb3_updates_per_s"]
-    ours21 = ours_updates_per_s(21, n)["updates_per_s"]
-    sb21 = sb3_updates_per_s(21, n)["sb3_updates_per_s"]
-    result["updates_per_s_21"] = ours21
-    result["sb3_updates_per_s_21"] = sb21
-    result["speedup_vs_sb3_21"] = ours21 / sb21
+    for size, suffix in ((13, ""), (21, "_21")):
+        ours = _best_of(lambda s=size: ours_updates_per_s(s, n), "updates_per_s", repeats)
+        sb3 = _best_of(lambda s=size: sb3_updates_per_s(s, n), "sb3_updates_per_s", repeats)
+        if not suffix:
+            result.update(ours)
+            result.update(sb3)
+        result[f"updates_per_s{suffix}"] = ours["updates_per_s"]
+        result[f"sb3_updates_per_s{suffix}"] = sb3["sb3_updates_per_s"]
+        result[f"speedup_vs_sb3{suffix}"] = ours["updates_per_s"] / sb3["sb3_updates_per_s"]
     result["replay_fraction_of_sb3"] = (
         result["replay_bytes_per_transition"] / result["sb3_replay_bytes_per_transition"]
     )

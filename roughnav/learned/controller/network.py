@@ -77,12 +77,17 @@ class GoalQNetwork(nn.Module):
     # function, and it needs one 4096-wide product per distinct panorama instead of one
     # 8192-wide product per batch row; the target network's projections of every cell can be
     # cached between hard target updates.
-    def project(self, features: torch.Tensor, part: str, head: str = "q") -> torch.Tensor:
-        """First-layer partial product of a head for observation or goal features."""
+    def project(self, features: torch.Tensor, head: str = "q") -> tuple[torch.Tensor, torch.Tensor]:
+        """First-layer partial products (observation part, goal part + bias) of a head."""
         layer = (self.q_head if head == "q" else self.reach_head)[0]  # type: ignore[index]
-        if part == "obs":
-            return F.linear(features, layer.weight[:, :PANORAMA_FEATURES])
-        return F.linear(features, layer.weight[:, PANORAMA_FEATURES:], layer.bias)
+        # The (hidden, 8192) weight viewed as (2 * hidden, 4096) interleaves the observation and
+        # goal rows. One product against the view gives both parts, and the view's backward is
+        # free (slicing the weight instead materialises a zero weight-sized gradient per slice,
+        # a third of an update's time).
+        hidden = layer.weight.shape[0]
+        both = F.linear(features, layer.weight.view(2 * hidden, PANORAMA_FEATURES))
+        both = both.view(-1, hidden, 2)
+        return both[:, :, 0], both[:, :, 1] + layer.bias
 
     def q_from_projections(self, obs_proj: torch.Tensor, goal_proj: torch.Tensor) -> torch.Tensor:
         """Q-values from per-row observation and goal projections."""

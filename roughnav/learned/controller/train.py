@@ -155,8 +155,7 @@ class TargetProjector:
         )
         unique = np.unique(keys, axis=0)
         self._rows = {tuple(int(v) for v in k): i for i, k in enumerate(unique)}
-        self._obs = self.target.project(feats, "obs")
-        self._goal = self.target.project(feats, "goal")
+        self._obs, self._goal = self.target.project(feats)
 
     @torch.no_grad()
     def __call__(self, next_keys: np.ndarray, goal_keys: np.ndarray) -> torch.Tensor:
@@ -169,8 +168,9 @@ class TargetProjector:
         images, inverse = self.features.gather(keys)
         feats = self.target.encode(images)
         b = len(next_keys)
-        obs = self.target.project(feats, "obs")[torch.as_tensor(inverse[:b])]
-        goal = self.target.project(feats, "goal")[torch.as_tensor(inverse[b:])]
+        p_obs, p_goal = self.target.project(feats)
+        obs = p_obs[torch.as_tensor(inverse[:b])]
+        goal = p_goal[torch.as_tensor(inverse[b:])]
         return self.target.q_from_projections(obs, goal)
 
 
@@ -202,7 +202,7 @@ def index_batch_loss(
         grad_keys = np.concatenate(parts)
         images, inverse = features.gather(grad_keys)
         feats = network.encode(images)
-        p_obs, p_goal = network.project(feats, "obs"), network.project(feats, "goal")
+        p_obs, p_goal = network.project(feats)
         i_obs = torch.as_tensor(inverse[:b])
         i_goal = torch.as_tensor(inverse[b : 2 * b])
         q = network.q_from_projections(p_obs[i_obs], p_goal[i_goal])
@@ -215,14 +215,14 @@ def index_batch_loss(
                 p_next[hit] = p_obs.detach()[torch.as_tensor(found[found >= 0])]
             if (~hit).any():
                 extra, extra_inv = features.gather(next_keys[found < 0])
-                extra_proj = network.project(network.encode(extra), "obs")
+                extra_proj = network.project(network.encode(extra))[0]
                 p_next[~hit] = extra_proj[torch.as_tensor(extra_inv)]
             next_online = network.q_from_projections(p_next, p_goal.detach()[i_goal])
         logp = None
         if config.pred:
             i_next = torch.as_tensor(inverse[2 * b :])
-            r_obs = network.project(feats, "obs", head="reach")[i_next]
-            r_goal = network.project(feats, "goal", head="reach")[i_goal]
+            r_obs, r_goal = network.project(feats, head="reach")
+            r_obs, r_goal = r_obs[i_next], r_goal[i_goal]
             logp = network.reach_from_projections(r_obs, r_goal)
     else:
         keys = np.concatenate([obs_keys, next_keys, goal_keys])
