@@ -1,1 +1,1 @@
-"""Baselines: random policy, SB3 HER and Map Planner (issue 5)."""
+"""Baselines: the random policy (roughnav.planning.RandomController), SB3 HER and Map Planner."""

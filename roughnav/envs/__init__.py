@@ -9,12 +9,13 @@ from gymnasium.envs.registration import register, registry
 from roughnav.envs.common import channels_to_panorama, choose_start_goal, panorama_to_channels
 from roughnav.envs.continuous import ContinuousMazeEnv
 from roughnav.envs.discrete import DEFAULT_MAX_STEPS, DiscreteMazeEnv
-from roughnav.envs.goal import GoalMazeEnv
+from roughnav.envs.goal import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv
 
 ENV_IDS = {
     "roughnav/Discrete-v0": "roughnav.envs.discrete:DiscreteMazeEnv",
     "roughnav/GoalDiscrete-v0": "roughnav.envs.goal:GoalMazeEnv",
     "roughnav/Continuous-v0": "roughnav.envs.continuous:ContinuousMazeEnv",
+    "roughnav/GoalContinuous-v0": "roughnav.envs.goal:GoalContinuousEnv",
 }
 
 
@@ -29,6 +30,8 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = [
+    "AlternatingGoalEnv",
+    "GoalContinuousEnv",
     "DEFAULT_MAX_STEPS",
     "ENV_IDS",
     "ContinuousMazeEnv",

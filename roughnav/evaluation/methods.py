@@ -116,6 +116,7 @@ class LearnedMethod:
 
 
 _PARTS: dict[tuple[str, str | None], tuple[Any, Any]] = {}
+"""Loaded checkpoints, shared by every maze of an evaluation."""
 
 
 def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
@@ -150,11 +151,106 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
     return build
 
 
+_NO_PLANNER = NavigatorConfig(planner=Planner.NONE)
+
+
+def _checkpoint(path: str | None, method: str) -> str:
+    from pathlib import Path
+
+    if path is None:
+        raise RoughnavError(f"method {method} needs a checkpoint (--checkpoint or --train-config)")
+    if not Path(path).is_file():
+        raise RoughnavError(f"checkpoint {path} does not exist")
+    return str(path)
+
+
+@dataclass(frozen=True)
+class HERMethod:
+    """The HER baseline from a checkpoint: the SB3 policy driven straight at the goal.
+
+    Greedy by default; ``epsilon`` > 0 evaluates epsilon-greedy (the paper remarks that greedy
+    HER can do worse than random in large mazes).
+    """
+
+    checkpoint: str
+    epsilon: float = 0.0
+    name: str = "her"
+    navigator: NavigatorConfig = _NO_PLANNER
+
+    def setup(
+        self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
+    ) -> MethodSetup:
+        """The loaded policy as a controller; no planner, the goal panorama as its goal."""
+        from roughnav.baselines.her import HERController, load_her
+
+        key = ("her", self.checkpoint)
+        if key not in _PARTS:
+            _PARTS[key] = (load_her(self.checkpoint).policy, None)
+        policy = _PARTS[key][0]
+        return MethodSetup(
+            HERController(policy, self.epsilon, seed=train_seed), None, self.navigator
+        )
+
+
+@dataclass(frozen=True)
+class MapPlannerMethod:
+    """Map Planner from a checkpoint, on the true state (the paper's advantage for it).
+
+    In a training maze the landmarks come from the checkpoint's achieved goals; in an unseen
+    maze from ``seed_states`` true states of that maze. Planner options override the
+    checkpoint's (n_landmarks, clip, heat, ...).
+    """
+
+    checkpoint: str
+    planner_options: tuple[tuple[str, Any], ...] = ()
+    name: str = "map-planner"
+    navigator: NavigatorConfig = _NO_PLANNER
+
+    def setup(
+        self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
+    ) -> MethodSetup:
+        """A MapPlannerController for this maze (its graph is built here)."""
+        from roughnav.baselines.mapplanner import MapPlannerController, load_map_planner
+
+        key = ("map-planner", self.checkpoint)
+        if key not in _PARTS:
+            _PARTS[key] = (load_map_planner(self.checkpoint), None)
+        trained = _PARTS[key][0]
+        config = replace(trained.config, **dict(self.planner_options))
+        pool = trained.pools.get(maze.digest)
+        controller = MapPlannerController(trained.network, config, maze, pool, seed=train_seed)
+        return MethodSetup(controller, None, self.navigator)
+
+
+def _her(checkpoint: str | None = None, epsilon: float = 0.0, name: str = "her") -> Method:
+    return HERMethod(_checkpoint(checkpoint, "her"), float(epsilon), name)
+
+
+def _map_planner(
+    checkpoint: str | None = None, name: str = "map-planner", **planner_options: Any
+) -> Method:
+    from dataclasses import fields
+
+    from roughnav.baselines.mapplanner import MapPlannerConfig
+
+    allowed = {"n_landmarks", "initial_sample", "clip", "heat", "iterations", "goal_near"}
+    allowed |= {"seed_states"}
+    unknown = sorted(set(planner_options) - allowed)
+    if unknown or not allowed <= {f.name for f in fields(MapPlannerConfig)}:
+        raise RoughnavError(
+            f"unknown map-planner option(s) {', '.join(unknown)}: use {', '.join(sorted(allowed))}"
+        )
+    options = tuple(sorted(planner_options.items()))
+    return MapPlannerMethod(_checkpoint(checkpoint, "map-planner"), options, name)
+
+
 METHODS: dict[str, Callable[..., Method]] = {
     "random": RandomMethod,
     "scripted": ScriptedMethod,
     "our-oracle": _learned(ReachSignal.ORACLE),
     "our-pred": _learned(ReachSignal.PRED),
+    "her": _her,
+    "map-planner": _map_planner,
 }
 
 

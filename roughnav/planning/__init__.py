@@ -8,7 +8,12 @@ from roughnav.planning.instruments import (
     directed_edges,
     sample_failing_edges,
 )
-from roughnav.planning.interfaces import LandmarkGenerator, LocalController, PatchGenerator
+from roughnav.planning.interfaces import (
+    LandmarkGenerator,
+    LocalController,
+    PatchGenerator,
+    StateController,
+)
 from roughnav.planning.navigator import (
     ActRequest,
     EpisodeRecord,
@@ -28,6 +33,7 @@ from roughnav.planning.topomap import (
 )
 
 __all__ = [
+    "StateController",
     "CONTINUOUS_MAX_FAILURES",
     "TILE_MAX_FAILURES",
     "ActRequest",

@@ -39,6 +39,26 @@ class LocalController(Protocol):
         ...
 
 
+@runtime_checkable
+class StateController(Protocol):
+    """A controller that acts on true world states (Map Planner's input in the paper).
+
+    The navigator hands it the robot's and the final goal's (x, y) instead of panoramas.
+    """
+
+    def act_from_states(
+        self, states: np.ndarray, goal_states: np.ndarray, keys: list[int]
+    ) -> np.ndarray:
+        """Actions (B,) for (B, 2) robot states and (B, 2) goal states, in tiles."""
+        ...
+
+    def reach_probability(
+        self, observations: np.ndarray, goals: np.ndarray, keys: list[int]
+    ) -> np.ndarray | None:
+        """Always None: a state controller has no reach head."""
+        ...
+
+
 class PatchGenerator:
     """Base of generators that see only the 3x3 patch: (patch, direction) -> view."""
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Cell
-from roughnav.planning.interfaces import LandmarkGenerator, LocalController
+from roughnav.planning.interfaces import LandmarkGenerator, LocalController, StateController
 from roughnav.planning.topomap import TILE_MAX_FAILURES, TopologicalMap
 from roughnav.sim.renderer import cell_centre
 
@@ -79,10 +79,17 @@ class NavigatorConfig:
 
 @dataclass(frozen=True)
 class ActRequest:
-    """The episode asks for one action towards goal."""
+    """The episode asks for one action towards goal.
+
+    ``state`` is the robot's true state (world (x, y) in tiles, plus the velocity in the
+    continuous env) and ``goal_state`` the final goal's (x, y): only a ``StateController``
+    (Map Planner, which the paper gives the true state) reads them.
+    """
 
     observation: np.ndarray
     goal: np.ndarray
+    state: tuple[float, ...] = (0.0, 0.0)
+    goal_state: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -125,6 +132,22 @@ class _Robot:
         self.record = EpisodeRecord(start=start, goal=goal, trajectory=[self.info["cell"]])
 
     @property
+    def state(self) -> tuple[float, ...]:
+        """True state: (x, y, vx, vy) in the continuous env, the tile centre (x, y) on tiles."""
+        if "position" in self.info:
+            return tuple(self.info["position"]) + tuple(self.info["velocity"])
+        return cell_centre(self.env.maze, self.info["cell"])
+
+    @property
+    def goal_state(self) -> tuple[float, float]:
+        """True world (x, y) of the final goal tile's centre."""
+        return cell_centre(self.env.maze, self.record.goal)
+
+    def request(self, goal_view: np.ndarray) -> ActRequest:
+        """An action request towards goal_view, carrying the true states."""
+        return ActRequest(self.obs, goal_view, self.state, self.goal_state)
+
+    @property
     def out_of_budget(self) -> bool:
         return self.record.steps >= self.budget
 
@@ -161,7 +184,7 @@ def _go_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: NavigatorCo
     for _ in range(config.steps_per_landmark):
         if robot.done or robot.out_of_budget:
             return False
-        action = yield ActRequest(robot.obs, goal_view)
+        action = yield robot.request(goal_view)
         robot.step(action)
         if robot.done:
             return robot.record.success
@@ -191,7 +214,7 @@ def navigate(
     if config.planner is Planner.NONE:
         goal_view = robot.env.goal_panorama
         while not robot.done and not robot.out_of_budget:
-            action = yield ActRequest(robot.obs, goal_view)
+            action = yield robot.request(goal_view)
             robot.step(action)
         return record
 
@@ -267,7 +290,12 @@ def run_lockstep(
         acts = [i for i in ids if isinstance(pending[i], ActRequest)]
         reaches = [i for i in ids if isinstance(pending[i], ReachRequest)]
         answers: dict[int, Any] = {}
-        if acts:
+        if acts and isinstance(controller, StateController):
+            states = np.array([pending[i].state for i in acts], dtype=np.float32)
+            goal_states = np.array([pending[i].goal_state for i in acts], dtype=np.float32)
+            actions = controller.act_from_states(states, goal_states, [keys[i] for i in acts])
+            answers.update(zip(acts, (int(a) for a in actions), strict=True))
+        elif acts:
             obs = np.stack([pending[i].observation for i in acts])
             goals = np.stack([pending[i].goal for i in acts])
             actions = controller.act(obs, goals, [keys[i] for i in acts])

@@ -1,0 +1,302 @@
+"""The HER baseline: stable-baselines3 DQN with HerReplayBuffer on the goal-conditioned envs.
+
+Observation and goal are panoramas; the features extractor is our controller's per-view
+encoder (SB3's NatureCNN needs >= 36x36). Pitfalls measured here (NOTES 3): learning_starts
+must exceed the episode length; a float ``n_sampled_goal = p / (1 - p)`` gives relabel ratio
+p; SB3's DQN is not double DQN. Checkpoints hold the policy's weights and our config only, so
+they load without the training env (SB3's own loader needs one for HerReplayBuffer).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from roughnav.baselines.extractor import PanoramaGoalExtractor
+from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
+from roughnav.errors import RoughnavError
+from roughnav.maze import Maze
+from roughnav.storage import atomic_write_bytes
+
+Progress = Callable[[int, int, dict[str, float]], None]
+ENVS = ("discrete", "continuous")
+STRATEGIES = ("future", "final", "episode")
+
+
+@dataclass(frozen=True)
+class HERConfig:
+    """SB3 DQN + HER settings (every one reaches SB3 unchanged)."""
+
+    env: str = "discrete"
+    total_steps: int = 20_000
+    episode_length: int = 50
+    """Training episodes: random start and goal anywhere in the maze, this many steps."""
+    switch_every: int = 100
+    """Multi-maze training: episodes before the next maze."""
+    buffer_size: int = 5_000
+    """Transitions; about 147 KB each as SB3 stores pixels (NOTES 3)."""
+    batch_size: int = 32
+    learning_rate: float = 1e-4
+    gamma: float = 0.99
+    learning_starts: int = 1_000
+    train_freq: int = 4
+    gradient_steps: int = 1
+    target_update_interval: int = 1_000
+    exploration_fraction: float = 0.5
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.05
+    n_sampled_goal: float = 4.0
+    """HER's k: relabelled goals per real one ('future' with k = 4 is the paper's)."""
+    relabel_ratio: float | None = None
+    """If set, overrides n_sampled_goal with p / (1 - p): the relabelled fraction p in [0, 1)."""
+    goal_selection_strategy: str = "future"
+    net_arch: tuple[int, ...] = (1024,)
+    reach_radius: float = 0.3
+    """continuous env only."""
+    log_every: int = 500
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
+        if self.goal_selection_strategy not in STRATEGIES:
+            raise RoughnavError(
+                f"unknown goal_selection_strategy {self.goal_selection_strategy!r}: "
+                f"use one of {', '.join(STRATEGIES)}"
+            )
+        if self.relabel_ratio is not None and not 0 <= self.relabel_ratio < 1:
+            raise RoughnavError(f"relabel_ratio {self.relabel_ratio} must be in [0, 1)")
+        if self.learning_starts <= self.episode_length:
+            raise RoughnavError(
+                f"learning_starts ({self.learning_starts}) must exceed episode_length "
+                f"({self.episode_length}): SB3's HER samples whole episodes"
+            )
+
+    @property
+    def k(self) -> float:
+        """The n_sampled_goal handed to SB3."""
+        if self.relabel_ratio is not None:
+            return self.relabel_ratio / (1.0 - self.relabel_ratio)
+        return self.n_sampled_goal
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict for checkpoints and tracking."""
+        d = asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HERConfig:
+        """Inverse of to_dict; unknown keys are an error."""
+        unknown = sorted(set(d) - {f.name for f in fields(cls)})
+        if unknown:
+            raise RoughnavError(f"unknown HER config keys: {', '.join(unknown)}")
+        d = dict(d)
+        if "net_arch" in d:
+            d["net_arch"] = tuple(d["net_arch"])
+        return cls(**d)
+
+
+HER_CONFIGS: dict[str, HERConfig] = {
+    "smoke": HERConfig(
+        total_steps=300,
+        episode_length=10,
+        buffer_size=300,
+        learning_starts=50,
+        target_update_interval=100,
+        log_every=100,
+    ),
+    "quick": HERConfig(),
+    "continuous-quick": HERConfig(
+        env="continuous", total_steps=10_000, episode_length=100, learning_starts=1_000
+    ),
+    "paper": HERConfig(
+        total_steps=1_000_000,
+        buffer_size=100_000,
+        batch_size=128,
+        train_freq=10,
+        exploration_fraction=0.2,
+        target_update_interval=10_000,
+    ),
+}
+
+
+def her_config(name: str, **changes: Any) -> HERConfig:
+    """A named HER config with changes applied."""
+    if name not in HER_CONFIGS:
+        raise RoughnavError(f"unknown HER config {name!r}: use one of {', '.join(HER_CONFIGS)}")
+    return replace(HER_CONFIGS[name], **changes)
+
+
+def _goal_env(maze: Maze, config: HERConfig) -> Any:
+    if config.env == "continuous":
+        return GoalContinuousEnv(
+            maze=maze, max_steps=config.episode_length, reach_radius=config.reach_radius
+        )
+    return GoalMazeEnv(maze=maze, max_steps=config.episode_length)
+
+
+def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) -> Any:
+    """The SB3 DQN with HerReplayBuffer on the mazes' goal env (alternating if several)."""
+    from stable_baselines3 import DQN, HerReplayBuffer
+
+    if env is None:
+        envs = [_goal_env(m, config) for m in mazes]
+        env = envs[0] if len(envs) == 1 else AlternatingGoalEnv(envs, config.switch_every)
+    return DQN(
+        "MultiInputPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        gamma=config.gamma,
+        train_freq=config.train_freq,
+        gradient_steps=config.gradient_steps,
+        target_update_interval=config.target_update_interval,
+        exploration_fraction=config.exploration_fraction,
+        exploration_initial_eps=config.exploration_initial_eps,
+        exploration_final_eps=config.exploration_final_eps,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={
+            "n_sampled_goal": config.k,
+            "goal_selection_strategy": config.goal_selection_strategy,
+        },
+        policy_kwargs={
+            "features_extractor_class": PanoramaGoalExtractor,
+            "net_arch": list(config.net_arch),
+        },
+        seed=config.seed,
+        device="cpu",
+    )
+
+
+@dataclass
+class HERTrainResult:
+    """The trained policy, its config and its training curve."""
+
+    policy: Any
+    config: HERConfig
+    history: list[dict[str, float]]
+    mazes: list[str]
+
+
+def train_her(
+    mazes: Sequence[Maze], config: HERConfig, progress: Progress | None = None
+) -> HERTrainResult:
+    """Train SB3 DQN + HER; the curve logs success_rate, epsilon and the TD loss."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    model = make_her_model(mazes, config)
+    history: list[dict[str, float]] = []
+
+    class _Curve(BaseCallback):
+        def _on_step(self) -> bool:
+            step = self.num_timesteps
+            if step % config.log_every == 0 or step == config.total_steps:
+                buffer = self.model.ep_success_buffer
+                loss = self.model.logger.name_to_value.get("train/loss", float("nan"))
+                row = {
+                    "step": float(step),
+                    "success_rate": float(np.mean(buffer)) if buffer else 0.0,
+                    "epsilon": float(self.model.exploration_rate),
+                    "loss": float(loss),
+                }
+                history.append(row)
+                if progress is not None:
+                    progress(step, config.total_steps, row)
+            return True
+
+    model.learn(total_timesteps=config.total_steps, callback=_Curve())
+    model.get_env().close()
+    return HERTrainResult(model.policy, config, history, [m.name for m in mazes])
+
+
+def _spaces(resolution: int) -> tuple[spaces.Dict, spaces.Discrete]:
+    image = spaces.Box(0, 255, (24, resolution, resolution), np.uint8)
+    names = ("observation", "achieved_goal", "desired_goal")
+    return spaces.Dict({k: image for k in names}), spaces.Discrete(4)
+
+
+def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
+    """Policy weights + config (+ curve), loadable without any env; atomic."""
+    buffer = io.BytesIO()
+    resolution = int(result.policy.observation_space["observation"].shape[-1])
+    torch.save(
+        {
+            "kind": "her",
+            "state_dict": result.policy.state_dict(),
+            "config": result.config.to_dict(),
+            "resolution": resolution,
+            "history": result.history,
+            "mazes": result.mazes,
+        },
+        buffer,
+    )
+    return atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def load_her(path: str | os.PathLike[str]) -> HERTrainResult:
+    """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed)."""
+    from stable_baselines3.dqn.policies import MultiInputPolicy
+
+    try:
+        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError) as error:
+        raise RoughnavError(f"cannot read HER checkpoint {path}: {error}") from None
+    if not isinstance(data, dict) or data.get("kind") != "her":
+        raise RoughnavError(f"{path} is not a HER checkpoint")
+    config = HERConfig.from_dict(data["config"])
+    observation_space, action_space = _spaces(int(data["resolution"]))
+    policy = MultiInputPolicy(
+        observation_space,
+        action_space,
+        lr_schedule=lambda _: config.learning_rate,
+        net_arch=list(config.net_arch),
+        features_extractor_class=PanoramaGoalExtractor,
+    )
+    policy.load_state_dict(data["state_dict"])
+    policy.set_training_mode(False)
+    return HERTrainResult(policy, config, data["history"], list(data["mazes"]))
+
+
+class HERController:
+    """A LocalController over an SB3 DQN policy: greedy, or epsilon-greedy if asked."""
+
+    def __init__(self, policy: Any, epsilon: float = 0.0, seed: int = 0) -> None:
+        self.policy, self.epsilon, self.seed = policy, float(epsilon), seed
+        self._streams: dict[int, np.random.Generator] = {}
+
+    def act(self, observations: np.ndarray, goals: np.ndarray, keys: list[int]) -> np.ndarray:
+        """Greedy actions of the Q-network, replaced at random with probability epsilon."""
+        obs = panorama_to_channels(observations)
+        batch = {
+            "observation": obs,
+            "achieved_goal": obs,
+            "desired_goal": panorama_to_channels(goals),
+        }
+        with torch.no_grad():
+            actions, _ = self.policy.predict(batch, deterministic=True)
+        actions = np.asarray(actions, dtype=np.int64).reshape(len(keys))
+        if self.epsilon > 0:
+            for i, key in enumerate(keys):
+                if key not in self._streams:
+                    self._streams[key] = np.random.default_rng([self.seed, key])
+                stream = self._streams[key]
+                if stream.random() < self.epsilon:
+                    actions[i] = stream.integers(4)
+        return actions
+
+    def reach_probability(
+        self, observations: np.ndarray, goals: np.ndarray, keys: list[int]
+    ) -> None:
+        """No reach head."""
+        return None

@@ -1,0 +1,301 @@
+"""Training Map Planner's UVFA with HER on true states (NOTES 2), discrete or continuous.
+
+Episodes start and aim anywhere in the maze, epsilon-greedy on Q. Replay keeps whole
+episodes; a sampled transition's goal is, with proportion k/(k+1), a state achieved later in
+the same episode ('future'). Reward -1 unless the next achieved state is within the threshold
+of the goal (then 0 and terminal). Double-DQN targets are clipped to [-1/(1-gamma), 0].
+The checkpoint keeps a pool of achieved goals per training maze: the landmark buffer.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from roughnav.baselines.mapplanner.config import MapPlannerConfig
+from roughnav.baselines.mapplanner.uvfa import UVFA, normalise
+from roughnav.learned.controller.dqn import double_dqn_targets, soft_update
+from roughnav.learned.runtime import deterministic_torch
+from roughnav.maze import Maze
+from roughnav.maze.core import Cell
+from roughnav.sim.physics import MazePhysics
+from roughnav.sim.renderer import cell_centre
+from roughnav.storage import atomic_write_bytes
+
+Progress = Callable[[int, int, dict[str, float]], None]
+
+
+class TileWorld:
+    """True-state stepping of the discrete env: tile centres, no rendering."""
+
+    state_dim = 2
+
+    def __init__(self, maze: Maze) -> None:
+        self.maze = maze
+        self.cell: Cell = (0, 0)
+
+    def reset(self, cell: Cell) -> np.ndarray:
+        """Place the robot on a tile; its state."""
+        self.cell = cell
+        return np.array(cell_centre(self.maze, cell), dtype=np.float32)
+
+    def step(self, action: int) -> np.ndarray:
+        """One tile move; the new state."""
+        self.cell = self.maze.step(self.cell, int(action))
+        return np.array(cell_centre(self.maze, self.cell), dtype=np.float32)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class PhysicsWorld:
+    """True-state stepping of the continuous env: the same sphere physics, no rendering."""
+
+    state_dim = 4
+
+    def __init__(self, maze: Maze) -> None:
+        self.maze = maze
+        self.physics = MazePhysics(maze)
+
+    def _state(self) -> np.ndarray:
+        return np.concatenate([self.physics.position, self.physics.velocity]).astype(np.float32)
+
+    def reset(self, cell: Cell) -> np.ndarray:
+        """Place the robot at rest at a tile centre; its state."""
+        self.physics.reset(*cell_centre(self.maze, cell))
+        return self._state()
+
+    def step(self, action: int) -> np.ndarray:
+        """One acceleration step; the new state."""
+        self.physics.step(int(action))
+        return self._state()
+
+    def close(self) -> None:
+        """Release the physics client."""
+        self.physics.close()
+
+
+def make_world(maze: Maze, env: str) -> TileWorld | PhysicsWorld:
+    """The true-state world of an env kind."""
+    return PhysicsWorld(maze) if env == "continuous" else TileWorld(maze)
+
+
+class EpisodeReplay:
+    """Whole fixed-length episodes: states (T+1, S), actions (T), goals (2), maze ids."""
+
+    def __init__(self, capacity: int, length: int, state_dim: int) -> None:
+        self.states = np.zeros((capacity, length + 1, state_dim), np.float32)
+        self.actions = np.zeros((capacity, length), np.int64)
+        self.goals = np.zeros((capacity, 2), np.float32)
+        self.mazes = np.zeros(capacity, np.int64)
+        self.capacity, self.length, self.size, self._next = capacity, length, 0, 0
+
+    def add(self, states: np.ndarray, actions: np.ndarray, goal: np.ndarray, maze: int) -> None:
+        """Store one episode."""
+        i = self._next
+        self.states[i], self.actions[i], self.goals[i], self.mazes[i] = states, actions, goal, maze
+        self._next = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(
+        self, n: int, her_k: int, threshold: float, rng: np.random.Generator
+    ) -> dict[str, np.ndarray]:
+        """A batch with 'future' relabelling at proportion her_k / (her_k + 1)."""
+        e = rng.integers(self.size, size=n)
+        t = rng.integers(self.length, size=n)
+        goals = self.goals[e].copy()
+        relabel = rng.random(n) < her_k / (her_k + 1)
+        future = t + 1 + (rng.random(n) * (self.length - t)).astype(np.int64)
+        future = np.minimum(future, self.length)
+        goals[relabel] = self.states[e[relabel], future[relabel], :2]
+        next_states = self.states[e, t + 1]
+        reached = np.linalg.norm(next_states[:, :2] - goals, axis=1) <= threshold
+        return {
+            "states": self.states[e, t],
+            "actions": self.actions[e, t],
+            "next_states": next_states,
+            "goals": goals,
+            "rewards": np.where(reached, 0.0, -1.0).astype(np.float32),
+            "dones": reached,
+            "mazes": self.mazes[e],
+            "relabelled": relabel,
+        }
+
+
+@dataclass
+class MapPlannerTrainResult:
+    """The trained UVFA, its config, the landmark pools and the training curve."""
+
+    network: UVFA
+    config: MapPlannerConfig
+    pools: dict[str, np.ndarray]
+    mazes: list[str]
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def _greedy(network: UVFA, states: np.ndarray, goals: np.ndarray, maze: Maze) -> np.ndarray:
+    with torch.no_grad():
+        q = network(
+            torch.from_numpy(normalise(states, maze)), torch.from_numpy(normalise(goals, maze))
+        )
+    return q.argmax(dim=1).numpy()
+
+
+def train_map_planner(
+    mazes: Sequence[Maze], config: MapPlannerConfig, progress: Progress | None = None
+) -> MapPlannerTrainResult:
+    """Train the UVFA on the mazes (alternating every switch_every episodes); seeded."""
+    with deterministic_torch(threads=torch.get_num_threads()):
+        return _train(list(mazes), config, progress)
+
+
+def _train(mazes: list[Maze], config: MapPlannerConfig, progress: Progress | None) -> Any:
+    rng = np.random.default_rng([config.seed, 17])
+    torch.manual_seed(config.seed)
+    worlds = [make_world(m, config.env) for m in mazes]
+    state_dim = worlds[0].state_dim
+    network = UVFA(state_dim, config.hidden)
+    target = copy.deepcopy(network)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.lr)
+    replay = EpisodeReplay(config.buffer_episodes, config.episode_length, state_dim)
+    history: list[dict[str, float]] = []
+    successes: list[float] = []
+    steps, episode, last_loss = 0, 0, float("nan")
+    report_every = max(config.total_steps // 20, 1)
+    while steps < config.total_steps:
+        m = (episode // config.switch_every) % len(mazes)
+        maze, world = mazes[m], worlds[m]
+        cells = maze.free_cells
+        i, j = rng.choice(len(cells), size=2, replace=False)
+        goal = np.array(cell_centre(maze, tuple(cells[j])), dtype=np.float32)
+        states = np.zeros((config.episode_length + 1, state_dim), np.float32)
+        actions = np.zeros(config.episode_length, np.int64)
+        states[0] = world.reset(tuple(int(v) for v in cells[i]))
+        success = False
+        for t in range(config.episode_length):
+            frac = min(steps / max(config.epsilon_decay_steps, 1), 1.0)
+            epsilon = config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+            if rng.random() < epsilon:
+                a = int(rng.integers(4))
+            else:
+                a = int(_greedy(network, states[t : t + 1], goal[None], maze)[0])
+            actions[t] = a
+            states[t + 1] = world.step(a)
+            success |= bool(np.linalg.norm(states[t + 1, :2] - goal) <= config.threshold)
+            steps += 1
+            if replay.size and steps >= config.learning_starts and steps % config.update_every == 0:
+                last_loss = _update(network, target, optimiser, replay, mazes, config, rng)
+                soft_update(target, network, config.tau)
+            if steps % report_every == 0 or steps == config.total_steps:
+                rate = float(np.mean(successes[-100:])) if successes else 0.0
+                row = {"step": float(steps), "loss": last_loss, "epsilon": epsilon}
+                row["success_rate"] = rate
+                history.append(row)
+                if progress is not None:
+                    progress(steps, config.total_steps, row)
+        replay.add(states, actions, goal, m)
+        successes.append(float(success))
+        episode += 1
+    pools = {}
+    for m, maze in enumerate(mazes):
+        achieved = replay.states[: replay.size][replay.mazes[: replay.size] == m, :, :2]
+        achieved = achieved.reshape(-1, 2)
+        keep = rng.choice(len(achieved), size=min(config.pool_size, len(achieved)), replace=False)
+        pools[maze.digest] = achieved[np.sort(keep)]
+    for world in worlds:
+        world.close()
+    return MapPlannerTrainResult(network, config, pools, [m.name for m in mazes], history)
+
+
+def _update(
+    network: UVFA,
+    target: UVFA,
+    optimiser: torch.optim.Optimizer,
+    replay: EpisodeReplay,
+    mazes: list[Maze],
+    config: MapPlannerConfig,
+    rng: np.random.Generator,
+) -> float:
+    batch = replay.sample(config.batch_size, config.her_k, config.threshold, rng)
+    # Rows come from several mazes only in multi-maze training; normalise each by its maze.
+    s = np.empty_like(batch["states"])
+    s2 = np.empty_like(batch["next_states"])
+    g = np.empty_like(batch["goals"])
+    for m in np.unique(batch["mazes"]):
+        rows = batch["mazes"] == m
+        s[rows] = normalise(batch["states"][rows], mazes[m])
+        s2[rows] = normalise(batch["next_states"][rows], mazes[m])
+        g[rows] = normalise(batch["goals"][rows], mazes[m])
+    s_t, s2_t, g_t = torch.from_numpy(s), torch.from_numpy(s2), torch.from_numpy(g)
+    with torch.no_grad():
+        y = double_dqn_targets(
+            torch.from_numpy(batch["rewards"]),
+            torch.from_numpy(batch["dones"]),
+            network(s2_t, g_t),
+            target(s2_t, g_t),
+            config.gamma,
+        ).clamp(-1.0 / (1.0 - config.gamma), 0.0)
+    q = network(s_t, g_t).gather(1, torch.from_numpy(batch["actions"])[:, None]).squeeze(1)
+    loss = F.mse_loss(q, y)
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    optimiser.step()
+    return float(loss.detach())
+
+
+def save_map_planner(result: MapPlannerTrainResult, path: str | os.PathLike[str]) -> Path:
+    """Write a self-contained checkpoint (network, config, landmark pools) atomically."""
+    import io
+
+    buffer = io.BytesIO()
+    torch.save(
+        {
+            "kind": "map-planner",
+            "state_dict": result.network.state_dict(),
+            "state_dim": result.network.state_dim,
+            "config": result.config.to_dict(),
+            "pools": result.pools,
+            "mazes": result.mazes,
+            "history": result.history,
+        },
+        buffer,
+    )
+    return atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def load_map_planner(path: str | os.PathLike[str]) -> MapPlannerTrainResult:
+    """Read a checkpoint written by save_map_planner."""
+    from roughnav.errors import RoughnavError
+
+    try:
+        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError) as error:
+        raise RoughnavError(f"cannot read Map Planner checkpoint {path}: {error}") from None
+    if not isinstance(data, dict) or data.get("kind") != "map-planner":
+        raise RoughnavError(f"{path} is not a Map Planner checkpoint")
+    config = MapPlannerConfig.from_dict(data["config"])
+    network = UVFA(int(data["state_dim"]), config.hidden)
+    network.load_state_dict(data["state_dict"])
+    network.eval()
+    pools = {k: np.asarray(v) for k, v in data["pools"].items()}
+    return MapPlannerTrainResult(network, config, pools, list(data["mazes"]), data["history"])
+
+
+__all__ = [
+    "EpisodeReplay",
+    "MapPlannerTrainResult",
+    "PhysicsWorld",
+    "TileWorld",
+    "load_map_planner",
+    "make_world",
+    "save_map_planner",
+    "train_map_planner",
+]
