@@ -242,3 +242,63 @@ def test_state_controllers_get_true_states_from_the_navigator():
     assert len(seen) == 3
     np.testing.assert_allclose(seen[0][0][0], cell_centre(maze, cells[0]))
     np.testing.assert_allclose(seen[0][1][0], cell_centre(maze, cells[-1]))
+
+
+@pytest.mark.parametrize("method", ["her", "map-planner", "random"])
+def test_every_baseline_runs_on_the_continuous_env(method, tmp_path):
+    from dataclasses import replace
+
+    from roughnav.baselines.entry import run_her_training, run_map_planner_training
+    from roughnav.baselines.her import her_config
+    from roughnav.baselines.mapplanner import map_planner_config
+
+    options = {}
+    if method == "her":
+        cfg = her_config("smoke", env="continuous", total_steps=150)
+        options["checkpoint"] = run_her_training(cfg, [(5, 0)], tmp_path)["checkpoint"]
+    elif method == "map-planner":
+        cfg = replace(map_planner_config("smoke", env="continuous", threshold=0.3), clip=15.0)
+        options["checkpoint"] = run_map_planner_training(cfg, [(5, 0)], tmp_path)["checkpoint"]
+    config = EvaluationConfig(env="continuous", distances=(1,), n_tasks=2, budget=15)
+    results = evaluate(make_method(method, **options), [generate_maze(5, 0)], config).results
+    assert len(results) == 2 and (results.steps <= 15).all()
+
+
+def test_cli_trains_and_evaluates_baselines(tmp_path, capsys):
+    import json
+
+    from roughnav.cli import main
+
+    out = tmp_path / "mp"
+    args = ["train", "map-planner", "--config", "smoke", "--mazes", "7:0", "--out", str(out)]
+    assert main([*args, "--json"]) == 0
+    checkpoint = json.loads(capsys.readouterr().out)["checkpoint"]
+    base = ["evaluate", "--mazes", "7:0", "--distances", "1,2", "--tasks", "3", "--json"]
+    assert main([*base, "--method", "map-planner", "--checkpoint", checkpoint]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["episodes"] == 6 and set(payload["success_by_distance"]) == {"1", "2"}
+    train = ["--train-config", "smoke", "--train-out", str(tmp_path / "her")]
+    assert main([*base, "--method", "her", *train, "--epsilon", "0.1"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 6
+    assert (tmp_path / "her" / "her.pt").is_file()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["evaluate", "--method", "her", "--mazes", "7:0"], "needs --checkpoint or --train-config"),
+        (
+            ["evaluate", "--method", "map-planner", "--mazes", "7:0", "--train-config", "fast"],
+            "unknown map-planner config 'fast'",
+        ),
+        (["evaluate", "--method", "random", "--mazes", "7:0", "--epsilon", "0.2"], "--epsilon"),
+        (["train", "her", "--config", "quick", "--env", "continuous"], "is for the discrete env"),
+        (["train", "map-planner", "--env", "water"], "unknown env 'water'"),
+    ],
+)
+def test_cli_baseline_bad_inputs(args, message, capsys):
+    from roughnav.cli import main
+
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1

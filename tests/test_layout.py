@@ -22,7 +22,7 @@ ORDER = [
     "bench",
     "cli",
 ]
-SHARED = {"errors", "storage", "__init__", "__main__"}
+SHARED = {"errors", "storage", "claims", "__init__", "__main__"}
 
 
 def _imports(path: Path) -> set[str]:

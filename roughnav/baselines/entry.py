@@ -12,7 +12,7 @@ from typing import Any
 
 from roughnav.baselines.her import HERConfig, save_her, train_her
 from roughnav.baselines.mapplanner import MapPlannerConfig, save_map_planner, train_map_planner
-from roughnav.maze import generate_maze
+from roughnav.maze.specs import as_mazes
 
 Progress = Callable[[int, int, dict[str, float]], None]
 
@@ -25,25 +25,25 @@ def _summary(checkpoint: Path, history: list[dict[str, float]]) -> dict[str, Any
 
 def run_her_training(
     config: HERConfig,
-    maze_specs: Sequence[tuple[int, int]],
+    maze_specs: Sequence[Any],
     out_dir: str | os.PathLike[str],
     progress: Progress | None = None,
     name: str = "her",
 ) -> dict[str, Any]:
     """Train SB3 DQN + HER on the mazes; write ``name``.pt."""
-    mazes = [generate_maze(size, seed) for size, seed in maze_specs]
+    mazes = as_mazes(maze_specs)
     result = train_her(mazes, config, progress=progress)
     return _summary(save_her(result, Path(out_dir) / f"{name}.pt"), result.history)
 
 
 def run_map_planner_training(
     config: MapPlannerConfig,
-    maze_specs: Sequence[tuple[int, int]],
+    maze_specs: Sequence[Any],
     out_dir: str | os.PathLike[str],
     progress: Progress | None = None,
     name: str = "map-planner",
 ) -> dict[str, Any]:
     """Train Map Planner's UVFA with HER on the mazes' true states; write ``name``.pt."""
-    mazes = [generate_maze(size, seed) for size, seed in maze_specs]
+    mazes = as_mazes(maze_specs)
     result = train_map_planner(mazes, config, progress=progress)
     return _summary(save_map_planner(result, Path(out_dir) / f"{name}.pt"), result.history)

@@ -15,6 +15,7 @@ from roughnav.cli.bench import bench_app
 from roughnav.cli.demo import demo
 from roughnav.cli.maze import maze_app
 from roughnav.cli.navigate import evaluate, navigate
+from roughnav.cli.study import report, study_app
 from roughnav.cli.train import train_app
 from roughnav.errors import RoughnavError
 
@@ -28,6 +29,8 @@ app = typer.Typer(
 app.add_typer(maze_app, name="maze")
 app.add_typer(bench_app, name="bench")
 app.add_typer(train_app, name="train")
+app.add_typer(study_app, name="study")
+app.command("report")(report)
 app.command("demo")(demo)
 app.command("navigate")(navigate)
 app.command("evaluate")(evaluate)

@@ -112,7 +112,9 @@ def navigate(
 
 
 def evaluate(
-    method: str = typer.Option(..., "--method", help="random | scripted | our-oracle | our-pred."),
+    method: str = typer.Option(
+        ..., "--method", help="random | scripted | our-oracle | our-pred | her | map-planner."
+    ),
     mazes: list[str] = typer.Option(..., "--mazes", help="SIZE:SEEDS, e.g. 15:0-4 (repeatable)."),
     distances: str = typer.Option("1,5,10,15,20,25,30,35,40,45,50", "--distances"),
     tasks: int = typer.Option(50, "--tasks", help="Start-goal pairs per distance and maze."),
@@ -127,6 +129,19 @@ def evaluate(
     budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
     controller: Path | None = typer.Option(None, "--controller", help="our-*: controller .pt."),
     cvae: Path | None = typer.Option(None, "--cvae", help="our-*: CVAE checkpoint."),
+    checkpoint: Path | None = typer.Option(
+        None, "--checkpoint", help="her | map-planner: a trained checkpoint."
+    ),
+    train_config: str | None = typer.Option(
+        None, "--train-config", help="her | map-planner: train first with this named config."
+    ),
+    train_mazes: list[str] | None = typer.Option(
+        None, "--train-mazes", help="Mazes to train in (default: the first evaluation maze)."
+    ),
+    train_out: Path | None = typer.Option(
+        None, "--train-out", help="Folder for the trained checkpoint (default runs/METHOD)."
+    ),
+    epsilon: float = typer.Option(0.0, "--epsilon", help="her: epsilon-greedy evaluation."),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -158,6 +173,25 @@ def evaluate(
     elif method == "random":
         if planner is not None or fail_edges is not None:
             raise RoughnavError("--planner and --fail-edges apply to --method scripted only")
+    elif method in ("her", "map-planner"):
+        if planner is not None or fail_edges is not None:
+            raise RoughnavError(f"--planner and --fail-edges do not apply to --method {method}")
+        if (checkpoint is None) == (train_config is None):
+            raise RoughnavError(f"--method {method} needs --checkpoint or --train-config (one)")
+        if checkpoint is None:
+            checkpoint = _train_baseline(
+                method,
+                train_config,
+                env,
+                train_mazes or [f"{specs[0][0]}:{specs[0][1][0]}"],
+                train_out or Path("runs") / method,
+                parse_int_list(train_seeds, "--train-seeds")[0],
+            )
+        options["checkpoint"] = checkpoint
+        if method == "her":
+            options["epsilon"] = check_proportion(epsilon)
+    if method != "her" and epsilon:
+        raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(
         distances=parse_int_list(distances, "--distances"),
         n_tasks=tasks,
@@ -215,6 +249,28 @@ def evaluate(
         typer.echo(f"{len(missing)} (maze, distance) pairs missing: the mazes lack those distances")
     for path in written:
         typer.echo(f"wrote {path}")
+
+
+def _train_baseline(
+    method: str, config: str, env: str, mazes: list[str], out: Path, seed: int
+) -> str:
+    """Train a baseline with a named config (progress on stderr); its checkpoint path."""
+    from roughnav.baselines.entry import run_her_training, run_map_planner_training
+    from roughnav.baselines.her import HER_CONFIGS
+    from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+    from roughnav.cli.train import _baseline_config, _progress
+
+    configs, run = (
+        (HER_CONFIGS, run_her_training)
+        if method == "her"
+        else (MAP_PLANNER_CONFIGS, run_map_planner_training)
+    )
+    name, cfg = _baseline_config(configs, method, config, env, seed)
+    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    with _progress() as bar:
+        task = bar.add_task(f"train {method} ({name})", total=cfg.total_steps)
+        summary = run(cfg, specs, out, progress=lambda n, t, row: bar.update(task, completed=n))
+    return summary["checkpoint"]
 
 
 def _block_figures(result, folder: Path) -> list[str]:

@@ -128,3 +128,84 @@ def controller(
             f"loss {row['train/loss']:.3f}"
         )
     typer.echo(f"wrote {summary['checkpoint']}")
+
+
+def _baseline_config(configs: dict, kind: str, config: str | None, env: str, seed: int):
+    from dataclasses import replace
+
+    if env not in ("discrete", "continuous"):
+        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
+    config = config or ("continuous-quick" if env == "continuous" else "quick")
+    if config not in configs:
+        raise RoughnavError(f"unknown {kind} config {config!r}: use one of {', '.join(configs)}")
+    cfg = configs[config]
+    if cfg.env != env:
+        raise RoughnavError(f"{kind} config {config!r} is for the {cfg.env} env, not {env}")
+    return config, replace(cfg, seed=seed)
+
+
+def _run_baseline(run, cfg, config: str, kind: str, mazes: list[str], out: Path, as_json: bool):
+    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    with _progress() as bar:
+        task = bar.add_task(f"{kind} ({config})", total=cfg.total_steps)
+        summary = run(cfg, specs, out, progress=lambda n, t, row: bar.update(task, completed=n))
+    if as_json:
+        typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+        return
+    for row in summary["history"]:
+        typer.echo(
+            f"step {int(row['step'])}: success_rate {row['success_rate']:.2f}, "
+            f"epsilon {row['epsilon']:.2f}, loss {row['loss']:.4f}"
+        )
+    typer.echo(f"wrote {summary['checkpoint']}")
+
+
+@train_app.command("her")
+def her(
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    config: str | None = typer.Option(
+        None, "--config", help="smoke | quick | continuous-quick | paper."
+    ),
+    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    relabel: float | None = typer.Option(None, "--relabel", help="HER relabel ratio p in [0, 1)."),
+    steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
+    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    out: Path = typer.Option(Path("runs/her"), "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train the HER baseline (SB3 DQN + HerReplayBuffer) on panoramas."""
+    from dataclasses import replace
+
+    from roughnav.baselines.entry import run_her_training
+    from roughnav.baselines.her import HER_CONFIGS
+
+    name, cfg = _baseline_config(HER_CONFIGS, "HER", config, env, seed)
+    if relabel is not None:
+        cfg = replace(cfg, relabel_ratio=relabel)
+    if steps is not None:
+        cfg = replace(cfg, total_steps=steps)
+    _run_baseline(run_her_training, cfg, name, "her", mazes, out, as_json)
+
+
+@train_app.command("map-planner")
+def map_planner(
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    config: str | None = typer.Option(
+        None, "--config", help="smoke | quick | continuous-quick | paper."
+    ),
+    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
+    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    out: Path = typer.Option(Path("runs/map-planner"), "--out", help="Output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train Map Planner's UVFA with HER on true states."""
+    from dataclasses import replace
+
+    from roughnav.baselines.entry import run_map_planner_training
+    from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+
+    name, cfg = _baseline_config(MAP_PLANNER_CONFIGS, "map-planner", config, env, seed)
+    if steps is not None:
+        cfg = replace(cfg, total_steps=steps)
+    _run_baseline(run_map_planner_training, cfg, name, "map-planner", mazes, out, as_json)

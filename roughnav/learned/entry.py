@@ -23,6 +23,7 @@ from roughnav.learned.cvae import (
     CVAEConfig,
     CVAEGenerator,
     ReferenceGenerator,
+    ViewDataset,
     all_cell_views,
     collect_views,
     load_cvae,
@@ -32,6 +33,7 @@ from roughnav.learned.cvae import (
     train_cvae,
 )
 from roughnav.maze import CVAE_SEEDS, CVAE_SIZES, generate_maze
+from roughnav.maze.specs import as_mazes
 
 #: CVAE training mazes (Appendix B: sizes <= 13, 10 mazes a size).
 CVAE_DATA_MAZES: tuple[tuple[int, int], ...] = tuple(
@@ -49,11 +51,16 @@ def run_cvae_training(
     data_mazes: Sequence[tuple[int, int]] = CVAE_DATA_MAZES,
     held_out: Sequence[tuple[int, int]] = HELD_OUT_MAZES,
     progress: Callable[[int, int], None] | None = None,
+    dataset_path: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
-    """Collect data, train, measure quality against the reference; write the checkpoint."""
+    """Collect data (or read ``dataset_path``), train, measure quality; write the checkpoint."""
     out = Path(out_dir)
-    dataset = collect_views(tuple(data_mazes), n_views, seed=data_seed)
-    data_path = dataset.save(out / "cvae-data.npz")
+    if dataset_path is not None:
+        dataset = ViewDataset.load(dataset_path)
+        data_path = Path(dataset_path)
+    else:
+        dataset = collect_views(tuple(data_mazes), n_views, seed=data_seed)
+        data_path = dataset.save(out / "cvae-data.npz")
     held_mazes = [generate_maze(size, seed) for size, seed in held_out]
     held_views = all_cell_views(tuple(held_out))
 
@@ -87,7 +94,7 @@ def run_cvae_training(
 
 def run_controller_training(
     config: ControllerConfig,
-    maze_specs: Sequence[tuple[int, int]],
+    maze_specs: Sequence[Any],
     out_dir: str | os.PathLike[str],
     cvae_checkpoint: str | os.PathLike[str] | None = None,
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
@@ -95,7 +102,7 @@ def run_controller_training(
     env: str = "discrete",
 ) -> dict[str, Any]:
     """Train the controller on the mazes (relabelling with the CVAE if given); checkpoint it."""
-    mazes = [generate_maze(size, seed) for size, seed in maze_specs]
+    mazes = as_mazes(maze_specs)
     generator = load_cvae(cvae_checkpoint).generator(seed=config.seed) if cvae_checkpoint else None
     train = train_controller_continuous if env == "continuous" else train_controller
     result = train(mazes, config, generator=generator, progress=progress)

@@ -1,0 +1,200 @@
+"""``roughnav study list|show|run|status`` and ``roughnav report``."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+import roughnav
+from roughnav.errors import RoughnavError
+
+study_app = typer.Typer(help="Declarative studies of the paper.", no_args_is_help=True)
+PROJECT = Path(roughnav.__file__).resolve().parents[1]
+
+
+def studies_dir() -> Path:
+    """$ROUGHNAV_STUDIES, else the project's studies/ folder."""
+    return Path(os.environ.get("ROUGHNAV_STUDIES", PROJECT / "studies"))
+
+
+def pipelines_dir() -> Path:
+    """$ROUGHNAV_PIPELINES, else the project's pipelines/ folder."""
+    return Path(os.environ.get("ROUGHNAV_PIPELINES", PROJECT / "pipelines"))
+
+
+def _load(name: str, profile: str | None):
+    from roughnav.pipeline import load_pipeline, resolve_paths, resolve_study
+
+    path = resolve_paths(name, studies_dir())
+    study = resolve_study(path, profile)
+    pipeline_path = pipelines_dir() / f"{study.pipeline}.yaml"
+    if not pipeline_path.is_file():
+        known = sorted(p.stem for p in pipelines_dir().glob("*.yaml"))
+        raise RoughnavError(f"{path}: pipeline {study.pipeline!r}: use one of {', '.join(known)}")
+    return path, study, load_pipeline(pipeline_path)
+
+
+def _workspace(workspace: Path | None):
+    from roughnav.pipeline import Workspace
+
+    return Workspace(workspace)
+
+
+@study_app.command("list")
+def list_studies() -> None:
+    """Every study file with its paper reference and profiles."""
+    from roughnav.pipeline import load_study_file
+
+    table = Table(title=f"studies in {studies_dir()}")
+    for column in ("study", "reproduces", "claims", "profiles"):
+        table.add_column(column)
+    for path in sorted(studies_dir().glob("*.yaml")):
+        file = load_study_file(path)
+        paper = file.study.get("paper", {})
+        where = " ".join(f"{k} {paper[k]}" for k in ("section", "figure", "table") if paper.get(k))
+        claims = ", ".join(file.study.get("claims", []))
+        table.add_row(path.stem, where, claims, ", ".join(file.profiles))
+    Console().print(table)
+
+
+@study_app.command("show")
+def show(
+    name: str = typer.Argument(..., help="A study name or a path to a study file."),
+    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """The resolved config of a study and its unit count per stage."""
+    from roughnav.pipeline import expand, unit_counts
+
+    path, study, pipeline = _load(name, profile)
+    units = expand(study, pipeline)
+    counts = unit_counts(units)
+    if as_json:
+        payload = {"file": str(path), "study": study.model_dump(mode="json"), "units": counts}
+        typer.echo(json.dumps(payload))
+        return
+    typer.echo(f"# {path} (profile {study.profile})")
+    import yaml
+
+    typer.echo(yaml.safe_dump(study.model_dump(mode="json"), sort_keys=False).rstrip())
+    typer.echo("units: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+
+
+@study_app.command("run")
+def run(
+    name: str = typer.Argument(..., help="A study name or a path to a study file."),
+    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    executor: str = typer.Option("local", "--executor", help="local | dask."),
+    workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    address: str | None = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT."),
+    force: list[str] | None = typer.Option(
+        None, "--force", help="Recompute a stage (and the stages after it); repeatable."
+    ),
+    workspace: Path | None = typer.Option(
+        None, "--workspace", help="Caches and the MLflow store (default ./workspace)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object at the end."),
+) -> None:
+    """Run a study: cached units are reused, the rest run on the executor and are tracked."""
+    from roughnav.pipeline import run_study
+
+    path, study, pipeline = _load(name, profile)
+    ws = _workspace(workspace)
+    console = Console(stderr=True)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} units"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as bar:
+        task = bar.add_task(f"{study.name} ({study.profile})", total=None)
+
+        def on_event(kind: str, unit, finished: int, total: int) -> None:
+            bar.update(task, total=total, completed=finished)
+            if kind == "started":
+                bar.update(task, description=f"{study.name}: {unit.name}")
+            elif kind in ("failed", "blocked"):
+                console.print(f"[red]{kind}[/red] {unit.name}")
+
+        summary = run_study(
+            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=on_event
+        )
+    counts = {s: summary.count(s) for s in ("computed", "cached", "failed", "blocked")}
+    if as_json:
+        typer.echo(
+            json.dumps(
+                {
+                    "study": study.name,
+                    "profile": study.profile,
+                    "units": counts,
+                    "failed": summary.errors,
+                    "parent_run_id": summary.parent_run_id,
+                    "seconds": round(summary.seconds, 1),
+                    "workspace": str(ws.root),
+                }
+            )
+        )
+    else:
+        typer.echo(
+            f"{study.name} ({study.profile}): "
+            + ", ".join(f"{v} {k}" for k, v in counts.items())
+            + f" in {summary.seconds:.0f} s; workspace {ws.root}"
+        )
+        for unit, error in summary.errors.items():
+            typer.echo(f"failed: {unit}: {error.strip().splitlines()[-1] if error else ''}")
+    if summary.failed or counts["blocked"]:
+        raise typer.Exit(1)
+
+
+@study_app.command("status")
+def status(
+    name: str = typer.Argument(..., help="A study name or a path to a study file."),
+    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Done (computed by the latest run), cached, pending and failed units."""
+    from roughnav.pipeline import unit_status
+
+    _, study, pipeline = _load(name, profile)
+    groups = unit_status(study, pipeline, _workspace(workspace))
+    if as_json:
+        typer.echo(json.dumps(groups))
+        return
+    typer.echo(
+        f"{study.name} ({study.profile}): " + ", ".join(f"{len(v)} {k}" for k, v in groups.items())
+    )
+    for kind in ("failed", "pending"):
+        for unit in groups[kind]:
+            typer.echo(f"{kind}: {unit}")
+
+
+def report(
+    name: str = typer.Argument(..., help="A study name."),
+    out: Path | None = typer.Option(None, "--out", help="Output folder (default reports/NAME)."),
+    profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
+    workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+) -> None:
+    """The success-vs-distance figure and tables of a study, from its tracked MLflow runs."""
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    ws = _workspace(workspace)
+    title = name
+    try:
+        _, study, _ = _load(name, profile)
+        title = f"{study.title} ({study.paper.section})"
+    except RoughnavError:
+        pass
+    result = build_report(
+        tracking_uri(ws.root), name, out or Path("reports") / name, profile=profile, title=title
+    )
+    for key in ("figure", "csv", "markdown"):
+        typer.echo(f"wrote {result[key]}")

@@ -1,0 +1,50 @@
+"""Maze specs as text: 'SIZE:SEEDS' for labmaze mazes, with one-line errors naming the flag."""
+
+from __future__ import annotations
+
+from roughnav.errors import RoughnavError
+
+
+def parse_int_list(text: str, flag: str) -> tuple[int, ...]:
+    """'1,5,10' to (1, 5, 10)."""
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise RoughnavError(f"{flag} {text!r} is not a comma-separated list of integers") from None
+    if not values:
+        raise RoughnavError(f"{flag} is empty: give comma-separated integers")
+    return values
+
+
+def parse_seed_range(text: str, flag: str) -> tuple[int, ...]:
+    """'0-4' or '0,2,5' or '3' to seeds."""
+    if "-" in text:
+        lo, _, hi = text.partition("-")
+        try:
+            a, b = int(lo), int(hi)
+        except ValueError:
+            raise RoughnavError(f"{flag} seeds {text!r} are not LO-HI integers") from None
+        if b < a:
+            raise RoughnavError(f"{flag} seeds {text!r}: HI is below LO")
+        return tuple(range(a, b + 1))
+    return parse_int_list(text, flag)
+
+
+def parse_maze_spec(text: str, flag: str = "--mazes") -> tuple[int, tuple[int, ...]]:
+    """'SIZE:SEEDS' (seeds as LO-HI or a comma list) to (size, seeds)."""
+    size, sep, seeds = text.partition(":")
+    if not sep or not size or not seeds:
+        raise RoughnavError(f"{flag} {text!r} is not SIZE:SEEDS (for example 15:0-4 or 13:0,3)")
+    try:
+        size_value = int(size)
+    except ValueError:
+        raise RoughnavError(f"{flag} {text!r}: size {size!r} is not an integer") from None
+    return size_value, parse_seed_range(seeds, flag)
+
+
+def as_mazes(items: object) -> list:
+    """Mazes from a mix of Maze objects and (size, seed) labmaze pairs."""
+    from roughnav.maze.core import Maze
+    from roughnav.maze.generate import generate_maze
+
+    return [m if isinstance(m, Maze) else generate_maze(int(m[0]), int(m[1])) for m in items]

@@ -1,0 +1,109 @@
+"""The workspace: finished units, failures and run records, all written atomically.
+
+Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
+
+    units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
+    units/<stage>/.tmp-<key16>-...    a unit in flight (removed on failure, swept on start)
+    failures/<key16>.json             the traceback of a failed unit
+    runs/<study>/<profile>.json       per-unit status of the latest invocation
+    mlflow.db, mlartifacts/           the embedded MLflow store (default tracking)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from roughnav.pipeline.units import Unit
+from roughnav.storage import atomic_write_text
+
+MANIFEST = "unit.json"
+
+
+def default_workspace() -> Path:
+    """$ROUGHNAV_WORKSPACE, else ./workspace."""
+    return Path(os.environ.get("ROUGHNAV_WORKSPACE", "workspace")).resolve()
+
+
+class Workspace:
+    """Where units, failures and run records live."""
+
+    def __init__(self, root: str | os.PathLike[str] | None = None) -> None:
+        self.root = Path(root).resolve() if root is not None else default_workspace()
+
+    def unit_dir(self, unit: Unit) -> Path:
+        """The folder of a finished unit."""
+        return self.root / "units" / unit.stage / unit.short
+
+    def manifest(self, unit: Unit) -> dict[str, Any] | None:
+        """The manifest of a finished unit, or None."""
+        path = self.unit_dir(unit) / MANIFEST
+        if not path.is_file():
+            return None
+        return json.loads(path.read_text())
+
+    def staging_dir(self, unit: Unit) -> Path:
+        """A fresh private folder to build a unit in."""
+        path = (
+            self.root
+            / "units"
+            / unit.stage
+            / f".tmp-{unit.short}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        )
+        path.mkdir(parents=True)
+        return path
+
+    def commit(self, unit: Unit, staging: Path, manifest: dict[str, Any]) -> Path:
+        """Write the manifest, then move the folder into place in one rename."""
+        atomic_write_text(staging / MANIFEST, json.dumps(manifest, indent=1, default=str))
+        final = self.unit_dir(unit)
+        try:
+            os.rename(staging, final)
+        except OSError:
+            if (final / MANIFEST).is_file():  # another worker finished it first
+                shutil.rmtree(staging, ignore_errors=True)
+            else:
+                raise
+        self.failure_path(unit).unlink(missing_ok=True)
+        return final
+
+    def failure_path(self, unit: Unit) -> Path:
+        """Where a unit's failure record lives."""
+        return self.root / "failures" / f"{unit.short}.json"
+
+    def record_failure(self, unit: Unit, traceback: str) -> None:
+        """Keep a failed unit's traceback."""
+        record = {"unit": unit.name, "stage": unit.stage, "key": unit.key, "traceback": traceback}
+        record["time"] = time.time()
+        atomic_write_text(self.failure_path(unit), json.dumps(record, indent=1))
+
+    def failure(self, unit: Unit) -> dict[str, Any] | None:
+        """A unit's failure record, or None."""
+        path = self.failure_path(unit)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def sweep(self) -> int:
+        """Remove staging folders left by killed runs; how many."""
+        n = 0
+        for path in (self.root / "units").glob("*/.tmp-*"):
+            shutil.rmtree(path, ignore_errors=True)
+            n += 1
+        return n
+
+    def run_record_path(self, study: str, profile: str) -> Path:
+        """The latest invocation's per-unit statuses."""
+        return self.root / "runs" / study / f"{profile}.json"
+
+    def write_run_record(self, study: str, profile: str, record: dict[str, Any]) -> None:
+        """Atomically replace the run record."""
+        atomic_write_text(self.run_record_path(study, profile), json.dumps(record, indent=1))
+
+    def run_record(self, study: str, profile: str) -> dict[str, Any] | None:
+        """The latest invocation's record, or None."""
+        path = self.run_record_path(study, profile)
+        return json.loads(path.read_text()) if path.is_file() else None

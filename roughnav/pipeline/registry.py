@@ -1,0 +1,192 @@
+"""What a study file names, resolved from registries: methods, maze sources, component configs.
+
+Methods: the evaluation registry (``roughnav.evaluation.METHODS``), then the
+``roughnav.methods`` Python entry-point group, then an importable ``module:object`` given as
+``entry`` in the study file (imported, never evaluated). Maze sources: ``SIZE:SEEDS`` (labmaze)
+and ``file:PATH`` (a DeepMind Lab text file). Map-noise kinds: ``roughnav.roughmap.NoiseKind``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from dataclasses import dataclass
+from functools import cache
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+from roughnav.baselines.her import HER_CONFIGS
+from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+from roughnav.errors import RoughnavError
+from roughnav.evaluation import METHODS, Method
+from roughnav.learned.controller import CONTROLLER_CONFIGS
+from roughnav.learned.cvae import CVAE_CONFIGS
+from roughnav.maze import Maze, generate_maze, read_dmlab
+from roughnav.maze.specs import parse_maze_spec
+
+#: Named configs of every trainable component.
+COMPONENT_CONFIGS: dict[str, dict[str, Any]] = {
+    "cvae": CVAE_CONFIGS,
+    "controller": CONTROLLER_CONFIGS,
+    "her": HER_CONFIGS,
+    "map-planner": MAP_PLANNER_CONFIGS,
+}
+ENTRY_POINT_GROUP = "roughnav.methods"
+
+
+@dataclass(frozen=True)
+class MethodKind:
+    """What a method needs trained before it can be evaluated."""
+
+    components: tuple[str, ...] = ()
+    """Trained components, in training order."""
+    pred: bool = False
+    """The controller trains its reach head."""
+
+
+_KINDS = {
+    "our-oracle": MethodKind(("cvae", "controller")),
+    "our-pred": MethodKind(("cvae", "controller"), pred=True),
+    "her": MethodKind(("her",)),
+    "map-planner": MethodKind(("map-planner",)),
+}
+
+
+@cache
+def _entry_point_methods() -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def import_object(ref: str) -> Any:
+    """The object named by 'module:attribute' (dotted attributes allowed)."""
+    module_name, sep, attribute = ref.partition(":")
+    if not sep or not module_name or not attribute:
+        raise RoughnavError(f"entry {ref!r} is not 'module:object'")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as error:
+        raise RoughnavError(f"entry {ref!r}: cannot import {module_name!r} ({error})") from None
+    for part in attribute.split("."):
+        if not hasattr(obj, part):
+            raise RoughnavError(f"entry {ref!r}: {module_name!r} has no {attribute!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def method_kind(name: str, entry: str | None = None) -> MethodKind:
+    """The kind of a registry method or plug-in; a one-line error if it cannot be resolved."""
+    if entry is not None:
+        _user_factory(entry)
+        return MethodKind()
+    if name in METHODS:
+        return _KINDS.get(name, MethodKind())
+    if name in _entry_point_methods():
+        return MethodKind()
+    known = sorted(set(METHODS) | set(_entry_point_methods()))
+    raise RoughnavError(
+        f"unknown method {name!r}: use one of {', '.join(known)}, or give entry: 'module:object'"
+    )
+
+
+def _user_factory(entry: str) -> Any:
+    obj = import_object(entry)
+    if hasattr(obj, "setup") and not isinstance(obj, type):
+        return lambda **options: obj
+    if callable(obj):
+        return obj
+    raise RoughnavError(f"entry {entry!r} is neither a method (with setup) nor a callable")
+
+
+def build_method(name: str, entry: str | None, label: str, options: dict[str, Any]) -> Method:
+    """The evaluation method of a study entry, checked to have ``setup``."""
+    if entry is not None:
+        factory = _user_factory(entry)
+    elif name in METHODS:
+        factory = METHODS[name]
+    else:
+        factory = _entry_point_methods()[name].load()
+    try:
+        method = factory(**options)
+    except TypeError as error:
+        raise RoughnavError(f"method {label!r}: bad options {sorted(options)}: {error}") from None
+    if not callable(getattr(method, "setup", None)):
+        raise RoughnavError(f"method {label!r} does not provide setup(maze, roughmap, ...)")
+    if getattr(method, "name", None) != label:
+        try:
+            method = dataclasses.replace(method, name=label)
+        except TypeError:
+            object.__setattr__(method, "name", label)
+    return method
+
+
+def _typed(name: str, default: Any, value: Any) -> Any:
+    if dataclasses.is_dataclass(default) and isinstance(value, dict):
+        return apply_changes(default, value)
+    if isinstance(default, bool) or isinstance(value, bool):
+        if not isinstance(value, bool) or not isinstance(default, bool):
+            raise RoughnavError(f"{name}: expected {type(default).__name__}, got {value!r}")
+        return value
+    if isinstance(default, (int, float)) and default is not None:
+        if not isinstance(value, (int, float)):
+            raise RoughnavError(f"{name}: expected a number, got {value!r}")
+        return float(value) if isinstance(default, float) else value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise RoughnavError(f"{name}: expected a list, got {value!r}")
+        return tuple(value)
+    if isinstance(default, str) and not isinstance(value, str):
+        raise RoughnavError(f"{name}: expected a string, got {value!r}")
+    return value
+
+
+def apply_changes(config: Any, changes: dict[str, Any]) -> Any:
+    """A dataclass config with changes, type-checked against the defaults' types."""
+    names = {f.name for f in dataclasses.fields(config)}
+    typed = {}
+    for key, value in changes.items():
+        if key not in names:
+            raise RoughnavError(f"unknown key {key!r}: use one of {', '.join(sorted(names))}")
+        typed[key] = _typed(key, getattr(config, key), value)
+    try:
+        return dataclasses.replace(config, **typed)
+    except TypeError as error:
+        raise RoughnavError(str(error)) from None
+
+
+def component_config(component: str, name: str, changes: dict[str, Any] | None = None) -> Any:
+    """A component's named config with changes."""
+    configs = COMPONENT_CONFIGS[component]
+    if name not in configs:
+        raise RoughnavError(f"unknown {component} config {name!r}: use one of {', '.join(configs)}")
+    return apply_changes(configs[name], changes or {})
+
+
+def check_component_changes(component: str, name: str | None, changes: dict[str, Any]) -> None:
+    """Raise if a config name or its changes are bad (a default config when name is None)."""
+    configs = COMPONENT_CONFIGS[component]
+    component_config(component, name or next(iter(configs)), changes)
+
+
+def check_maze_ref(ref: str) -> None:
+    """Raise unless ref is 'SIZE:SEEDS' with a valid size or 'file:PATH' (checked on use)."""
+    resolve_maze_ref(ref, read_files=False)
+
+
+def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
+    """The mazes of one reference."""
+    if not isinstance(ref, str):
+        raise RoughnavError(f"maze {ref!r} is not a string 'SIZE:SEEDS' or 'file:PATH'")
+    if ref.startswith("file:"):
+        path = Path(ref.removeprefix("file:"))
+        return [read_dmlab(path)] if read_files else []
+    from roughnav.maze import check_size
+
+    size, seeds = parse_maze_spec(ref, "maze")
+    check_size(size)
+    return [generate_maze(size, s) for s in seeds] if read_files else []
+
+
+def resolve_mazes(refs: list[str]) -> list[Maze]:
+    """The mazes of several references, in order."""
+    return [m for ref in refs for m in resolve_maze_ref(ref)]

@@ -1,0 +1,259 @@
+"""Running a study: expand, reuse finished units, fan the rest out, track, record.
+
+Units run through one ``concurrent.futures`` interface: a local process pool
+(``--executor local --workers N``) or a dask.distributed cluster
+(``--executor dask --address tcp://HOST:PORT``, via ``Client.get_executor()``). A unit runs
+once all its inputs are finished; a failed unit blocks only its consumers.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.cache import Workspace
+from roughnav.pipeline.graph import Pipeline
+from roughnav.pipeline.study import Study
+from roughnav.pipeline.units import Unit, expand
+from roughnav.pipeline.worker import execute, unit_payload
+
+EXECUTORS = ("local", "dask")
+#: Files up to this size are re-attached to the MLflow run of a cached unit.
+SMALL_ARTIFACT = 5 * 2**20
+
+
+@dataclass
+class RunSummary:
+    """What one invocation did, unit by unit."""
+
+    statuses: dict[str, str] = field(default_factory=dict)
+    """unit name -> computed | cached | failed | blocked."""
+    errors: dict[str, str] = field(default_factory=dict)
+    """unit name -> the error of a failed unit."""
+    parent_run_id: str | None = None
+    seconds: float = 0.0
+
+    def count(self, status: str) -> int:
+        """Units with a status."""
+        return sum(1 for s in self.statuses.values() if s == status)
+
+    @property
+    def failed(self) -> list[str]:
+        """Failed units' names."""
+        return [n for n, s in self.statuses.items() if s == "failed"]
+
+
+def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Executor, Any]:
+    """The executor and whatever must be closed after it."""
+    if kind == "local":
+        if workers < 1:
+            raise RoughnavError(f"--workers {workers}: use 1 or more")
+        context = multiprocessing.get_context("spawn")
+        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=context), None
+    if kind == "dask":
+        if not address:
+            raise RoughnavError("--executor dask needs --address tcp://HOST:PORT")
+        from distributed import Client
+
+        try:
+            client = Client(address, timeout=20)
+        except OSError as error:
+            raise RoughnavError(f"cannot reach the Dask scheduler at {address}: {error}") from None
+        return client.get_executor(pure=False), client
+    raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
+
+
+def _threads(study: Study, workers: int) -> int:
+    if study.execution.threads:
+        return study.execution.threads
+    return max(1, (os.cpu_count() or 1) // max(workers, 1))
+
+
+def _discard(workspace: Workspace, unit: Unit) -> None:
+    folder = workspace.unit_dir(unit)
+    if folder.exists():
+        doomed = folder.with_name(f".tmp-{unit.short}-forced-{os.getpid()}")
+        os.rename(folder, doomed)  # atomic: the unit stops counting as finished at once
+        shutil.rmtree(doomed, ignore_errors=True)
+
+
+def run_study(
+    study: Study,
+    pipeline: Pipeline,
+    workspace: Workspace,
+    executor: str = "local",
+    workers: int = 1,
+    address: str | None = None,
+    force: tuple[str, ...] = (),
+    track: bool = True,
+    on_event: Callable[[str, Unit, int, int], None] | None = None,
+) -> RunSummary:
+    """Run every unit of a study that is not finished yet; return what happened."""
+    for stage in force:
+        if stage not in pipeline.order:
+            allowed = ", ".join(pipeline.order)
+            raise RoughnavError(f"--force {stage!r}: unknown stage; use one of {allowed}")
+    units = expand(study, pipeline)
+    by_key = {u.key: u for u in units}
+    workspace.root.mkdir(parents=True, exist_ok=True)
+    workspace.sweep()
+    forced = {s for stage in force for s in pipeline.downstream(stage)}
+    for unit in units:
+        if unit.stage in forced:
+            _discard(workspace, unit)
+    tracking = _start_tracking(study, workspace) if track else None
+    pool, closer = make_executor(executor, workers, address)
+    summary = RunSummary(parent_run_id=tracking and tracking["parent_run_id"])
+    start = time.perf_counter()
+    done: set[str] = set()
+    dead: set[str] = set()
+    running: dict[cf.Future, Unit] = {}
+    total = len(units)
+
+    def event(kind: str, unit: Unit) -> None:
+        if on_event is not None:
+            on_event(kind, unit, len(done) + len(dead), total)
+
+    def finish(unit: Unit, status: str, error: str | None = None) -> None:
+        summary.statuses[unit.name] = status
+        (done if status in ("computed", "cached") else dead).add(unit.key)
+        if error:
+            summary.errors[unit.name] = error
+        event(status, unit)
+        _write_record(workspace, study, summary, units)
+
+    try:
+        while len(done) + len(dead) < total:
+            for unit in units:
+                if unit.key in done or unit.key in dead or unit in running.values():
+                    continue
+                if any(k in dead for k in unit.inputs):
+                    finish(unit, "blocked", "an input unit failed")
+                    continue
+                if not all(k in done for k in unit.inputs):
+                    continue
+                manifest = workspace.manifest(unit)
+                if manifest is not None:
+                    if tracking:
+                        _track_cached(tracking, unit, manifest, workspace)
+                    finish(unit, "cached")
+                    continue
+                job = {
+                    "unit": unit_payload(unit),
+                    "run": pipeline.stage(unit.stage).run,
+                    "workspace": str(workspace.root),
+                    "inputs": {
+                        k: (str(workspace.unit_dir(by_key[k])), workspace.manifest(by_key[k]))
+                        for k in unit.inputs
+                    },
+                    "threads": _threads(study, workers),
+                    "tracking": tracking,
+                }
+                running[pool.submit(execute, job)] = unit
+                event("started", unit)
+            if not running:
+                continue
+            finished, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
+            for future in finished:
+                unit = running.pop(future)
+                try:
+                    outcome = future.result()
+                except Exception as error:  # a crashed worker process, a lost Dask worker
+                    finish(unit, "failed", f"worker crashed: {error!r}")
+                    workspace.record_failure(unit, repr(error))
+                    continue
+                status = "computed" if outcome["status"] == "computed" else outcome["status"]
+                finish(unit, status, outcome.get("error"))
+    finally:
+        for future in running:
+            future.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+        if closer is not None:
+            closer.close()
+        summary.seconds = time.perf_counter() - start
+        if tracking:
+            from roughnav.tracking import end_run
+
+            end_run(tracking["uri"], tracking["parent_run_id"], failed=bool(summary.failed))
+    _write_record(workspace, study, summary, units)
+    return summary
+
+
+def _start_tracking(study: Study, workspace: Workspace) -> dict[str, Any]:
+    from roughnav.tracking import base_tags, ensure_experiment, start_parent, tracking_uri
+
+    uri = tracking_uri(workspace.root)
+    experiment_id = ensure_experiment(uri, study.name, workspace.root)
+    parent = start_parent(
+        uri, experiment_id, study.name, study.profile, study.model_dump(mode="json")
+    )
+    tags = base_tags(study.name, study.profile)
+    return {"uri": uri, "experiment_id": experiment_id, "parent_run_id": parent, "tags": tags}
+
+
+def _track_cached(tracking: dict[str, Any], unit: Unit, manifest: dict, ws: Workspace) -> None:
+    from roughnav.tracking import log_unit
+
+    folder = ws.unit_dir(unit)
+    small = [
+        p for p in sorted(folder.iterdir()) if p.is_file() and p.stat().st_size <= SMALL_ARTIFACT
+    ]
+    log_unit(
+        tracking["uri"],
+        tracking["experiment_id"],
+        tracking["parent_run_id"],
+        unit_payload(unit),
+        manifest,
+        small,
+        {**tracking["tags"], "cached": "true"},
+    )
+
+
+def _write_record(ws: Workspace, study: Study, summary: RunSummary, units: list[Unit]) -> None:
+    record = {
+        "study": study.name,
+        "profile": study.profile,
+        "parent_run_id": summary.parent_run_id,
+        "units": {u.name: {"stage": u.stage, "key": u.key} for u in units},
+        "statuses": summary.statuses,
+        "errors": summary.errors,
+        "time": time.time(),
+    }
+    ws.write_run_record(study.name, study.profile, record)
+
+
+def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, list[str]]:
+    """Units grouped as done (computed by the latest run), cached, failed and pending."""
+    record = workspace.run_record(study.name, study.profile) or {"statuses": {}}
+    groups: dict[str, list[str]] = {"done": [], "cached": [], "failed": [], "pending": []}
+    for unit in expand(study, pipeline):
+        latest = record["statuses"].get(unit.name)
+        if workspace.manifest(unit) is not None:
+            groups["done" if latest == "computed" else "cached"].append(unit.name)
+        elif workspace.failure(unit) is not None:
+            groups["failed"].append(unit.name)
+        else:
+            groups["pending"].append(unit.name)
+    return groups
+
+
+def resolve_paths(name_or_path: str, studies_dir: Path) -> Path:
+    """A study name in the studies folder, or a path to a user's own study file."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml"):
+        if not candidate.is_file():
+            raise RoughnavError(f"study file {candidate} does not exist")
+        return candidate
+    path = studies_dir / f"{name_or_path}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in studies_dir.glob("*.yaml"))
+        raise RoughnavError(f"unknown study {name_or_path!r}: use one of {', '.join(known)}")
+    return path

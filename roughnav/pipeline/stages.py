@@ -1,0 +1,174 @@
+"""The stage functions: one unit's spec and inputs in, files in its folder and metrics out.
+
+Each function gets the unit's resolved spec, its input units (key -> ``UnitInput``), a
+private staging folder and keyword context (``tracking``: the MLflow run to read from). It
+returns ``{"outputs": {name: file}, "metrics": {...}, "history": [...]}``. They call the same
+entry points as ``roughnav train`` and ``roughnav evaluate``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.registry import (
+    build_method,
+    component_config,
+    resolve_maze_ref,
+    resolve_mazes,
+)
+
+
+@dataclass(frozen=True)
+class UnitInput:
+    """A finished input unit: its folder and manifest."""
+
+    folder: Path
+    manifest: dict[str, Any]
+
+    def output(self, name: str) -> Path:
+        """The path of one of its outputs."""
+        return self.folder / self.manifest["outputs"][name]
+
+
+def _specs(refs: list[str]) -> list[tuple[int, int]]:
+    out = []
+    for ref in refs:
+        for maze in resolve_maze_ref(ref):
+            out.append((maze.height, maze.seed))
+    return out
+
+
+def collect(
+    spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
+) -> dict[str, Any]:
+    """Collect the CVAE's random-policy views (compact indices into cached panoramas)."""
+    from roughnav.learned.cvae import collect_views
+
+    dataset = collect_views(tuple(_specs(spec["mazes"])), spec["views"], seed=spec["seed"])
+    dataset.save(out / "cvae-data.npz")
+    return {"outputs": {"dataset": "cvae-data.npz"}, "metrics": {"views": float(len(dataset))}}
+
+
+def train_cvae(
+    spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
+) -> dict[str, Any]:
+    """Train the CVAE on the collected views; quality on the held-out mazes."""
+    from roughnav.learned.entry import run_cvae_training
+
+    (data,) = inputs.values()
+    config = component_config("cvae", spec["config"], spec["changes"])
+    summary = run_cvae_training(
+        config,
+        out,
+        held_out=_specs(spec["held_out"]),
+        dataset_path=data.output("dataset"),
+    )
+    return {
+        "outputs": {"checkpoint": Path(summary["checkpoint"]).name},
+        "metrics": summary["metrics"],
+        "history": summary["history"],
+    }
+
+
+def train(
+    spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
+) -> dict[str, Any]:
+    """Train one controller or baseline on the group's training mazes."""
+    from roughnav.baselines.entry import run_her_training, run_map_planner_training
+    from roughnav.learned.entry import run_controller_training
+
+    component = spec["component"]
+    changes = dict(spec["changes"])
+    mazes = resolve_mazes(spec["mazes"])
+    if component == "controller":
+        config = component_config("controller", spec["config"], changes)
+        cvae = next(iter(inputs.values())).output("checkpoint") if inputs else None
+        if config.relabel_proportion > 0 and cvae is None:
+            raise RoughnavError("controller relabelling needs the CVAE")
+        summary = run_controller_training(
+            config, mazes, out, cvae if config.relabel_proportion > 0 else None, env=spec["env"]
+        )
+    elif component in ("her", "map-planner"):
+        changes.setdefault("env", spec["env"])
+        if spec["env"] == "continuous" and component == "map-planner":
+            changes.setdefault("threshold", 0.3)
+        config = component_config(component, spec["config"], changes)
+        run = run_her_training if component == "her" else run_map_planner_training
+        summary = run(config, mazes, out)
+    else:
+        raise RoughnavError(f"unknown component {component!r}")
+    return {
+        "outputs": {"checkpoint": Path(summary["checkpoint"]).name},
+        "metrics": summary["metrics"],
+        "history": summary["history"],
+    }
+
+
+def evaluate(
+    spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
+) -> dict[str, Any]:
+    """Evaluate one method on a group's evaluation mazes under one noise setting and seed."""
+    from roughnav.evaluation import EvaluationConfig, success_by_distance, write_table
+    from roughnav.evaluation import evaluate as run_evaluation
+    from roughnav.planning import NavigatorConfig, Planner, ReachSignal
+    from roughnav.roughmap import NoiseKind
+
+    entry = spec["method"]
+    name = entry["method"] or entry["name"]
+    options = dict(entry["options"])
+    checkpoints = {c: inputs[k].output("checkpoint") for c, k in spec["trained"].items()}
+    if name in ("our-oracle", "our-pred"):
+        steps = 20 if spec["env"] == "continuous" else 1
+        planner = Planner(options.pop("planner", "dynamic"))
+        reach = ReachSignal.PRED if name == "our-pred" else ReachSignal.ORACLE
+        navigator = NavigatorConfig(
+            planner=planner,
+            reach_signal=reach,
+            steps_per_landmark=options.pop("steps_per_landmark", steps),
+            max_failures=options.pop("max_failures", 3 if spec["env"] == "continuous" else 10),
+        )
+        options.update(
+            controller=str(checkpoints["controller"]),
+            cvae=str(checkpoints["cvae"]),
+            navigator=navigator,
+        )
+    elif name in ("her", "map-planner"):
+        options["checkpoint"] = str(checkpoints[name])
+    method = build_method(name, entry.get("entry"), entry["name"], options)
+    ev = spec["evaluation"]
+    noise = spec["noise"]
+    config = EvaluationConfig(
+        distances=tuple(ev["distances"]),
+        n_tasks=ev["n_tasks"],
+        task_seed=ev["task_seed"],
+        budget=ev["budget"],
+        noise=noise["proportion"],
+        noise_kind=NoiseKind(noise["kind"]),
+        noise_seed=noise["seed"],
+        env=spec["env"],
+    )
+    result = run_evaluation(method, resolve_mazes(spec["mazes"]), config, (spec["seed"],))
+    extra = {
+        "group": spec["group"],
+        "noise": float(noise["proportion"]),
+        "noise_kind": noise["kind"],
+        "env": spec["env"],
+    }
+    results = result.results.assign(**extra)
+    missing = result.missing.assign(**extra)
+    write_table(results, out / "results.parquet")
+    write_table(missing, out / "missing.parquet")
+    summary = success_by_distance(results, missing, by=("method",))
+    metrics = {
+        f"success/d{int(r.distance)}": float(r["mean"])
+        for _, r in summary.iterrows()
+        if not r.missing
+    }
+    metrics["episodes"] = float(len(results))
+    return {
+        "outputs": {"results": "results.parquet", "missing": "missing.parquet"},
+        "metrics": metrics,
+    }

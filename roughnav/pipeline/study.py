@@ -1,0 +1,303 @@
+"""Declarative study files (``studies/*.yaml``), validated with pydantic.
+
+A study names the paper section, figure or table and claim ids it reproduces, and declares
+its mazes (groups of training and evaluation mazes), map noise, env, methods, component
+configs, training seeds and evaluation protocol. Profiles (``smoke``, ``quick``, ``paper``)
+are deep-merged over the defaults (dicts merge, lists and values replace). Every error is one
+line naming the file, the key path and what is allowed; nothing runs on an invalid study.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from roughnav.claims import claim_ids
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.registry import (
+    COMPONENT_CONFIGS,
+    check_component_changes,
+    check_maze_ref,
+    method_kind,
+)
+from roughnav.roughmap import NoiseKind
+
+DEFAULT_PROFILE = "quick"
+
+
+class Strict(BaseModel):
+    """Unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PaperRef(Strict):
+    """Where in the paper a study's result appears."""
+
+    section: str
+    figure: str | None = None
+    table: str | None = None
+
+
+class Component(Strict):
+    """A named config of a learned part, with changes."""
+
+    config: str
+    changes: dict[str, Any] = {}
+
+
+class MethodEntry(Strict):
+    """One method of a study: a registry name, or a label over a registry method or plug-in."""
+
+    name: str
+    """The label in tables and figures (also the registry name unless ``method`` is given)."""
+    method: str | None = None
+    """The registry method (random, scripted, our-oracle, our-pred, her, map-planner)."""
+    entry: str | None = None
+    """A user's own method: 'module:object' (a Method, or a callable returning one)."""
+    options: dict[str, Any] = {}
+    """Evaluation options (planner, epsilon, Map Planner's planner settings, ...)."""
+    train: dict[str, dict[str, Any]] = {}
+    """Changes to component configs for this method only, e.g. {controller: {relabel: ...}}."""
+
+    @property
+    def registry_name(self) -> str:
+        """The registry name this entry resolves to."""
+        return self.method or self.name
+
+    @model_validator(mode="after")
+    def _resolvable(self) -> MethodEntry:
+        if self.entry is not None and self.method is not None:
+            raise ValueError("give either 'method' or 'entry', not both")
+        method_kind(self.registry_name, self.entry)  # raises with the allowed names
+        for component, changes in self.train.items():
+            if component not in COMPONENT_CONFIGS:
+                allowed = ", ".join(COMPONENT_CONFIGS)
+                raise ValueError(f"train: unknown component {component!r}: use one of {allowed}")
+            check_component_changes(component, None, changes)
+        return self
+
+
+class Group(Strict):
+    """Training mazes and the mazes their results are measured on."""
+
+    name: str
+    train: list[str] = []
+    evaluate: list[str]
+
+    @field_validator("train", "evaluate")
+    @classmethod
+    def _mazes(cls, refs: list[str]) -> list[str]:
+        for ref in refs:
+            check_maze_ref(ref)
+        return refs
+
+
+class Noise(Strict):
+    """One map-noise setting of the evaluation."""
+
+    proportion: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    kind: NoiseKind = NoiseKind.FLIP
+    seed: int = 0
+
+
+class CVAEData(Strict):
+    """The CVAE's random-policy data (Appendix B) and its held-out quality mazes."""
+
+    views: Annotated[int, Field(gt=0)] = 22_000
+    mazes: list[str] = ["5:0-9", "7:0-9", "9:0-9", "11:0-9", "13:0-9"]
+    held_out: list[str] = ["13:10-12"]
+    seed: int = 0
+
+    @field_validator("mazes", "held_out")
+    @classmethod
+    def _mazes(cls, refs: list[str]) -> list[str]:
+        for ref in refs:
+            check_maze_ref(ref)
+        return refs
+
+
+class Evaluation(Strict):
+    """The evaluation protocol (defaults: the paper's)."""
+
+    distances: list[Annotated[int, Field(gt=0)]] = [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]
+    n_tasks: Annotated[int, Field(gt=0)] = 50
+    budget: Annotated[int, Field(gt=0)] = 100
+    task_seed: int = 0
+
+
+class Execution(Strict):
+    """How units run."""
+
+    threads: Annotated[int, Field(gt=0)] | None = None
+    """torch threads per unit (default: the machine's cores / workers)."""
+
+
+class Study(Strict):
+    """A resolved study (one profile applied)."""
+
+    name: str
+    title: str
+    paper: PaperRef
+    claims: list[str]
+    pipeline: str = "standard"
+    env: Literal["discrete", "continuous"] = "discrete"
+    groups: list[Group]
+    noise: list[Noise] = [Noise()]
+    methods: list[MethodEntry]
+    components: dict[str, Component] = {}
+    cvae_data: CVAEData = CVAEData()
+    seeds: list[int] = [0]
+    evaluation: Evaluation = Evaluation()
+    execution: Execution = Execution()
+    profile: str = DEFAULT_PROFILE
+
+    @field_validator("claims")
+    @classmethod
+    def _claims(cls, ids: list[str]) -> list[str]:
+        known = claim_ids()
+        for claim in ids:
+            if claim not in known:
+                raise ValueError(f"unknown claim id {claim!r}: use one of {', '.join(known)}")
+        return ids
+
+    @field_validator("components")
+    @classmethod
+    def _components(cls, components: dict[str, Component]) -> dict[str, Component]:
+        for name, component in components.items():
+            if name not in COMPONENT_CONFIGS:
+                allowed = ", ".join(COMPONENT_CONFIGS)
+                raise ValueError(f"unknown component {name!r}: use one of {allowed}")
+            check_component_changes(name, component.config, component.changes)
+        return components
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Study:
+        labels = [m.name for m in self.methods]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"methods: duplicate names in {labels}")
+        names = [g.name for g in self.groups]
+        if len(set(names)) != len(names):
+            raise ValueError(f"groups: duplicate names in {names}")
+        for method in self.methods:
+            kind = method_kind(method.registry_name, method.entry)
+            for component in kind.components:
+                if component not in self.components:
+                    raise ValueError(
+                        f"method {method.name!r} needs components.{component} (a named config)"
+                    )
+            if kind.components and any(not g.train for g in self.groups):
+                raise ValueError(f"method {method.name!r} is trained: every group needs 'train'")
+        return self
+
+
+class StudyFile(Strict):
+    """The file: a study's defaults plus its profiles."""
+
+    study: dict[str, Any]
+    default_profile: str = DEFAULT_PROFILE
+    profiles: dict[str, dict[str, Any]] = {}
+
+    @model_validator(mode="after")
+    def _default_exists(self) -> StudyFile:
+        if self.default_profile not in self.profiles:
+            allowed = ", ".join(self.profiles) or "none defined"
+            raise ValueError(
+                f"default_profile {self.default_profile!r} is not in profiles ({allowed})"
+            )
+        return self
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Dicts merge recursively; lists and values in override replace."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _fields_at(model: Any, loc: tuple[Any, ...]) -> list[str] | None:
+    """The allowed keys of the model found at a location, for 'unknown key' errors."""
+    for part in loc:
+        if isinstance(part, int) or model is None:
+            continue
+        annotation = model.model_fields[part].annotation if part in model.model_fields else None
+        model = _model_in(annotation)
+    return sorted(model.model_fields) if model is not None else None
+
+
+def _model_in(annotation: Any) -> Any:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    origin = typing.get_origin(annotation)
+    if origin in (list, dict, Union, types.UnionType, Annotated):
+        for arg in typing.get_args(annotation):
+            found = _model_in(arg)
+            if found is not None:
+                return found
+    return None
+
+
+def _one_line(error: ValidationError, where: str) -> str:
+    first = error.errors()[0]
+    loc = tuple(first["loc"])
+    path = ".".join(str(p) for p in loc) or "(top level)"
+    if first["type"] == "extra_forbidden":
+        allowed = _fields_at(Study, loc[:-1])
+        hint = f"; allowed: {', '.join(allowed)}" if allowed else ""
+        return f"{where}: {path}: unknown key{hint}"
+    message = first["msg"].removeprefix("Value error, ")
+    if first["type"] not in ("value_error", "assertion_error"):
+        message += f" (got {first.get('input')!r})"
+    return f"{where}: {path}: {message}"
+
+
+def load_study_file(path: str | os.PathLike[str]) -> StudyFile:
+    """Read and check a study file's outer shape."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise RoughnavError(f"cannot read study file {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        line = f" line {mark.line + 1}" if mark else ""
+        raise RoughnavError(f"{path}:{line} is not valid YAML") from None
+    if not isinstance(raw, dict):
+        raise RoughnavError(f"{path}: a study file is a mapping with 'study' and 'profiles'")
+    try:
+        return StudyFile.model_validate(raw)
+    except ValidationError as error:
+        raise RoughnavError(_one_line(error, str(path))) from None
+
+
+def resolve_study(path: str | os.PathLike[str], profile: str | None = None) -> Study:
+    """The study of a file with a profile applied (default: the file's default_profile)."""
+    file = load_study_file(path)
+    profile = profile or file.default_profile
+    if profile not in file.profiles:
+        allowed = ", ".join(file.profiles)
+        raise RoughnavError(f"{path}: unknown profile {profile!r}: use one of {allowed}")
+    merged = deep_merge(file.study, file.profiles[profile])
+    merged["profile"] = profile
+    where = f"{path} (profile {profile})"
+    try:
+        return Study.model_validate(merged)
+    except ValidationError as error:
+        raise RoughnavError(_one_line(error, where)) from None
+    except RoughnavError as error:
+        raise RoughnavError(f"{where}: {error}") from None
+
+
+def study_profiles(path: str | os.PathLike[str]) -> list[str]:
+    """The profiles a study file defines."""
+    return list(load_study_file(path).profiles)

@@ -1,0 +1,117 @@
+"""Running one unit inside an executor's worker: threads, staging, atomic commit, MLflow.
+
+``execute`` is a plain top-level function of picklable arguments, so a local process pool and
+a Dask cluster run it alike. It never raises for a unit's own failure: it returns a status and
+the traceback, records the failure in the workspace and in MLflow, and leaves no half-written
+unit behind.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from roughnav import __version__
+from roughnav.pipeline.cache import Workspace
+from roughnav.pipeline.registry import import_object
+from roughnav.pipeline.stages import UnitInput
+from roughnav.pipeline.units import Unit
+
+
+def _unit(d: dict[str, Any]) -> Unit:
+    return Unit(d["stage"], d["name"], d["spec"], tuple(d["inputs"]), d["key"])
+
+
+def unit_payload(unit: Unit) -> dict[str, Any]:
+    """A unit as plain data."""
+    return {
+        "stage": unit.stage,
+        "name": unit.name,
+        "spec": unit.spec,
+        "inputs": list(unit.inputs),
+        "key": unit.key,
+    }
+
+
+def execute(job: dict[str, Any]) -> dict[str, Any]:
+    """Run one unit (job: unit, run, workspace, inputs, threads, tracking); its outcome."""
+    import torch
+
+    torch.set_num_threads(int(job["threads"]))
+    workspace = Workspace(job["workspace"])
+    unit = _unit(job["unit"])
+    done = workspace.manifest(unit)
+    if done is not None:
+        return {"key": unit.key, "status": "cached", "manifest": done}
+    staging = workspace.staging_dir(unit)
+    start = time.perf_counter()
+    try:
+        inputs = {
+            key: UnitInput(Path(folder), manifest)
+            for key, (folder, manifest) in job["inputs"].items()
+        }
+        result = import_object(job["run"])(unit.spec, inputs, staging, tracking=job.get("tracking"))
+        manifest = {
+            "key": unit.key,
+            "stage": unit.stage,
+            "name": unit.name,
+            "spec": unit.spec,
+            "inputs": list(unit.inputs),
+            "outputs": result.get("outputs", {}),
+            "metrics": result.get("metrics", {}),
+            "history": result.get("history", []),
+            "version": __version__,
+            "seconds": time.perf_counter() - start,
+            "finished": time.time(),
+        }
+        folder = workspace.commit(unit, staging, manifest)
+    except BaseException as error:  # noqa: BLE001 - a unit's failure must not stop the study
+        shutil.rmtree(staging, ignore_errors=True)
+        text = traceback.format_exc()
+        workspace.record_failure(unit, text)
+        _track_failure(job, text)
+        if isinstance(error, KeyboardInterrupt):
+            raise
+        return {"key": unit.key, "status": "failed", "traceback": text, "error": repr(error)}
+    run_id = _track(job, manifest, folder)
+    return {"key": unit.key, "status": "computed", "manifest": manifest, "run_id": run_id}
+
+
+def _track(job: dict[str, Any], manifest: dict[str, Any], folder: Path) -> str | None:
+    tracking = job.get("tracking")
+    if not tracking:
+        return None
+    from roughnav.tracking import log_unit
+
+    files = sorted(p for p in folder.iterdir() if p.is_file())
+    return log_unit(
+        tracking["uri"],
+        tracking["experiment_id"],
+        tracking["parent_run_id"],
+        job["unit"],
+        manifest,
+        files,
+        {**tracking["tags"], "cached": "false"},
+    )
+
+
+def _track_failure(job: dict[str, Any], text: str) -> None:
+    tracking = job.get("tracking")
+    if not tracking:
+        return
+    from roughnav.tracking import log_failure
+
+    try:
+        log_failure(
+            tracking["uri"],
+            tracking["experiment_id"],
+            tracking["parent_run_id"],
+            job["unit"],
+            text,
+            {**tracking["tags"], "cached": "false"},
+        )
+    except Exception:  # noqa: BLE001 - tracking trouble must not hide the unit's own error
+        pass

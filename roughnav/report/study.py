@@ -1,0 +1,179 @@
+"""A study's report from MLflow records alone: success vs distance, as a figure and tables.
+
+The results tables are downloaded from the evaluate runs nested under a study invocation's
+parent run (the newest one unless given), concatenated in pandas and summarised: a line per
+method (and map-noise setting), a mean +- standard-error band over training seeds, a panel
+per maze size. The figure and a CSV and Markdown table are written and logged back to MLflow.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from roughnav.errors import RoughnavError
+from roughnav.evaluation import read_table, success_by_distance
+from roughnav.report.plotting import plt, save_figure
+from roughnav.storage import atomic_write_text
+
+SERIES = ("method", "noise", "noise_kind", "group")
+
+
+def results_from_mlflow(
+    uri: str, study: str, parent_run_id: str | None = None, profile: str | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame, str]:
+    """(results, missing, parent run id) of a study invocation, read back from MLflow."""
+    from roughnav.tracking import _client, latest_parent_run, unit_runs
+
+    if parent_run_id is None:
+        parent = latest_parent_run(uri, study, profile)
+        if parent is None:
+            raise RoughnavError(
+                f"no tracked runs of study {study!r} at {uri}: run `roughnav study run {study}`"
+            )
+        parent_run_id = parent.info.run_id
+        experiment_id = parent.info.experiment_id
+    else:
+        experiment_id = _client(uri).get_run(parent_run_id).info.experiment_id
+    runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
+    if runs.empty:
+        raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
+    frames, missing = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        from roughnav.tracking import download_artifact
+
+        for run_id in runs.run_id:
+            folder = Path(tmp) / run_id
+            folder.mkdir()
+            frames.append(read_table(download_artifact(uri, run_id, "results.parquet", folder)))
+            missing.append(read_table(download_artifact(uri, run_id, "missing.parquet", folder)))
+    return (
+        pd.concat(frames, ignore_index=True),
+        pd.concat(missing, ignore_index=True),
+        parent_run_id,
+    )
+
+
+def _label(row: pd.Series, varying: list[str]) -> str:
+    parts = [str(row["method"])]
+    if "noise" in varying or "noise_kind" in varying:
+        parts.append(f"q={row['noise']:g} {row['noise_kind']}")
+    if "group" in varying:
+        parts.append(str(row["group"]))
+    return ", ".join(parts)
+
+
+def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
+    """Success per (series, maze size, distance): mean, stderr over seeds, episodes."""
+    by = tuple(c for c in SERIES if c in results.columns) + ("maze_size",)
+    table = success_by_distance(results, missing if len(missing) else None, by=by)
+    varying = [c for c in SERIES if c in table.columns and table[c].nunique() > 1]
+    table.insert(0, "series", [_label(r, varying) for _, r in table.iterrows()])
+    return table
+
+
+def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
+    """Success vs distance: a panel per maze size, a line and stderr band per series."""
+    sizes = sorted(table.maze_size.unique())
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
+    colours = plt.get_cmap("tab10")
+    series = list(dict.fromkeys(table.series))
+    for ax, size in zip(axes[0], sizes, strict=True):
+        panel = table[(table.maze_size == size) & ~table.missing]
+        for i, name in enumerate(series):
+            rows = panel[panel.series == name].sort_values("distance")
+            if rows.empty:
+                continue
+            mean = rows["mean"].to_numpy() * 100
+            err = rows.stderr.to_numpy() * 100
+            colour = colours(i % 10)
+            ax.plot(rows.distance, mean, "o-", color=colour, label=name, lw=1.6, ms=4)
+            ax.fill_between(rows.distance, mean - err, mean + err, color=colour, alpha=0.2)
+        ax.set_title(f"{size}x{size}")
+        ax.set_xlabel("start-goal distance (tiles)")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate (%)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:
+        h, lab = ax.get_legend_handles_labels()
+        for hh, ll in zip(h, lab, strict=True):
+            if ll not in labels:
+                handles.append(hh)
+                labels.append(ll)
+    fig.legend(
+        handles,
+        labels,
+        loc="lower center",
+        ncol=min(len(labels), 4),
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.02 - 0.06 * int(np.ceil(len(labels) / 4))),
+    )
+    fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """Series x distance success (%), mean +- stderr, one block per maze size."""
+    lines = []
+    distances = sorted(table.distance.unique())
+    for size in sorted(table.maze_size.unique()):
+        lines += [f"### {size}x{size}", ""]
+        lines.append("| series | " + " | ".join(f"d={d}" for d in distances) + " |")
+        lines.append("| --- |" + " --- |" * len(distances))
+        panel = table[table.maze_size == size]
+        for name in dict.fromkeys(panel.series):
+            rows = panel[panel.series == name].set_index("distance")
+            cells = []
+            for d in distances:
+                if d not in rows.index or bool(rows.loc[d, "missing"]):
+                    cells.append("-")
+                else:
+                    cells.append(
+                        f"{100 * rows.loc[d, 'mean']:.1f} ± {100 * rows.loc[d, 'stderr']:.1f}"
+                    )
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def build_report(
+    uri: str,
+    study: str,
+    out_dir: str | Path,
+    parent_run_id: str | None = None,
+    profile: str | None = None,
+    title: str | None = None,
+) -> dict[str, Any]:
+    """Write the figure and tables of a tracked study into out_dir and log them to MLflow."""
+    from roughnav.evaluation import write_table
+    from roughnav.tracking import log_artifacts
+
+    results, missing, parent = results_from_mlflow(uri, study, parent_run_id, profile)
+    table = summarise(results, missing)
+    out = Path(out_dir)
+    figure = success_figure(table, title or study, out / f"{study}-success.png")
+    csv = write_table(table, out / f"{study}-success.csv")
+    md = atomic_write_text(
+        out / f"{study}-success.md", f"# {title or study}\n\n" + markdown_table(table)
+    )
+    log_artifacts(uri, parent, [figure, csv, md], "report")
+    return {"figure": figure, "csv": csv, "markdown": md, "parent_run_id": parent, "table": table}
+
+
+def report_stage(
+    spec: dict[str, Any], inputs: dict[str, Any], out: Path, **context: Any
+) -> dict[str, Any]:
+    """The pipeline's report stage: the report of the running invocation, from MLflow."""
+    tracking = context.get("tracking")
+    if not tracking:
+        raise RoughnavError("the report stage reads MLflow: run the study with tracking on")
+    report = build_report(tracking["uri"], spec["study"], out, tracking["parent_run_id"])
+    names = {k: Path(report[k]).name for k in ("figure", "csv", "markdown")}
+    table = report["table"]
+    metrics = {"series": float(table.series.nunique()), "rows": float(len(table))}
+    return {"outputs": names, "metrics": metrics}

@@ -1,0 +1,211 @@
+"""MLflow tracking: one parent run per study invocation, a nested run per unit.
+
+Default store: ``sqlite:///WORKSPACE/mlflow.db`` with artifacts under ``WORKSPACE/mlartifacts``
+(created by the parent process before any fan-out: two processes creating a fresh database at
+once crash, NOTES 3). ``MLFLOW_TRACKING_URI`` points the same commands at a shared server.
+Reports read results back from here, not from process memory.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from roughnav import __version__
+
+PARAM_LIMIT = 6000
+# Artifact downloads for reports would print a progress bar per file.
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+
+
+def tracking_uri(workspace: str | os.PathLike[str]) -> str:
+    """$MLFLOW_TRACKING_URI, else the workspace's embedded sqlite store."""
+    uri = os.environ.get("MLFLOW_TRACKING_URI")
+    if uri:
+        return uri
+    return f"sqlite:///{Path(workspace).resolve() / 'mlflow.db'}"
+
+
+def _client(uri: str) -> Any:
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
+
+
+def git_commit() -> str:
+    """The source tree's git commit, or 'unknown'."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def ensure_experiment(uri: str, name: str, workspace: str | os.PathLike[str]) -> str:
+    """The experiment's id, created (with the store) if needed."""
+    client = _client(uri)
+    experiment = client.get_experiment_by_name(name)
+    if experiment is not None:
+        return experiment.experiment_id
+    location = None
+    if uri.startswith("sqlite:"):
+        location = (Path(workspace).resolve() / "mlartifacts" / name).as_uri()
+    return client.create_experiment(name, artifact_location=location)
+
+
+def base_tags(study: str, profile: str) -> dict[str, str]:
+    """Tags every run of a study invocation carries."""
+    return {
+        "study": study,
+        "profile": profile,
+        "git_commit": git_commit(),
+        "roughnav_version": __version__,
+    }
+
+
+def start_parent(uri: str, experiment_id: str, study: str, profile: str, params: dict) -> str:
+    """Open the invocation's parent run; its id."""
+    client = _client(uri)
+    tags = {**base_tags(study, profile), "role": "study"}
+    run = client.create_run(experiment_id, tags=tags, run_name=f"{study}-{profile}")
+    _log_params(client, run.info.run_id, params)
+    return run.info.run_id
+
+
+def end_run(uri: str, run_id: str, failed: bool = False) -> None:
+    """Close a run as FINISHED or FAILED."""
+    _client(uri).set_terminated(run_id, "FAILED" if failed else "FINISHED")
+
+
+def flatten(d: Any, prefix: str = "") -> dict[str, str]:
+    """Nested dicts and lists to 'a.b.0' keys with string values."""
+    out: dict[str, str] = {}
+    if isinstance(d, dict):
+        for key, value in d.items():
+            out.update(flatten(value, f"{prefix}{key}."))
+    elif isinstance(d, (list, tuple)) and any(isinstance(v, (dict, list)) for v in d):
+        for i, value in enumerate(d):
+            out.update(flatten(value, f"{prefix}{i}."))
+    else:
+        out[prefix.rstrip(".")] = str(d)[:PARAM_LIMIT]
+    return out
+
+
+def _log_params(client: Any, run_id: str, params: dict) -> None:
+    from mlflow.entities import Param
+
+    items = [Param(k, v) for k, v in sorted(flatten(params).items()) if k]
+    for i in range(0, len(items), 100):
+        client.log_batch(run_id, params=items[i : i + 100])
+
+
+def _metrics(metrics: dict[str, Any], history: Iterable[dict[str, Any]]) -> list[Any]:
+    from mlflow.entities import Metric
+
+    out = []
+    for row in history:
+        step = int(row.get("step", row.get("epoch", 0)))
+        for key, value in row.items():
+            if key in ("step", "epoch") or not isinstance(value, (int, float)):
+                continue
+            if math.isfinite(float(value)):
+                out.append(Metric(key, float(value), 0, step))
+    for key, value in metrics.items():
+        if isinstance(value, (int, float)) and math.isfinite(float(value)):
+            out.append(Metric(key, float(value), 0, 0))
+    return out
+
+
+def log_unit(
+    uri: str,
+    experiment_id: str,
+    parent_run_id: str,
+    unit: dict[str, Any],
+    manifest: dict[str, Any],
+    artifacts: Iterable[Path],
+    tags: dict[str, str],
+) -> str:
+    """A nested run for one unit: flattened spec, metrics and curves, artifacts; its id."""
+    client = _client(uri)
+    run_tags = {
+        **tags,
+        "mlflow.parentRunId": parent_run_id,
+        "unit": unit["name"],
+        "stage": unit["stage"],
+        "unit_key": unit["key"],
+    }
+    run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
+    run_id = run.info.run_id
+    try:
+        _log_params(client, run_id, unit["spec"])
+        metrics = _metrics(manifest.get("metrics", {}), manifest.get("history", []))
+        for i in range(0, len(metrics), 1000):
+            client.log_batch(run_id, metrics=metrics[i : i + 1000])
+        for path in artifacts:
+            client.log_artifact(run_id, str(path))
+    except Exception:
+        client.set_terminated(run_id, "FAILED")
+        raise
+    client.set_terminated(run_id, "FINISHED")
+    return run_id
+
+
+def log_failure(
+    uri: str, experiment_id: str, parent_run_id: str, unit: dict, traceback: str, tags: dict
+) -> str:
+    """A FAILED nested run holding the traceback."""
+    client = _client(uri)
+    run_tags = {**tags, "mlflow.parentRunId": parent_run_id, "unit": unit["name"]}
+    run_tags["stage"] = unit["stage"]
+    run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
+    client.log_text(run.info.run_id, traceback, "traceback.txt")
+    client.set_terminated(run.info.run_id, "FAILED")
+    return run.info.run_id
+
+
+def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
+    """The newest parent run of a study (optionally of one profile), or None."""
+    client = _client(uri)
+    experiment = client.get_experiment_by_name(study)
+    if experiment is None:
+        return None
+    query = "tags.role = 'study'"
+    if profile:
+        query += f" and tags.profile = '{profile}'"
+    runs = client.search_runs(
+        [experiment.experiment_id], query, order_by=["attributes.start_time DESC"], max_results=1
+    )
+    return runs[0] if runs else None
+
+
+def unit_runs(uri: str, parent_run_id: str, experiment_id: str, stage: str) -> pd.DataFrame:
+    """The parent's nested runs of one stage as pandas (params.*, metrics.*, tags.*)."""
+    import mlflow
+
+    mlflow.set_tracking_uri(uri)
+    query = f"tags.mlflow.parentRunId = '{parent_run_id}' and tags.stage = '{stage}'"
+    return mlflow.search_runs([experiment_id], filter_string=query, output_format="pandas")
+
+
+def download_artifact(uri: str, run_id: str, path: str, dst: str | os.PathLike[str]) -> Path:
+    """One artifact of a run, downloaded into dst."""
+    return Path(_client(uri).download_artifacts(run_id, path, str(dst)))
+
+
+def log_artifacts(uri: str, run_id: str, paths: Iterable[Path], folder: str | None = None) -> None:
+    """Attach files to a run."""
+    client = _client(uri)
+    for path in paths:
+        client.log_artifact(run_id, str(path), folder)
