@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run the CLI; bad input is reported as one line on stderr with exit status 2."""
     command = typer.main.get_command(app)
     try:
-        command.main(args=argv, prog_name="roughnav", standalone_mode=False)
+        code = command.main(args=argv, prog_name="roughnav", standalone_mode=False)
+        if isinstance(code, int):  # click returns a typer.Exit's code when not standalone
+            return code
     except RoughnavError as exc:
         print(f"roughnav: error: {exc}", file=sys.stderr)
         return 2

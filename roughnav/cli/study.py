@@ -148,7 +148,8 @@ def run(
             + f" in {summary.seconds:.0f} s; workspace {ws.root}"
         )
         for unit, error in summary.errors.items():
-            typer.echo(f"failed: {unit}: {error.strip().splitlines()[-1] if error else ''}")
+            last = error.strip().splitlines()[-1] if error else ""
+            typer.echo(f"{summary.statuses[unit]}: {unit}: {last}")
     if summary.failed or counts["blocked"]:
         raise typer.Exit(1)
 

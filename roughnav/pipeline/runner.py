@@ -175,7 +175,10 @@ def run_study(
     finally:
         for future in running:
             future.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+        if closer is None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        else:  # Dask's ClientExecutor has no cancel_futures
+            pool.shutdown(wait=True)
         if closer is not None:
             closer.close()
         summary.seconds = time.perf_counter() - start

@@ -3,7 +3,8 @@
 A study names the paper section, figure or table and claim ids it reproduces, and declares
 its mazes (groups of training and evaluation mazes), map noise, env, methods, component
 configs, training seeds and evaluation protocol. Profiles (``smoke``, ``quick``, ``paper``)
-are deep-merged over the defaults (dicts merge, lists and values replace). Every error is one
+are deep-merged over the defaults (dicts merge; lists, values and a component's whole
+``{config, changes}`` entry replace). Every error is one
 line naming the file, the key path and what is allowed; nothing runs on an invalid study.
 """
 
@@ -215,10 +216,11 @@ class StudyFile(Strict):
 
 
 def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
-    """Dicts merge recursively; lists and values in override replace."""
+    """Dicts merge recursively; lists, values and whole components (config + changes) replace."""
     out = dict(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        component = isinstance(value, dict) and "config" in value
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and not component:
             out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
@@ -247,12 +249,28 @@ def _model_in(annotation: Any) -> Any:
     return None
 
 
-def _one_line(error: ValidationError, where: str) -> str:
+def _present(doc: Any, loc: tuple[Any, ...]) -> bool:
+    for part in loc:
+        if isinstance(doc, dict) and part in doc:
+            doc = doc[part]
+        elif isinstance(doc, list) and isinstance(part, int) and part < len(doc):
+            doc = doc[part]
+        else:
+            return False
+    return True
+
+
+def _one_line(error: ValidationError, where: str, file: StudyFile | None = None) -> str:
     first = error.errors()[0]
     loc = tuple(first["loc"])
     path = ".".join(str(p) for p in loc) or "(top level)"
+    if file is not None:  # name the key where it is written: a profile's override or the study
+        profile = where.rsplit("(profile ", 1)[-1].rstrip(")")
+        override = file.profiles.get(profile, {})
+        prefix = f"profiles.{profile}" if _present(override, loc[:1]) else "study"
+        path = f"{prefix}.{path}"
     if first["type"] == "extra_forbidden":
-        allowed = _fields_at(Study, loc[:-1])
+        allowed = _fields_at(Study, loc[:-1]) if file is not None else None
         hint = f"; allowed: {', '.join(allowed)}" if allowed else ""
         return f"{where}: {path}: unknown key{hint}"
     message = first["msg"].removeprefix("Value error, ")
@@ -293,7 +311,7 @@ def resolve_study(path: str | os.PathLike[str], profile: str | None = None) -> S
     try:
         return Study.model_validate(merged)
     except ValidationError as error:
-        raise RoughnavError(_one_line(error, where)) from None
+        raise RoughnavError(_one_line(error, where, file)) from None
     except RoughnavError as error:
         raise RoughnavError(f"{where}: {error}") from None
 

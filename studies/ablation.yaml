@@ -1,0 +1,36 @@
+# Section 5.4: ablations on 15x15 seen mazes. One controller and one CVAE serve all three:
+# the dynamic topological map (the full method), open-loop path following on the 2-D map,
+# and the controller alone driven at the goal's panorama.
+study:
+  name: ablation
+  title: "Ablations of the topological map"
+  paper: {section: "5.4", figure: "Figure 6"}
+  claims: [ablation]
+  env: discrete
+  groups:
+    - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
+  methods:
+    - {name: our-dyna-map, method: our-oracle, options: {planner: dynamic}}
+    - {name: our-2d-map, method: our-oracle, options: {planner: open-loop}}
+    - {name: our-no-map, method: our-oracle, options: {planner: none}}
+  components:
+    cvae: {config: default, changes: {epochs: 4}}
+    controller: {config: quick}
+  seeds: [0]
+  evaluation: {distances: [1, 5, 10, 15, 20, 25, 30], n_tasks: 50, budget: 100}
+default_profile: quick
+profiles:
+  smoke:
+    groups: [{name: seen-7, train: ["7:0"], evaluate: ["7:0"]}]
+    components:
+      cvae: {config: default, changes: {epochs: 1}}
+      controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
+    cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
+    evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
+  quick: {}
+  paper:
+    components:
+      cvae: {config: paper}
+      controller: {config: paper}
+    seeds: [0, 1, 2, 3, 4]
+    evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}

@@ -1,0 +1,42 @@
+# Section 5.5: acceleration actions. The controller gets several steps per landmark and a
+# landmark counts as reached within a radius; HER and Map Planner train on the continuous env.
+study:
+  name: continuous
+  title: "Continuous control"
+  paper: {section: "5.5", figure: "Figure 7"}
+  claims: [continuous-her]
+  env: continuous
+  groups:
+    - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
+  methods:
+    - {name: our-oracle}
+    - {name: her}
+    - {name: map-planner}
+    - {name: random}
+  components:
+    cvae: {config: default, changes: {epochs: 4}}
+    controller: {config: continuous}
+    her: {config: continuous-quick}
+    map-planner: {config: continuous-quick}
+  seeds: [0]
+  evaluation: {distances: [1, 2, 3, 5, 10], n_tasks: 20, budget: 100}
+default_profile: quick
+profiles:
+  smoke:
+    groups: [{name: seen-5, train: ["5:0"], evaluate: ["5:0"]}]
+    components:
+      cvae: {config: default, changes: {epochs: 1}}
+      controller: {config: continuous, changes: {total_steps: 200, learning_starts: 50, eval_every: 200, eval_tasks: 4}}
+      her: {config: smoke, changes: {env: continuous}}
+      map-planner: {config: smoke, changes: {env: continuous, threshold: 0.3, clip: 15.0}}
+    cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
+    evaluation: {distances: [1], n_tasks: 2, budget: 20}
+  quick: {}
+  paper:
+    components:
+      cvae: {config: paper}
+      controller: {config: continuous, changes: {total_steps: 1000000}}
+      her: {config: continuous-quick, changes: {total_steps: 1000000, buffer_size: 100000}}
+      map-planner: {config: continuous-quick, changes: {total_steps: 1000000}}
+    seeds: [0, 1, 2, 3, 4]
+    evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50}

@@ -1,0 +1,51 @@
+# Section 5.1, Figure 3: seen mazes. Each method trains in one maze per size and is evaluated
+# in that same maze on the paper's task sets.
+study:
+  name: seen
+  title: "Seen mazes"
+  paper: {section: "5.1", figure: "Figure 3"}
+  claims: [seen-ordering, seen-random, seen-her-greedy, oracle-vs-pred]
+  env: discrete
+  groups:
+    - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
+    - {name: seen-17, train: ["17:0"], evaluate: ["17:0"]}
+  methods:
+    - {name: our-oracle}
+    - {name: our-pred}
+    - {name: her}
+    - {name: her-eps, method: her, options: {epsilon: 0.1}}
+    - {name: map-planner}
+    - {name: random}
+  components:
+    cvae: {config: default, changes: {epochs: 4}}
+    controller: {config: quick}
+    her: {config: quick}
+    map-planner: {config: quick}
+  seeds: [0]
+  evaluation: {distances: [1, 5, 10, 15, 20, 25, 30], n_tasks: 50, budget: 100}
+default_profile: quick
+profiles:
+  smoke:
+    groups: [{name: seen-7, train: ["7:0"], evaluate: ["7:0"]}]
+    components:
+      cvae: {config: default, changes: {epochs: 1}}
+      controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
+      her: {config: smoke}
+      map-planner: {config: smoke}
+    cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
+    evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
+  quick: {}
+  paper:
+    groups:
+      - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
+      - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
+      - {name: seen-17, train: ["17:0"], evaluate: ["17:0"]}
+      - {name: seen-19, train: ["19:0"], evaluate: ["19:0"]}
+      - {name: seen-21, train: ["21:0"], evaluate: ["21:0"]}
+    components:
+      cvae: {config: paper}
+      controller: {config: paper}
+      her: {config: paper}
+      map-planner: {config: paper}
+    seeds: [0, 1, 2, 3, 4]
+    evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50, budget: 100}

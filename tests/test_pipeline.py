@@ -1,0 +1,371 @@
+"""The study harness: study files, units, caching, resumption, failures, plug-ins, MLflow, Dask."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from roughnav.cli import main
+from roughnav.errors import RoughnavError
+from roughnav.pipeline import (
+    Workspace,
+    expand,
+    load_pipeline,
+    resolve_study,
+    run_study,
+    study_profiles,
+    unit_counts,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = sorted((ROOT / "studies").glob("*.yaml"))
+PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
+
+TINY = {
+    "study": {
+        "name": "tiny",
+        "title": "tiny",
+        "paper": {"section": "5.1"},
+        "claims": ["seen-random"],
+        "groups": [{"name": "g5", "train": ["5:0"], "evaluate": ["5:0", "5:1"]}],
+        "methods": [
+            {"name": "random"},
+            {"name": "scripted"},
+            {"name": "map-planner", "options": {"n_landmarks": 8}},
+        ],
+        "components": {"map-planner": {"config": "smoke", "changes": {"total_steps": 300}}},
+        "seeds": [0, 1],
+        "evaluation": {"distances": [1, 2], "n_tasks": 4, "budget": 10},
+        "execution": {"threads": 1},
+    },
+    "default_profile": "smoke",
+    "profiles": {"smoke": {}},
+}
+
+
+def write_study(folder: Path, doc: dict, name: str = "tiny.yaml") -> Path:
+    path = folder / name
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def tiny_with(**study_changes) -> dict:
+    doc = json.loads(json.dumps(TINY))
+    doc["study"].update(study_changes)
+    return doc
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A finished tiny study: (study file, workspace, first summary)."""
+    folder = tmp_path_factory.mktemp("tiny")
+    path = write_study(folder, TINY)
+    workspace = Workspace(folder / "ws")
+    summary = run_study(resolve_study(path), PIPELINE, workspace)
+    return path, workspace, summary
+
+
+# -- study files -------------------------------------------------------------------------------
+@pytest.mark.parametrize("path", STUDIES, ids=[p.stem for p in STUDIES])
+def test_every_study_file_validates_in_every_profile(path):
+    profiles = study_profiles(path)
+    assert profiles
+    if path.stem != "smoke":
+        assert {"smoke", "quick", "paper"} <= set(profiles)
+    for profile in profiles:
+        study = resolve_study(path, profile)
+        assert study.claims and study.paper.section
+        counts = unit_counts(expand(study, PIPELINE))
+        methods, groups = len(study.methods), len(study.groups)
+        expected = methods * groups * len(study.noise) * len(study.seeds)
+        assert counts["evaluate"] == expected
+        assert counts["report"] == 1
+        trained = {m.name for m in study.methods if m.registry_name not in ("random", "scripted")}
+        assert counts.get("train", 0) <= len(trained) * groups * len(study.seeds)
+
+
+def test_profiles_scale_the_studies():
+    quick = resolve_study(ROOT / "studies" / "seen.yaml", "quick")
+    paper = resolve_study(ROOT / "studies" / "seen.yaml", "paper")
+    assert len(paper.seeds) == 5 and len(quick.seeds) < len(paper.seeds)
+    assert paper.components["controller"].config == "paper"
+    assert paper.evaluation.n_tasks == 50 and len(paper.evaluation.distances) == 11
+    assert (
+        unit_counts(expand(paper, PIPELINE))["total"]
+        > unit_counts(expand(quick, PIPELINE))["total"]
+    )
+
+
+def test_shared_training_is_one_unit():
+    study = resolve_study(ROOT / "studies" / "ablation.yaml", "quick")
+    counts = unit_counts(expand(study, PIPELINE))
+    assert len(study.methods) == 3 and counts["train"] == len(study.seeds)  # one controller
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"colour": "blue"}, "study.colour: unknown key; allowed:"),
+        ({"seeds": "zero"}, "study.seeds: "),
+        ({"methods": [{"name": "teleport"}]}, "unknown method 'teleport'"),
+        ({"claims": ["seen-randum"]}, "unknown claim id 'seen-randum'"),
+        ({"groups": [{"name": "g", "evaluate": ["4:0"]}]}, "maze size 4 is invalid"),
+        ({"groups": [{"name": "g", "evaluate": ["13"]}]}, "is not SIZE:SEEDS"),
+        (
+            {"components": {"map-planner": {"config": "smoke", "changes": {"clip": "far"}}}},
+            "clip: expected a number",
+        ),
+        (
+            {"components": {"map-planner": {"config": "huge"}}},
+            "unknown map-planner config 'huge'",
+        ),
+        ({"noise": [{"proportion": 0.1, "kind": "fog"}]}, "noise.0.kind"),
+        ({"env": "water"}, "study.env"),
+    ],
+)
+def test_bad_study_files_get_one_line_errors(tmp_path, capsys, change, message):
+    doc = tiny_with(**change)
+    path = write_study(tmp_path, doc)
+    assert main(["study", "show", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(path) in err and message in err and len(err.splitlines()) == 1
+    with pytest.raises(RoughnavError):
+        resolve_study(path)
+
+
+def test_bad_profiles_and_yaml(tmp_path, capsys):
+    path = write_study(tmp_path, TINY)
+    assert main(["study", "show", str(path), "--profile", "huge"]) == 2
+    assert "unknown profile 'huge': use one of smoke" in capsys.readouterr().err
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("study: [unclosed\n")
+    assert main(["study", "show", str(broken)]) == 2
+    assert "is not valid YAML" in capsys.readouterr().err
+    assert main(["study", "run", "no-such-study"]) == 2
+    assert "unknown study 'no-such-study'" in capsys.readouterr().err
+
+
+# -- running -----------------------------------------------------------------------------------
+def test_tiny_study_runs_and_a_rerun_computes_nothing(finished):
+    path, workspace, summary = finished
+    assert summary.count("computed") == 9 and not summary.failed
+    again = run_study(resolve_study(path), PIPELINE, workspace)
+    assert again.count("computed") == 0 and again.count("cached") == 9
+
+
+def test_force_recomputes_a_stage_and_its_consumers(finished):
+    path, workspace, _ = finished
+    summary = run_study(resolve_study(path), PIPELINE, workspace, force=("evaluate",))
+    statuses = summary.statuses
+    assert {s for n, s in statuses.items() if n.startswith("train/")} == {"cached"}
+    assert {s for n, s in statuses.items() if not n.startswith("train/")} == {"computed"}
+
+
+def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
+    import shutil
+
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    path, workspace, _ = finished
+    copy = tmp_path / "ws-copy"
+    shutil.copytree(workspace.root, copy)
+    shutil.rmtree(copy / "units")  # no cached results left: only MLflow's records
+    report = build_report(tracking_uri(copy), "tiny", tmp_path / "report")
+    table = report["table"]
+    assert set(table.method) == {"random", "scripted", "map-planner"}
+    assert set(table.distance) == {1, 2} and (table.seeds == 2).all()
+    assert report["figure"].stat().st_size > 10_000
+    assert "| scripted |" in report["markdown"].read_text()
+
+
+def test_status_and_list_commands(finished, capsys, monkeypatch):
+    path, workspace, _ = finished
+    assert main(["study", "status", str(path), "--workspace", str(workspace.root), "--json"]) == 0
+    groups = json.loads(capsys.readouterr().out)
+    assert len(groups["done"]) + len(groups["cached"]) == 9 and not groups["pending"]
+    assert main(["study", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "seen" in out and "imprecise_map" in out
+
+
+def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monkeypatch):
+    module = tmp_path / "user_methods.py"
+    module.write_text(
+        textwrap.dedent(
+            """
+            from dataclasses import dataclass, replace
+
+            from roughnav.evaluation.methods import RandomMethod
+
+
+            @dataclass(frozen=True)
+            class Broken:
+                name: str = "broken"
+
+                def setup(self, maze, roughmap, panoramas, train_seed):
+                    raise RuntimeError("this method is broken")
+
+
+            def lazy(**options):
+                return replace(RandomMethod(), name="lazy")
+
+
+            broken = Broken()
+            """
+        )
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    doc = tiny_with(
+        methods=[
+            {"name": "mine", "entry": "user_methods:lazy"},
+            {"name": "broken", "entry": "user_methods:broken"},
+            {"name": "random"},
+        ],
+        components={},
+        seeds=[0],
+    )
+    path = write_study(tmp_path, doc)
+    workspace = tmp_path / "ws"
+    code = main(["study", "run", str(path), "--workspace", str(workspace)])
+    assert code == 1
+    summary = run_study(resolve_study(path), PIPELINE, Workspace(workspace), track=False)
+    assert summary.statuses["evaluate/broken/g5/q0-flip/seed0"] == "failed"
+    assert "this method is broken" in summary.errors["evaluate/broken/g5/q0-flip/seed0"]
+    assert summary.statuses["evaluate/mine/g5/q0-flip/seed0"] == "cached"  # ran the first time
+    assert summary.statuses["report/tiny"] == "blocked"
+    results = pd.read_parquet(next((workspace / "units" / "evaluate").glob("*/results.parquet")))
+    assert set(results.method) <= {"mine", "random"}
+
+
+def _unit_dirs(workspace: Path) -> list[Path]:
+    return [p for p in (workspace / "units").glob("*/*") if not p.name.startswith(".tmp")]
+
+
+def test_a_killed_study_resumes_without_lost_or_corrupt_units(tmp_path):
+    doc = tiny_with(seeds=[0, 1, 2, 3])
+    path = write_study(tmp_path, doc)
+    workspace = tmp_path / "ws"
+    cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path)]
+    cmd += ["--workspace", str(workspace)]
+    proc = subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if workspace.exists() and len(_unit_dirs(workspace)) >= 3:
+            break
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {p.name for p in _unit_dirs(workspace)}
+    assert 3 <= len(before) < 17
+    for folder in _unit_dirs(workspace):
+        json.loads((folder / "unit.json").read_text())  # every finished unit is whole
+    summary = run_study(resolve_study(path), PIPELINE, Workspace(workspace))
+    assert not summary.failed and summary.count("cached") >= len(before)
+    assert summary.count("cached") + summary.count("computed") == 17
+    assert not list((workspace / "units").glob("*/.tmp-*"))
+
+
+# -- real MLflow server and real Dask cluster ----------------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_port(port: int, proc: subprocess.Popen, seconds: float) -> None:
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"process exited with {proc.returncode}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.3)
+    raise TimeoutError(f"nothing listening on {port}")
+
+
+def _bin(name: str) -> str:
+    return str(Path(sys.executable).with_name(name))
+
+
+def test_a_real_mlflow_server_receives_the_runs(tmp_path, monkeypatch):
+    from mlflow.tracking import MlflowClient
+
+    port = _free_port()
+    server = subprocess.Popen(
+        [
+            _bin("mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+            "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+            "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1",
+        ],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    try:
+        _wait_for_port(port, server, 90)
+        uri = f"http://127.0.0.1:{port}"
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+        doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}], components={})
+        path = write_study(tmp_path, doc)
+        summary = run_study(resolve_study(path), PIPELINE, Workspace(tmp_path / "ws"))
+        assert not summary.failed
+        client = MlflowClient(uri)
+        experiment = client.get_experiment_by_name("tiny")
+        runs = client.search_runs([experiment.experiment_id])
+        nested = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == summary.parent_run_id]
+        assert len(nested) == 5  # 4 evaluate units and the report
+        evaluate = [r for r in nested if r.data.tags["stage"] == "evaluate"]
+        assert all("success/d1" in r.data.metrics for r in evaluate)
+        assert all(r.data.tags["roughnav_version"] for r in nested)
+        assert {a.path for a in client.list_artifacts(evaluate[0].info.run_id)} >= {
+            "results.parquet"
+        }
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)
+
+
+def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
+    port = _free_port()
+    scheduler = subprocess.Popen(
+        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+         "--dashboard-address", ":0", "--no-show"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    worker = None
+    try:
+        _wait_for_port(port, scheduler, 60)
+        address = f"tcp://127.0.0.1:{port}"
+        worker = subprocess.Popen(
+            [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+        path = write_study(tmp_path, TINY)
+        study = resolve_study(path)
+        local = run_study(study, PIPELINE, Workspace(tmp_path / "local"))
+        dask = run_study(study, PIPELINE, Workspace(tmp_path / "dask"), "dask", address=address)
+        assert local.count("computed") == dask.count("computed") == 9
+        tables = {}
+        for name in ("local", "dask"):
+            files = sorted((tmp_path / name / "units" / "evaluate").glob("*/results.parquet"))
+            tables[name] = [pd.read_parquet(f) for f in files]
+        assert len(tables["local"]) == 6
+        for a, b in zip(tables["local"], tables["dask"], strict=True):
+            pd.testing.assert_frame_equal(a, b)
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                os.killpg(proc.pid, signal.SIGTERM)
+                proc.wait(timeout=30)
