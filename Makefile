@@ -16,7 +16,9 @@ $(STAMP): pyproject.toml Makefile
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/roughnav demo --out demo
+	$(VENV)/bin/roughnav study run smoke
+	$(VENV)/bin/roughnav report smoke --out reports/smoke
+	@echo "figure: reports/smoke/smoke-success.png"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check roughnav tests

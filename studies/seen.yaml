@@ -49,3 +49,12 @@ profiles:
       map-planner: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50, budget: 100}
+  # What the authors' code ran where it disagrees with the paper's text (NOTES 1): the CVAE
+  # with BatchNorm, lr 1e-3, 10 epochs and KL weight = epoch; the controller with lr 1e-3,
+  # batch 64, buffer 20k, hard target updates every 1000 steps, 50k steps.
+  authors:
+    components:
+      cvae: {config: authors}
+      controller: {config: authors}
+      her: {config: quick}
+      map-planner: {config: quick}

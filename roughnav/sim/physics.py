@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pybullet as p
 
 from roughnav.maze.core import MOVES, Maze
-from roughnav.sim.quiet import pybullet as p
 
 
 @dataclass(frozen=True)

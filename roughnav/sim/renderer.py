@@ -10,11 +10,11 @@ import math
 import os
 
 import numpy as np
+import pybullet as p
 
 from roughnav.maze.core import Cell, Maze
 from roughnav.roughmap.directions import N_DIRECTIONS, YAWS_DEG
 from roughnav.sim.mesh import build_maze_mesh
-from roughnav.sim.quiet import pybullet as p
 from roughnav.sim.settings import RenderSettings
 from roughnav.sim.textures import texture_atlas
 
