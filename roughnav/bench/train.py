@@ -77,9 +77,25 @@ def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
     start = time.perf_counter()
     for _ in range(updates):
         step()
+    elapsed = time.perf_counter() - start
+    # The work the encoder does per update, in views: ours encodes (with gradients) each
+    # distinct observation or goal panorama of the batch once; SB3 encodes every row's
+    # observation and goal with gradients and its next observation and goal for the target.
+    # A backward pass costs about two forwards, so the ratio of encoder work bounds the
+    # speed-up the deduplication can give.
+    distinct = np.mean(
+        [
+            len(np.unique(np.concatenate([b.cell, b.goal_cell])))
+            for b in (replay.sample(BATCH, rng) for _ in range(50))
+        ]
+    )
+    ours_work = distinct * 8 * 3
+    sb3_work = 2 * BATCH * 8 * 3 + 2 * BATCH * 8
     return {
-        "updates_per_s": updates / (time.perf_counter() - start),
+        "updates_per_s": updates / elapsed,
         "replay_bytes_per_transition": float(replay.bytes_per_transition),
+        "distinct_panoramas_per_batch": float(distinct),
+        "encoder_work_ratio_sb3_over_ours": sb3_work / ours_work,
     }
 
 
@@ -155,6 +171,7 @@ def bench_train(quick: bool = False) -> dict[str, Any]:
             result.update(ours)
             result.update(sb3)
         result[f"updates_per_s{suffix}"] = ours["updates_per_s"]
+        result[f"encoder_work_ratio{suffix}"] = ours["encoder_work_ratio_sb3_over_ours"]
         result[f"sb3_updates_per_s{suffix}"] = sb3["sb3_updates_per_s"]
         result[f"speedup_vs_sb3{suffix}"] = ours["updates_per_s"] / sb3["sb3_updates_per_s"]
     result["replay_fraction_of_sb3"] = (
