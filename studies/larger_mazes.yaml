@@ -3,8 +3,9 @@
 study:
   name: larger_mazes
   title: "Generalisation to larger mazes"
-  paper: {section: "Appendix A", table: "Results of generalization to larger mazes"}
-  claims: [seen-ordering]
+  # The published numbers are claims.yaml's table_larger_mazes (a table, not a claim id).
+  paper: {section: "Appendix A", table: "table_larger_mazes"}
+  claims: []
   env: discrete
   groups:
     - {name: test-17, train: ["15:0"], evaluate: ["17:0-4"]}

@@ -83,7 +83,7 @@ def test_every_study_file_validates_in_every_profile(path):
         assert {"smoke", "quick", "paper"} <= set(profiles)
     for profile in profiles:
         study = resolve_study(path, profile)
-        assert study.claims and study.paper.section
+        assert (study.claims or study.paper.table) and study.paper.section
         counts = unit_counts(expand(study, PIPELINE))
         methods, groups = len(study.methods), len(study.groups)
         expected = methods * groups * len(study.noise) * len(study.seeds)
