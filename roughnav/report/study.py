@@ -113,7 +113,7 @@ def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
         frameon=False,
         bbox_to_anchor=(0.5, -0.02 - 0.06 * int(np.ceil(len(labels) / 4))),
     )
-    fig.suptitle(title)
+    fig.suptitle(title, y=1.03)
     return save_figure(fig, path)
 
 
