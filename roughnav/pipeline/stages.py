@@ -129,6 +129,7 @@ def evaluate(
             reach_signal=reach,
             steps_per_landmark=options.pop("steps_per_landmark", steps),
             max_failures=options.pop("max_failures", 3 if spec["env"] == "continuous" else 10),
+            persist_deletions=options.pop("persist_deletions", True),
         )
         options.update(
             controller=str(checkpoints["controller"]),
