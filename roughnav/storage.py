@@ -49,3 +49,27 @@ def atomic_save_npy(path: str | os.PathLike[str], array: np.ndarray) -> Path:
     buffer = io.BytesIO()
     np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def atomic_torch_save(obj: object, path: str | os.PathLike[str]) -> Path:
+    """torch.save into memory, then one atomic write."""
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike[str], kind: str, what: str) -> dict:
+    """A torch checkpoint dict saved with ``"kind": kind``; a one-line error otherwise."""
+    import torch
+
+    from roughnav.errors import RoughnavError
+
+    try:
+        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError) as error:
+        raise RoughnavError(f"cannot read {what} checkpoint {path}: {error}") from None
+    if not isinstance(data, dict) or data.get("kind") != kind:
+        raise RoughnavError(f"{path} is not a {what} checkpoint")
+    return data

@@ -9,10 +9,9 @@ they load without the training env (SB3's own loader needs one for HerReplayBuff
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +19,12 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.baselines.extractor import PanoramaGoalExtractor
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
 from roughnav.maze import Maze
-from roughnav.storage import atomic_write_bytes
+from roughnav.storage import atomic_torch_save, load_checkpoint
 
 Progress = Callable[[int, int, dict[str, float]], None]
 ENVS = ("discrete", "continuous")
@@ -89,20 +89,12 @@ class HERConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for checkpoints and tracking."""
-        d = asdict(self)
-        d["net_arch"] = list(self.net_arch)
-        return d
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> HERConfig:
         """Inverse of to_dict; unknown keys are an error."""
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise RoughnavError(f"unknown HER config keys: {', '.join(unknown)}")
-        d = dict(d)
-        if "net_arch" in d:
-            d["net_arch"] = tuple(d["net_arch"])
-        return cls(**d)
+        return config_from_dict(cls, d, "HER")
 
 
 HER_CONFIGS: dict[str, HERConfig] = {
@@ -228,9 +220,8 @@ def _spaces(resolution: int) -> tuple[spaces.Dict, spaces.Discrete]:
 
 def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
     """Policy weights + config (+ curve), loadable without any env; atomic."""
-    buffer = io.BytesIO()
     resolution = int(result.policy.observation_space["observation"].shape[-1])
-    torch.save(
+    return atomic_torch_save(
         {
             "kind": "her",
             "state_dict": result.policy.state_dict(),
@@ -239,21 +230,15 @@ def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
             "history": result.history,
             "mazes": result.mazes,
         },
-        buffer,
+        path,
     )
-    return atomic_write_bytes(Path(path), buffer.getvalue())
 
 
 def load_her(path: str | os.PathLike[str]) -> HERTrainResult:
     """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed)."""
     from stable_baselines3.dqn.policies import MultiInputPolicy
 
-    try:
-        data = torch.load(Path(path), map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError) as error:
-        raise RoughnavError(f"cannot read HER checkpoint {path}: {error}") from None
-    if not isinstance(data, dict) or data.get("kind") != "her":
-        raise RoughnavError(f"{path} is not a HER checkpoint")
+    data = load_checkpoint(path, "her", "HER")
     config = HERConfig.from_dict(data["config"])
     observation_space, action_space = _spaces(int(data["resolution"]))
     policy = MultiInputPolicy(

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
+from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.errors import RoughnavError
 
 ENVS = ("discrete", "continuous")
@@ -72,21 +73,12 @@ class MapPlannerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (tuples as lists) for checkpoints and tracking."""
-        d = asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MapPlannerConfig:
         """Inverse of to_dict; unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise RoughnavError(f"unknown map-planner config keys: {', '.join(unknown)}")
-        d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
-        return cls(**d)
+        return config_from_dict(cls, d, "map-planner")
 
 
 MAP_PLANNER_CONFIGS: dict[str, MapPlannerConfig] = {

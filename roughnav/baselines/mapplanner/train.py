@@ -28,7 +28,7 @@ from roughnav.maze import Maze
 from roughnav.maze.core import Cell
 from roughnav.sim.physics import MazePhysics
 from roughnav.sim.renderer import cell_centre
-from roughnav.storage import atomic_write_bytes
+from roughnav.storage import atomic_torch_save, load_checkpoint
 
 Progress = Callable[[int, int, dict[str, float]], None]
 
@@ -253,10 +253,7 @@ def _update(
 
 def save_map_planner(result: MapPlannerTrainResult, path: str | os.PathLike[str]) -> Path:
     """Write a self-contained checkpoint (network, config, landmark pools) atomically."""
-    import io
-
-    buffer = io.BytesIO()
-    torch.save(
+    return atomic_torch_save(
         {
             "kind": "map-planner",
             "state_dict": result.network.state_dict(),
@@ -266,21 +263,13 @@ def save_map_planner(result: MapPlannerTrainResult, path: str | os.PathLike[str]
             "mazes": result.mazes,
             "history": result.history,
         },
-        buffer,
+        path,
     )
-    return atomic_write_bytes(Path(path), buffer.getvalue())
 
 
 def load_map_planner(path: str | os.PathLike[str]) -> MapPlannerTrainResult:
     """Read a checkpoint written by save_map_planner."""
-    from roughnav.errors import RoughnavError
-
-    try:
-        data = torch.load(Path(path), map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError) as error:
-        raise RoughnavError(f"cannot read Map Planner checkpoint {path}: {error}") from None
-    if not isinstance(data, dict) or data.get("kind") != "map-planner":
-        raise RoughnavError(f"{path} is not a Map Planner checkpoint")
+    data = load_checkpoint(path, "map-planner", "Map Planner")
     config = MapPlannerConfig.from_dict(data["config"])
     network = UVFA(int(data["state_dim"]), config.hidden)
     network.load_state_dict(data["state_dict"])

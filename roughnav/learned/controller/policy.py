@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import torch
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
-from roughnav.storage import atomic_write_bytes
+from roughnav.storage import atomic_torch_save
 
 
 def _distinct(panoramas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,17 +68,15 @@ class DQNController:
 
 def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str]) -> Path:
     """A checkpoint carrying the config, training mazes and curves, written atomically."""
-    buffer = io.BytesIO()
-    torch.save(
+    return atomic_torch_save(
         {
             "state_dict": result.network.state_dict(),
             "config": result.config.to_dict(),
             "mazes": list(result.maze_specs),
             "history": result.history,
         },
-        buffer,
+        path,
     )
-    return atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_controller(path: str | os.PathLike[str]) -> ControllerTrainResult:

@@ -27,7 +27,7 @@ from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_t
 from roughnav.learned.encoder import views_to_tensor
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
-from roughnav.storage import atomic_write_bytes
+from roughnav.storage import atomic_torch_save
 
 
 @dataclass(frozen=True)
@@ -271,18 +271,14 @@ def _train_cvae(
 
 def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
     """A checkpoint that carries its config and history, written atomically."""
-    import io
-
-    buffer = io.BytesIO()
-    torch.save(
+    return atomic_torch_save(
         {
             "state_dict": result.model.state_dict(),
             "config": result.config.to_dict(),
             "history": result.history,
         },
-        buffer,
+        path,
     )
-    return atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
