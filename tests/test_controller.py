@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from roughnav.learned.bf16 import bf16_linear
 from roughnav.learned.controller import (
     CONTROLLER_CONFIGS,
     DQNController,
@@ -14,6 +15,7 @@ from roughnav.learned.controller import (
     train_controller,
     with_changes,
 )
+from roughnav.learned.controller.network import PairLinear
 from roughnav.learned.controller.train import (
     TargetProjector,
     _Features,
@@ -74,7 +76,7 @@ def test_pixel_replay_keeps_frames_of_stored_transitions():
     assert {(int(a[0]), int(b[0])) for a, b in pairs} <= stored
 
 
-def _index_setup(fast: bool):
+def _index_setup(fast: bool, batch_size: int = 32):
     maze = generate_maze(7, 0)
     panoramas = default_cache().get(maze)
     torch.manual_seed(0)
@@ -88,7 +90,7 @@ def _index_setup(fast: bool):
     for _ in range(100):
         c = int(rng.integers(n))
         replay.add(0, c, int(rng.integers(4)), int(rng.integers(n)), int(rng.integers(n)))
-    batch = replay.sample(32, rng)
+    batch = replay.sample(batch_size, rng)
 
     return network, TargetProjector(target, features), features, batch
 
@@ -111,13 +113,36 @@ def test_deduplicated_and_naive_encoding_give_identical_losses():
     assert float(a.detach()) == pytest.approx(float(b.detach()), rel=1e-5, abs=1e-6)
 
 
+def test_deduplicated_and_naive_encoding_give_identical_gradients():
+    # Equal losses are not enough: features cut from the graph (a no-grad concatenation, say)
+    # keep the loss and lose the encoder's gradient.
+    grads = []
+    for deduplicate in (True, False):
+        network, target_q, features, batch = _index_setup(fast=False, batch_size=6)
+        # Some next observations are neither an observation nor a goal of the batch.
+        assert set(batch.next_cell) - set(batch.cell) - set(batch.goal_cell)
+        config = with_changes(CONTROLLER_CONFIGS["quick"], pred=False, fast=False)
+        slots = np.full(len(batch.cell), -1)
+        loss, _ = index_batch_loss(
+            network, target_q, features, batch, slots, config, deduplicate=deduplicate
+        )
+        loss.backward()
+        grads.append(
+            {n: p.grad.clone() for n, p in network.named_parameters() if p.grad is not None}
+        )
+    dedup, naive = grads
+    assert set(dedup) == set(naive) and any(n.startswith("encoder") for n in dedup)
+    for name, g in naive.items():
+        torch.testing.assert_close(dedup[name], g, rtol=1e-4, atol=1e-6, msg=name)
+
+
 def test_bf16_channels_last_stays_within_tolerance_of_float32():
     network, target_q, features, batch = _index_setup(fast=False)
     config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
     slots = np.full(len(batch.cell), -1)
     exact, _ = index_batch_loss(network, target_q, features, batch, slots, config)
-    network.fast = target_q.target.fast = True
-    network.encoder = network.encoder.to(memory_format=torch.channels_last)
+    network.set_fast(True)
+    target_q.target.set_fast(True)
     fast, _ = index_batch_loss(network, target_q, features, batch, slots, config)
     assert float(fast.detach()) == pytest.approx(float(exact.detach()), rel=0.05)
 
@@ -237,3 +262,31 @@ def test_multi_maze_training_alternates_mazes(monkeypatch):
     switches = sum(1 for a, b in zip(seen, seen[1:], strict=False) if a != b)
     assert switches >= 5  # every 2 episodes of at most 3 steps
     assert len(result.history) >= 1 and result.maze_specs == ("labmaze-5-0", "labmaze-7-1")
+
+
+def test_pair_linear_is_the_concatenated_linear_and_loads_its_weights():
+    torch.manual_seed(0)
+    full = torch.nn.Linear(8, 5)
+    pair = PairLinear(4, 5)
+    pair.load_state_dict(full.state_dict())  # the old single-weight checkpoint layout
+    x = torch.randn(3, 8)
+    torch.testing.assert_close(pair(x), full(x))
+    torch.testing.assert_close(pair.obs(x[:, :4]) + pair.goal(x[:, 4:]), full(x))
+    assert set(pair.state_dict()) == {"obs_weight", "goal_weight", "bias"}
+
+
+def test_bf16_linear_matches_float32_values_and_gradients():
+    torch.manual_seed(0)
+    x = torch.randn(75, 256, requires_grad=True)
+    w = torch.randn(64, 256, requires_grad=True)
+    b = torch.randn(64, requires_grad=True)
+    grads = []
+    for fn in (bf16_linear, torch.nn.functional.linear):
+        x.grad = w.grad = b.grad = None
+        out = fn(x, w, b)
+        assert out.dtype == torch.float32
+        (out.square().mean()).backward()
+        grads.append((out.detach(), x.grad.clone(), w.grad.clone(), b.grad.clone()))
+    for fast, exact in zip(*grads, strict=True):
+        assert fast.dtype == torch.float32
+        assert float((fast - exact).norm() / exact.norm()) < 0.02

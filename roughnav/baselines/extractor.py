@@ -9,6 +9,7 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from roughnav.learned.bf16 import Bf16Linear
 from roughnav.learned.encoder import VIEW_FEATURES, ViewEncoder
 from roughnav.roughmap import N_DIRECTIONS
 
@@ -42,3 +43,17 @@ class PanoramaGoalExtractor(BaseFeaturesExtractor):
         obs = self._encode(observations["observation"])
         goal = self._encode(observations["desired_goal"])
         return torch.cat([obs, goal], dim=1)
+
+
+def bf16_head_layers(policy: torch.nn.Module) -> torch.nn.Module:
+    """Run the first layer of an SB3 DQN policy's Q-nets (online and target) in bf16 products.
+
+    The same precision as our controller's heads (``roughnav.learned.bf16``): the layers keep
+    their float32 parameter objects, so an optimiser built over them stays valid. Returns the
+    policy.
+    """
+    for qnet in (policy.q_net, policy.q_net_target):
+        first = qnet.q_net[0]
+        if isinstance(first, torch.nn.Linear) and not isinstance(first, Bf16Linear):
+            qnet.q_net[0] = Bf16Linear.sharing(first)
+    return policy

@@ -20,7 +20,7 @@ import torch
 from gymnasium import spaces
 
 from roughnav.baselines.configdict import config_from_dict, config_to_dict
-from roughnav.baselines.extractor import PanoramaGoalExtractor
+from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
 from roughnav.maze import Maze
@@ -143,7 +143,7 @@ def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) ->
     if env is None:
         envs = [_goal_env(m, config) for m in mazes]
         env = envs[0] if len(envs) == 1 else AlternatingGoalEnv(envs, config.switch_every)
-    return DQN(
+    model = DQN(
         "MultiInputPolicy",
         env,
         learning_rate=config.learning_rate,
@@ -169,6 +169,8 @@ def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) ->
         seed=config.seed,
         device="cpu",
     )
+    bf16_head_layers(model.policy)
+    return model
 
 
 @dataclass
@@ -249,6 +251,7 @@ def load_her(path: str | os.PathLike[str]) -> HERTrainResult:
         features_extractor_class=PanoramaGoalExtractor,
     )
     policy.load_state_dict(data["state_dict"])
+    bf16_head_layers(policy)
     policy.set_training_mode(False)
     return HERTrainResult(policy, config, data["history"], list(data["mazes"]))
 

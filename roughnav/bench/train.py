@@ -1,10 +1,11 @@
 """``roughnav bench train``: our controller's update speed and replay memory against SB3's.
 
 Both sides use the same per-view encoder with the same precision settings (channels_last,
-bf16 autocast), the paper's 8192 -> 1024 -> 4 head and batch 128, on the same maze. Ours:
-index replay, each distinct panorama of a batch encoded and projected once through the heads'
-first layers, the target's projections of every cell cached between hard target updates, fused
-Adam. SB3: DQN with a Dict replay buffer on the goal-conditioned env.
+bf16 autocast; the heads' first layer in bf16 products), the paper's 8192 -> 1024 -> 4 head and
+batch 128, on the same maze. Ours: index replay, each distinct panorama of a batch encoded once
+and projected once through the half of the heads' first layers it is used for, the target's
+projections of every cell cached between hard target updates, fused Adam. SB3: DQN with a Dict
+replay buffer on the goal-conditioned env.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ def _fill_index_replay(maze: Any, n: int, rng: np.random.Generator) -> Any:
     return replay
 
 
-def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
-    """Updates per second of our training step on a maze (after a warm-up)."""
+def ours_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
+    """Our training step on a maze (index replay filled), and its static figures."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, GoalQNetwork, with_changes
     from roughnav.learned.controller.train import TargetProjector, _Features, index_batch_loss
     from roughnav.sim import default_cache
@@ -53,16 +54,8 @@ def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
     optimiser = torch.optim.Adam(network.parameters(), lr=1e-3, fused=True)
     features = _Features([panoramas], [None])
     target_q = TargetProjector(target, features)
-    target_q.rebuild(
-        np.stack(
-            [
-                np.zeros(len(panoramas), int),
-                np.arange(len(panoramas)),
-                -np.ones(len(panoramas), int),
-            ],
-            1,
-        )
-    )
+    n = len(panoramas)
+    target_q.rebuild(np.stack([np.zeros(n, int), np.arange(n), -np.ones(n, int)], 1))
 
     def step() -> None:
         batch = replay.sample(BATCH, rng)
@@ -72,12 +65,6 @@ def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
         loss.backward()
         optimiser.step()
 
-    for _ in range(3):
-        step()
-    start = time.perf_counter()
-    for _ in range(updates):
-        step()
-    elapsed = time.perf_counter() - start
     # The work the encoder does per update, in views: ours encodes (with gradients) each
     # distinct observation or goal panorama of the batch once; SB3 encodes every row's
     # observation and goal with gradients and its next observation and goal for the target.
@@ -86,24 +73,23 @@ def ours_updates_per_s(size: int, updates: int) -> dict[str, float]:
     distinct = np.mean(
         [
             len(np.unique(np.concatenate([b.cell, b.goal_cell])))
-            for b in (replay.sample(BATCH, rng) for _ in range(50))
+            for b in (replay.sample(BATCH, np.random.default_rng(1)) for _ in range(50))
         ]
     )
     ours_work = distinct * 8 * 3
     sb3_work = 2 * BATCH * 8 * 3 + 2 * BATCH * 8
-    return {
-        "updates_per_s": updates / elapsed,
+    return step, {
         "replay_bytes_per_transition": float(replay.bytes_per_transition),
         "distinct_panoramas_per_batch": float(distinct),
         "encoder_work_ratio_sb3_over_ours": sb3_work / ours_work,
     }
 
 
-def sb3_updates_per_s(size: int, updates: int) -> dict[str, float]:
-    """SB3 DQN's gradient steps per second on the Dict env with the same extractor and head."""
+def sb3_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
+    """One SB3 DQN gradient step on the Dict env with the same extractor, head and precision."""
     from stable_baselines3 import DQN
 
-    from roughnav.baselines.extractor import PanoramaGoalExtractor
+    from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
     from roughnav.envs import GoalMazeEnv
 
     env = GoalMazeEnv(maze=generate_maze(size, 0))
@@ -120,17 +106,50 @@ def sb3_updates_per_s(size: int, updates: int) -> dict[str, float]:
         seed=0,
         device="cpu",
     )
+    bf16_head_layers(model.policy)  # the same head precision as ours
     model.learn(total_timesteps=600)  # fills the buffer with real transitions
     buffer = model.replay_buffer
     stored = sum(a.nbytes for a in buffer.observations.values())
     stored += sum(a.nbytes for a in buffer.next_observations.values())
     stored += buffer.actions.nbytes + buffer.rewards.nbytes + buffer.dones.nbytes
-    model.train(gradient_steps=2, batch_size=BATCH)  # warm-up
+
+    def step() -> None:
+        model.train(gradient_steps=1, batch_size=BATCH)
+
+    return step, {"sb3_replay_bytes_per_transition": stored / buffer.buffer_size}
+
+
+def _rate(step: Callable[[], None], updates: int) -> float:
     start = time.perf_counter()
-    model.train(gradient_steps=updates, batch_size=BATCH)
+    for _ in range(updates):
+        step()
+    return updates / (time.perf_counter() - start)
+
+
+def compare_updates(size: int, rounds: int, updates: int) -> dict[str, float]:
+    """Ours against SB3 on one maze, timed in alternating rounds; medians over the rounds.
+
+    This machine's speed drifts by 10-30% over minutes, so each round times ours and then SB3
+    back to back and the speed-up is the median of the per-round ratios.
+    """
+    ours, ours_info = ours_stepper(size)
+    sb3, sb3_info = sb3_stepper(size)
+    for _ in range(3):  # warm-up
+        ours()
+        sb3()
+    pairs = []
+    for _ in range(rounds):
+        mine = _rate(ours, updates)
+        theirs = _rate(sb3, max(2, updates // 4))
+        pairs.append((mine, theirs))
+    mine_rates, sb3_rates = zip(*pairs, strict=True)
     return {
-        "sb3_updates_per_s": updates / (time.perf_counter() - start),
-        "sb3_replay_bytes_per_transition": stored / buffer.buffer_size,
+        "updates_per_s": float(np.median(mine_rates)),
+        "sb3_updates_per_s": float(np.median(sb3_rates)),
+        "speedup_vs_sb3": float(np.median([m / t for m, t in pairs])),
+        "speedup_vs_sb3_min": float(min(m / t for m, t in pairs)),
+        **ours_info,
+        **sb3_info,
     }
 
 
@@ -154,26 +173,18 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
     }
 
 
-def _best_of(measure: Callable[[], dict[str, float]], key: str, repeats: int) -> dict[str, float]:
-    """The measurement with the highest ``key`` of ``repeats`` runs (timeit's best-of rule)."""
-    return max((measure() for _ in range(repeats)), key=lambda r: r[key])
-
-
 def bench_train(quick: bool = False) -> dict[str, Any]:
     """All keys of the training benchmark (13x13, and the ratio on 21x21)."""
     torch.set_num_threads(2)
-    n, repeats = (10, 1) if quick else (30, 2)
+    rounds, updates = (2, 8) if quick else (5, 16)
     result: dict[str, Any] = {}
     for size, suffix in ((13, ""), (21, "_21")):
-        ours = _best_of(lambda s=size: ours_updates_per_s(s, n), "updates_per_s", repeats)
-        sb3 = _best_of(lambda s=size: sb3_updates_per_s(s, n), "sb3_updates_per_s", repeats)
+        r = compare_updates(size, rounds, updates)
         if not suffix:
-            result.update(ours)
-            result.update(sb3)
-        result[f"updates_per_s{suffix}"] = ours["updates_per_s"]
-        result[f"encoder_work_ratio{suffix}"] = ours["encoder_work_ratio_sb3_over_ours"]
-        result[f"sb3_updates_per_s{suffix}"] = sb3["sb3_updates_per_s"]
-        result[f"speedup_vs_sb3{suffix}"] = ours["updates_per_s"] / sb3["sb3_updates_per_s"]
+            result.update(r)
+        for key in ("updates_per_s", "sb3_updates_per_s", "speedup_vs_sb3", "speedup_vs_sb3_min"):
+            result[f"{key}{suffix}"] = r[key]
+        result[f"encoder_work_ratio{suffix}"] = r["encoder_work_ratio_sb3_over_ours"]
     result["replay_fraction_of_sb3"] = (
         result["replay_bytes_per_transition"] / result["sb3_replay_bytes_per_transition"]
     )

@@ -32,8 +32,8 @@ def td_loss(
 def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
     """target <- tau * online + (1 - tau) * target."""
     with torch.no_grad():
-        for t, o in zip(target.parameters(), online.parameters(), strict=True):
-            t.mul_(1.0 - tau).add_(o, alpha=tau)
+        # lerp_ is one pass over each tensor (t + tau * (o - t)); mul_ then add_ is two.
+        torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
         for t, o in zip(target.buffers(), online.buffers(), strict=True):
             t.copy_(o)
 

@@ -6,7 +6,9 @@ Q-values. The ``pred`` variant adds a head 8192 -> 1024 -> 2 predicting that the
 is the goal (the authors' code, NOTES 1).
 
 Speed (NOTES 3): the encoder runs channels_last under bf16 autocast on CPU; callers encode each
-distinct panorama once and index the features (``encode``, then ``q_values``).
+distinct panorama once and index the features (``encode``, then ``q_values``). Each head's first
+layer acts on [observation, goal] and is kept as two weights (``PairLinear``), so a panorama is
+projected only through the half it is used for, once per batch (``project``).
 """
 
 from __future__ import annotations
@@ -18,10 +20,53 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from roughnav.learned.bf16 import linear
 from roughnav.learned.encoder import VIEW_FEATURES, ViewEncoder, views_to_tensor
 from roughnav.roughmap import N_DIRECTIONS
 
 PANORAMA_FEATURES = N_DIRECTIONS * VIEW_FEATURES
+
+
+class PairLinear(nn.Module):
+    """A linear layer on [obs, goal] kept as two weights: W [o; g] + b = W_o o + W_g g + b.
+
+    The same function as ``nn.Linear(2 * half, out)`` (same initialisation: one draw of the full
+    weight, split), with the halves as separate parameters. Each distinct panorama of a batch is
+    then projected once through the half it is used for. A single (1024, 8192) float32 weight's
+    gradient is just over 32 MiB, which glibc serves with a fresh mmap per update (page faults
+    every time); each 16 MiB half is reused from the heap. Measured here, fwd + bwd of 75 rows
+    on 2 threads: one weight 35-37 ms, two halves 29-31 ms, two halves on subsets 24-29 ms.
+    ``bf16`` runs the products in bf16 (``roughnav.learned.bf16``). Loads checkpoints with the
+    single ``weight`` of an ``nn.Linear``.
+    """
+
+    def __init__(self, half: int, out: int, bf16: bool = False) -> None:
+        super().__init__()
+        full = nn.Linear(2 * half, out)
+        self.half = half
+        self.bf16 = bf16
+        self.obs_weight = nn.Parameter(full.weight.detach()[:, :half].clone())
+        self.goal_weight = nn.Parameter(full.weight.detach()[:, half:].clone())
+        self.bias = nn.Parameter(full.bias.detach().clone())
+        self._register_load_state_dict_pre_hook(self._split_full_weight)
+
+    def _split_full_weight(self, state_dict: dict, prefix: str, *args: object) -> None:
+        weight = state_dict.pop(prefix + "weight", None)
+        if weight is not None:
+            state_dict[prefix + "obs_weight"] = weight[:, : self.half]
+            state_dict[prefix + "goal_weight"] = weight[:, self.half :]
+
+    def obs(self, features: torch.Tensor) -> torch.Tensor:
+        """W_o o for (N, half) observation features."""
+        return linear(features, self.obs_weight, None, self.bf16)
+
+    def goal(self, features: torch.Tensor) -> torch.Tensor:
+        """W_g g + b for (N, half) goal features."""
+        return linear(features, self.goal_weight, self.bias, self.bf16)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The layer on concatenated (B, 2 * half) [obs, goal] rows."""
+        return self.obs(x[:, : self.half]) + self.goal(x[:, self.half :])
 
 
 class GoalQNetwork(nn.Module):
@@ -37,18 +82,25 @@ class GoalQNetwork(nn.Module):
     ) -> None:
         super().__init__()
         self.pred = pred
-        self.fast = fast
         self.encoder = ViewEncoder(batch_norm=batch_norm)
         self.q_head = nn.Sequential(
-            nn.Linear(2 * PANORAMA_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, n_actions)
+            PairLinear(PANORAMA_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, n_actions)
         )
         self.reach_head = (
-            nn.Sequential(nn.Linear(2 * PANORAMA_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, 2))
+            nn.Sequential(PairLinear(PANORAMA_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, 2))
             if pred
             else None
         )
-        if fast:
-            self.encoder = self.encoder.to(memory_format=torch.channels_last)
+        self.set_fast(fast)
+
+    def set_fast(self, fast: bool) -> None:
+        """Encoder channels_last under bf16 autocast and bf16 head products, or all float32."""
+        self.fast = fast
+        memory = torch.channels_last if fast else torch.contiguous_format
+        self.encoder = self.encoder.to(memory_format=memory)
+        for head in (self.q_head, self.reach_head):
+            if head is not None:
+                head[0].bf16 = fast
 
     def encode(self, panoramas: np.ndarray | torch.Tensor) -> torch.Tensor:
         """uint8 (N, 8, H, W, 3) panoramas -> float32 (N, 4096) features."""
@@ -72,22 +124,22 @@ class GoalQNetwork(nn.Module):
         logits = self.reach_head(torch.cat([obs_features, goal_features], dim=1))
         return torch.log_softmax(logits, dim=1)
 
-    # The first layer of each head acts on [obs, goal]; W [obs | goal] x = W_obs obs + W_goal goal.
-    # Projecting each distinct panorama once and adding projections per row is the same
-    # function, and it needs one 4096-wide product per distinct panorama instead of one
-    # 8192-wide product per batch row; the target network's projections of every cell can be
-    # cached between hard target updates.
-    def project(self, features: torch.Tensor, head: str = "q") -> tuple[torch.Tensor, torch.Tensor]:
-        """First-layer partial products (observation part, goal part + bias) of a head."""
-        layer = (self.q_head if head == "q" else self.reach_head)[0]  # type: ignore[index]
-        # The (hidden, 8192) weight viewed as (2 * hidden, 4096) interleaves the observation and
-        # goal rows. One product against the view gives both parts, and the view's backward is
-        # free (slicing the weight instead materialises a zero weight-sized gradient per slice,
-        # a third of an update's time).
-        hidden = layer.weight.shape[0]
-        both = F.linear(features, layer.weight.view(2 * hidden, PANORAMA_FEATURES))
-        both = both.view(-1, hidden, 2)
-        return both[:, :, 0], both[:, :, 1] + layer.bias
+    def _first(self, head: str) -> PairLinear:
+        if head == "reach" and self.reach_head is None:
+            raise RuntimeError("this network has no reach head (oracle variant)")
+        return (self.q_head if head == "q" else self.reach_head)[0]  # type: ignore[index,return-value]
+
+    # The first layer of each head acts on [obs, goal]: W [obs | goal] x = W_obs obs + W_goal goal.
+    # Projecting each distinct panorama once and adding projections per row is the same function,
+    # with one 4096-wide product per distinct panorama instead of one 8192-wide product per batch
+    # row; the target network's projections of every cell are cached between hard updates.
+    def project_obs(self, features: torch.Tensor, head: str = "q") -> torch.Tensor:
+        """A head's first-layer observation part for (N, 4096) panorama features."""
+        return self._first(head).obs(features)
+
+    def project_goal(self, features: torch.Tensor, head: str = "q") -> torch.Tensor:
+        """A head's first-layer goal part (with the bias) for (N, 4096) panorama features."""
+        return self._first(head).goal(features)
 
     def q_from_projections(self, obs_proj: torch.Tensor, goal_proj: torch.Tensor) -> torch.Tensor:
         """Q-values from per-row observation and goal projections."""

@@ -96,6 +96,24 @@ class ControllerTrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
 
 
+def key_codes(keys: np.ndarray) -> np.ndarray:
+    """One int64 per (maze, cell, pool slot or -1) key row, ordered like the rows."""
+    keys = np.asarray(keys, dtype=np.int64).reshape(-1, 3)
+    return (keys[:, 0] << 44) | (keys[:, 1] << 20) | (keys[:, 2] + 1)
+
+
+def _decode(codes: np.ndarray) -> np.ndarray:
+    return np.stack(
+        [codes >> 44, (codes >> 20) & ((1 << 24) - 1), (codes & ((1 << 20) - 1)) - 1], 1
+    )
+
+
+def _rows_of(codes: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Row of each code in ``table`` (distinct codes, any order); every code must be present."""
+    order = np.argsort(table, kind="stable")
+    return order[np.searchsorted(table, codes, sorter=order)]
+
+
 class _Features:
     """Encodes distinct panoramas of a batch once; keys are (maze, cell, pool slot or -1)."""
 
@@ -103,16 +121,19 @@ class _Features:
         self.panoramas = panoramas
         self.pools = pools
 
-    def gather(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distinct panoramas for keys (N, 3), and each key's row among them."""
-        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
-        images = np.stack(
+    def images(self, codes: np.ndarray) -> np.ndarray:
+        """The panoramas of key codes, stacked in their order."""
+        return np.stack(
             [
                 self.panoramas[m][c] if k < 0 else self.pools[m][c, k]  # type: ignore[index]
-                for m, c, k in unique
+                for m, c, k in _decode(np.asarray(codes, dtype=np.int64)).tolist()
             ]
         )
-        return images, inverse.reshape(-1)
+
+    def gather(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distinct panoramas for keys (N, 3), and each key's row among them."""
+        unique, inverse = np.unique(key_codes(keys), return_inverse=True)
+        return self.images(unique), inverse.reshape(-1)
 
 
 def relabel_slots(
@@ -133,45 +154,47 @@ class TargetProjector:
     def __init__(self, target: GoalQNetwork, features: _Features) -> None:
         self.target = target
         self.features = features
-        self._rows: dict[tuple[int, int, int], int] | None = None
+        self._codes: np.ndarray | None = None
         self._obs: torch.Tensor | None = None
         self._goal: torch.Tensor | None = None
 
     def invalidate(self) -> None:
         """Forget the cached projections (the target or the goal pool changed)."""
-        self._rows = None
+        self._codes = None
 
     @property
     def cached(self) -> bool:
         """Whether projections are cached."""
-        return self._rows is not None
+        return self._codes is not None
 
     @torch.no_grad()
     def rebuild(self, keys: np.ndarray) -> None:
         """Cache the projections of every key (distinct rows of keys)."""
-        images, _ = self.features.gather(keys)
+        codes = np.unique(key_codes(keys))
+        images = self.features.images(codes)
         feats = torch.cat(
             [self.target.encode(images[i : i + 512]) for i in range(0, len(images), 512)]
         )
-        unique = np.unique(keys, axis=0)
-        self._rows = {tuple(int(v) for v in k): i for i, k in enumerate(unique)}
-        self._obs, self._goal = self.target.project(feats)
+        self._obs, self._goal = self.target.project_obs(feats), self.target.project_goal(feats)
+        self._codes = codes
 
     @torch.no_grad()
     def __call__(self, next_keys: np.ndarray, goal_keys: np.ndarray) -> torch.Tensor:
         """Target Q-values Q_target(s', ., g) for the batch."""
-        if self._rows is not None:
-            n = torch.as_tensor([self._rows[tuple(int(v) for v in k)] for k in next_keys])
-            g = torch.as_tensor([self._rows[tuple(int(v) for v in k)] for k in goal_keys])
+        next_codes, goal_codes = key_codes(next_keys), key_codes(goal_keys)
+        if self._codes is not None:
+            n = torch.as_tensor(_rows_of(next_codes, self._codes))
+            g = torch.as_tensor(_rows_of(goal_codes, self._codes))
             return self.target.q_from_projections(self._obs[n], self._goal[g])  # type: ignore[index]
-        keys = np.concatenate([next_keys, goal_keys])
-        images, inverse = self.features.gather(keys)
-        feats = self.target.encode(images)
-        b = len(next_keys)
-        p_obs, p_goal = self.target.project(feats)
-        obs = p_obs[torch.as_tensor(inverse[:b])]
-        goal = p_goal[torch.as_tensor(inverse[b:])]
-        return self.target.q_from_projections(obs, goal)
+        next_set, next_rows = np.unique(next_codes, return_inverse=True)
+        goal_set, goal_rows = np.unique(goal_codes, return_inverse=True)
+        codes = np.union1d(next_set, goal_set)
+        feats = self.target.encode(self.features.images(codes))
+        p_obs = self.target.project_obs(feats[torch.as_tensor(_rows_of(next_set, codes))])
+        p_goal = self.target.project_goal(feats[torch.as_tensor(_rows_of(goal_set, codes))])
+        return self.target.q_from_projections(
+            p_obs[torch.as_tensor(next_rows)], p_goal[torch.as_tensor(goal_rows)]
+        )
 
 
 def index_batch_loss(
@@ -197,33 +220,44 @@ def index_batch_loss(
     next_target = target_q(next_keys, goal_keys)
     if deduplicate:
         # Gradients flow through observations and goals (and next observations for the reach
-        # head); other next observations only feed the double-DQN argmax, without a graph.
-        parts = [obs_keys, goal_keys] + ([next_keys] if config.pred else [])
-        grad_keys = np.concatenate(parts)
-        images, inverse = features.gather(grad_keys)
-        feats = network.encode(images)
-        p_obs, p_goal = network.project(feats)
-        i_obs = torch.as_tensor(inverse[:b])
-        i_goal = torch.as_tensor(inverse[b : 2 * b])
+        # head); other next observations only feed the double-DQN argmax, so they are encoded
+        # without a graph. Each distinct panorama is projected once through the half of each
+        # head's first layer it is used for.
+        obs_codes, next_codes = key_codes(obs_keys), key_codes(next_keys)
+        goal_codes = key_codes(goal_keys)
+        parts = [obs_codes, goal_codes] + ([next_codes] if config.pred else [])
+        grad_codes = np.unique(np.concatenate(parts))
+        extra = np.setdiff1d(next_codes, grad_codes)
+        feats = network.encode(features.images(grad_codes))
+        if len(extra):
+            with torch.no_grad():
+                extra_feats = network.encode(features.images(extra))
+            feats = torch.cat([feats, extra_feats])
+        encoded = np.concatenate([grad_codes, extra])
+
+        def subset(codes: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+            distinct = np.unique(codes)
+            return feats[torch.as_tensor(_rows_of(distinct, encoded))], distinct
+
+        f_obs, obs_set = subset(np.concatenate([obs_codes, next_codes]))
+        f_goal, goal_set = subset(goal_codes)
+        p_obs, p_goal = network.project_obs(f_obs), network.project_goal(f_goal)
+        i_obs = torch.as_tensor(_rows_of(obs_codes, obs_set))
+        i_next = torch.as_tensor(_rows_of(next_codes, obs_set))
+        i_goal = torch.as_tensor(_rows_of(goal_codes, goal_set))
         q = network.q_from_projections(p_obs[i_obs], p_goal[i_goal])
         with torch.no_grad():
-            rows = {tuple(int(v) for v in k): i for k, i in zip(grad_keys, inverse, strict=True)}
-            found = np.array([rows.get(tuple(int(v) for v in k), -1) for k in next_keys])
-            p_next = torch.empty(b, p_obs.shape[1])
-            hit = torch.as_tensor(found >= 0)
-            if hit.any():
-                p_next[hit] = p_obs.detach()[torch.as_tensor(found[found >= 0])]
-            if (~hit).any():
-                extra, extra_inv = features.gather(next_keys[found < 0])
-                extra_proj = network.project(network.encode(extra))[0]
-                p_next[~hit] = extra_proj[torch.as_tensor(extra_inv)]
-            next_online = network.q_from_projections(p_next, p_goal.detach()[i_goal])
+            next_online = network.q_from_projections(
+                p_obs.detach()[i_next], p_goal.detach()[i_goal]
+            )
         logp = None
         if config.pred:
-            i_next = torch.as_tensor(inverse[2 * b :])
-            r_obs, r_goal = network.project(feats, head="reach")
-            r_obs, r_goal = r_obs[i_next], r_goal[i_goal]
-            logp = network.reach_from_projections(r_obs, r_goal)
+            f_next, next_set = subset(next_codes)
+            r_obs = network.project_obs(f_next, head="reach")
+            r_goal = network.project_goal(f_goal, head="reach")
+            logp = network.reach_from_projections(
+                r_obs[torch.as_tensor(_rows_of(next_codes, next_set))], r_goal[i_goal]
+            )
     else:
         keys = np.concatenate([obs_keys, next_keys, goal_keys])
         images, inverse = features.gather(keys)
