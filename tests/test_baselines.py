@@ -188,6 +188,11 @@ def test_her_trains_checkpoints_without_env_and_evaluates(tmp_path):
     assert "success_rate" in summary["metrics"] and summary["history"]
     loaded = load_her(summary["checkpoint"])
     assert loaded.config == config
+    # The head's first layers run bf16 products like our controller's, online and target.
+    from roughnav.learned.bf16 import Bf16Linear
+
+    assert isinstance(loaded.policy.q_net.q_net[0], Bf16Linear)
+    assert isinstance(loaded.policy.q_net_target.q_net[0], Bf16Linear)
     maze = generate_maze(5, 0)
     env = GoalMazeEnv(maze=maze)
     obs, _ = env.reset(seed=0)

@@ -37,8 +37,8 @@ def _fill_index_replay(maze: Any, n: int, rng: np.random.Generator) -> Any:
     return replay
 
 
-def ours_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
-    """Our training step on a maze (index replay filled), and its static figures."""
+def ours_stepper(size: int) -> tuple[Callable[[int], None], dict[str, float]]:
+    """Runs n of our training steps on a maze (index replay filled); its static figures."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, GoalQNetwork, with_changes
     from roughnav.learned.controller.train import TargetProjector, _Features, index_batch_loss
     from roughnav.sim import default_cache
@@ -57,13 +57,14 @@ def ours_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
     n = len(panoramas)
     target_q.rebuild(np.stack([np.zeros(n, int), np.arange(n), -np.ones(n, int)], 1))
 
-    def step() -> None:
-        batch = replay.sample(BATCH, rng)
-        slots = np.full(BATCH, -1)
-        loss, _ = index_batch_loss(network, target_q, features, batch, slots, config)
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        optimiser.step()
+    def steps(n: int) -> None:
+        for _ in range(n):
+            batch = replay.sample(BATCH, rng)
+            slots = np.full(BATCH, -1)
+            loss, _ = index_batch_loss(network, target_q, features, batch, slots, config)
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
 
     # The work the encoder does per update, in views: ours encodes (with gradients) each
     # distinct observation or goal panorama of the batch once; SB3 encodes every row's
@@ -78,15 +79,15 @@ def ours_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
     )
     ours_work = distinct * 8 * 3
     sb3_work = 2 * BATCH * 8 * 3 + 2 * BATCH * 8
-    return step, {
+    return steps, {
         "replay_bytes_per_transition": float(replay.bytes_per_transition),
         "distinct_panoramas_per_batch": float(distinct),
         "encoder_work_ratio_sb3_over_ours": sb3_work / ours_work,
     }
 
 
-def sb3_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
-    """One SB3 DQN gradient step on the Dict env with the same extractor, head and precision."""
+def sb3_stepper(size: int) -> tuple[Callable[[int], None], dict[str, float]]:
+    """Runs n SB3 DQN gradient steps (one ``train`` call) on the Dict env, same network."""
     from stable_baselines3 import DQN
 
     from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
@@ -113,16 +114,15 @@ def sb3_stepper(size: int) -> tuple[Callable[[], None], dict[str, float]]:
     stored += sum(a.nbytes for a in buffer.next_observations.values())
     stored += buffer.actions.nbytes + buffer.rewards.nbytes + buffer.dones.nbytes
 
-    def step() -> None:
-        model.train(gradient_steps=1, batch_size=BATCH)
+    def steps(n: int) -> None:
+        model.train(gradient_steps=n, batch_size=BATCH)
 
-    return step, {"sb3_replay_bytes_per_transition": stored / buffer.buffer_size}
+    return steps, {"sb3_replay_bytes_per_transition": stored / buffer.buffer_size}
 
 
-def _rate(step: Callable[[], None], updates: int) -> float:
+def _rate(steps: Callable[[int], None], updates: int) -> float:
     start = time.perf_counter()
-    for _ in range(updates):
-        step()
+    steps(updates)
     return updates / (time.perf_counter() - start)
 
 
@@ -134,9 +134,8 @@ def compare_updates(size: int, rounds: int, updates: int) -> dict[str, float]:
     """
     ours, ours_info = ours_stepper(size)
     sb3, sb3_info = sb3_stepper(size)
-    for _ in range(3):  # warm-up
-        ours()
-        sb3()
+    ours(3)  # warm-up
+    sb3(3)
     pairs = []
     for _ in range(rounds):
         mine = _rate(ours, updates)
