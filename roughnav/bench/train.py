@@ -126,7 +126,7 @@ def _rate(steps: Callable[[int], None], updates: int) -> float:
     return updates / (time.perf_counter() - start)
 
 
-def compare_updates(size: int, rounds: int, updates: int) -> dict[str, float]:
+def compare_updates(size: int, rounds: int, updates: int, warmup: int = 30) -> dict[str, float]:
     """Ours against SB3 on one maze, timed in alternating rounds; medians over the rounds.
 
     This machine's speed drifts by 10-30% over minutes, so each round times ours and then SB3
@@ -134,8 +134,11 @@ def compare_updates(size: int, rounds: int, updates: int) -> dict[str, float]:
     """
     ours, ours_info = ours_stepper(size)
     sb3, sb3_info = sb3_stepper(size)
-    ours(3)  # warm-up
-    sb3(3)
+    # Warm-up, the same count for both: oneDNN compiles a bf16 product kernel per new row
+    # count, and ours varies with the batch's distinct panoramas (about 55-80 on 13x13), so
+    # its first 25-50 updates run slower (measured: the gradient product 7.4 ms, then 2.0).
+    ours(warmup)
+    sb3(warmup)
     pairs = []
     for _ in range(rounds):
         mine = _rate(ours, updates)
@@ -175,10 +178,10 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
 def bench_train(quick: bool = False) -> dict[str, Any]:
     """All keys of the training benchmark (13x13, and the ratio on 21x21)."""
     torch.set_num_threads(2)
-    rounds, updates = (2, 8) if quick else (5, 16)
+    rounds, updates, warmup = (2, 8, 5) if quick else (5, 16, 30)
     result: dict[str, Any] = {}
     for size, suffix in ((13, ""), (21, "_21")):
-        r = compare_updates(size, rounds, updates)
+        r = compare_updates(size, rounds, updates, warmup)
         if not suffix:
             result.update(r)
         for key in ("updates_per_s", "sb3_updates_per_s", "speedup_vs_sb3", "speedup_vs_sb3_min"):
