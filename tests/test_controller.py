@@ -10,8 +10,10 @@ from roughnav.learned.controller import (
     IndexReplay,
     PixelReplay,
     double_dqn_targets,
+    hard_update,
     load_controller,
     save_controller,
+    soft_update,
     train_controller,
     with_changes,
 )
@@ -290,3 +292,16 @@ def test_bf16_linear_matches_float32_values_and_gradients():
     for fast, exact in zip(*grads, strict=True):
         assert fast.dtype == torch.float32
         assert float((fast - exact).norm() / exact.norm()) < 0.02
+
+
+def test_soft_update_moves_the_target_by_tau_and_hard_update_copies():
+    torch.manual_seed(0)
+    online, target = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
+    before = {n: p.detach().clone() for n, p in target.named_parameters()}
+    soft_update(target, online, tau=0.25)
+    for name, p in target.named_parameters():
+        expected = 0.75 * before[name] + 0.25 * dict(online.named_parameters())[name].detach()
+        torch.testing.assert_close(p.detach(), expected)
+    hard_update(target, online)
+    for a, b in zip(target.parameters(), online.parameters(), strict=True):
+        assert torch.equal(a, b)
