@@ -235,15 +235,15 @@ def evaluate(
         typer.echo(json.dumps(payload))
         return
     table = Table(title=f"{method}: success per distance over {len(maze_list)} mazes")
-    for column in ("distance", "success", "stderr", "episodes"):
+    for column in ("distance", "success", "stderr (seeds)", "episodes"):
         table.add_column(column, justify="right")
     for _, r in pooled.iterrows():
         if r.missing:
             table.add_row(str(int(r.distance)), "missing", "", "0")
         else:
-            table.add_row(
-                str(int(r.distance)), f"{r['mean']:.3f}", f"{r.stderr:.3f}", str(int(r.episodes))
-            )
+            # The standard error is over training seeds; one seed has none to show.
+            stderr = f"{r.stderr:.3f}" if r.seeds > 1 else "-"
+            table.add_row(str(int(r.distance)), f"{r['mean']:.3f}", stderr, str(int(r.episodes)))
     Console().print(table)
     if missing:
         typer.echo(f"{len(missing)} (maze, distance) pairs missing: the mazes lack those distances")
