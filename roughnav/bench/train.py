@@ -126,22 +126,27 @@ def _rate(steps: Callable[[int], None], updates: int) -> float:
     return updates / (time.perf_counter() - start)
 
 
-def compare_updates(size: int, rounds: int, updates: int, warmup: int = 30) -> dict[str, float]:
+def compare_updates(size: int, rounds: int, updates: int, warmup: int = 50) -> dict[str, float]:
     """Ours against SB3 on one maze, timed in alternating rounds; medians over the rounds.
 
     This machine's speed drifts by 10-30% over minutes, so each round times ours and then SB3
-    back to back and the speed-up is the median of the per-round ratios.
+    back to back and the speed-up is the median of the per-round ratios. Each side's first
+    two updates of a round are not timed: right after the other side's round its memory and
+    caches are cold (SB3 frees hundreds of MB a round), which no single training run sees.
     """
     ours, ours_info = ours_stepper(size)
     sb3, sb3_info = sb3_stepper(size)
     # Warm-up, the same count for both: oneDNN compiles a bf16 product kernel per new row
     # count, and ours varies with the batch's distinct panoramas (about 55-80 on 13x13), so
     # its first 25-50 updates run slower (measured: the gradient product 7.4 ms, then 2.0).
+    # Steady state is what a training run of thousands of updates sees.
     ours(warmup)
     sb3(warmup)
     pairs = []
     for _ in range(rounds):
+        ours(2)
         mine = _rate(ours, updates)
+        sb3(2)
         theirs = _rate(sb3, max(2, updates // 4))
         pairs.append((mine, theirs))
     mine_rates, sb3_rates = zip(*pairs, strict=True)
@@ -178,7 +183,7 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
 def bench_train(quick: bool = False) -> dict[str, Any]:
     """All keys of the training benchmark (13x13, and the ratio on 21x21)."""
     torch.set_num_threads(2)
-    rounds, updates, warmup = (2, 8, 5) if quick else (5, 16, 30)
+    rounds, updates, warmup = (2, 8, 5) if quick else (5, 16, 50)
     result: dict[str, Any] = {}
     for size, suffix in ((13, ""), (21, "_21")):
         r = compare_updates(size, rounds, updates, warmup)
