@@ -114,6 +114,16 @@ def _rows_of(codes: np.ndarray, table: np.ndarray) -> np.ndarray:
     return order[np.searchsorted(table, codes, sorter=order)]
 
 
+def _distinct_features(
+    feats: torch.Tensor, encoded: np.ndarray, codes: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Features of the distinct ``codes`` (rows of ``feats`` keyed by ``encoded``), and the
+    row among them of each code."""
+    distinct, inverse = np.unique(codes, return_inverse=True)
+    rows = torch.as_tensor(_rows_of(distinct, encoded))
+    return feats[rows], torch.as_tensor(inverse.reshape(-1))
+
+
 class _Features:
     """Encodes distinct panoramas of a batch once; keys are (maze, cell, pool slot or -1)."""
 
@@ -186,15 +196,12 @@ class TargetProjector:
             n = torch.as_tensor(_rows_of(next_codes, self._codes))
             g = torch.as_tensor(_rows_of(goal_codes, self._codes))
             return self.target.q_from_projections(self._obs[n], self._goal[g])  # type: ignore[index]
-        next_set, next_rows = np.unique(next_codes, return_inverse=True)
-        goal_set, goal_rows = np.unique(goal_codes, return_inverse=True)
-        codes = np.union1d(next_set, goal_set)
+        codes = np.union1d(next_codes, goal_codes)
         feats = self.target.encode(self.features.images(codes))
-        p_obs = self.target.project_obs(feats[torch.as_tensor(_rows_of(next_set, codes))])
-        p_goal = self.target.project_goal(feats[torch.as_tensor(_rows_of(goal_set, codes))])
-        return self.target.q_from_projections(
-            p_obs[torch.as_tensor(next_rows)], p_goal[torch.as_tensor(goal_rows)]
-        )
+        f_next, i_next = _distinct_features(feats, codes, next_codes)
+        f_goal, i_goal = _distinct_features(feats, codes, goal_codes)
+        p_obs, p_goal = self.target.project_obs(f_next), self.target.project_goal(f_goal)
+        return self.target.q_from_projections(p_obs[i_next], p_goal[i_goal])
 
 
 def index_batch_loss(
@@ -234,17 +241,11 @@ def index_batch_loss(
                 extra_feats = network.encode(features.images(extra))
             feats = torch.cat([feats, extra_feats])
         encoded = np.concatenate([grad_codes, extra])
-
-        def subset(codes: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
-            distinct = np.unique(codes)
-            return feats[torch.as_tensor(_rows_of(distinct, encoded))], distinct
-
-        f_obs, obs_set = subset(np.concatenate([obs_codes, next_codes]))
-        f_goal, goal_set = subset(goal_codes)
+        # Observation halves for observations and next observations, goal halves for goals.
+        f_obs, i_both = _distinct_features(feats, encoded, np.concatenate([obs_codes, next_codes]))
+        f_goal, i_goal = _distinct_features(feats, encoded, goal_codes)
         p_obs, p_goal = network.project_obs(f_obs), network.project_goal(f_goal)
-        i_obs = torch.as_tensor(_rows_of(obs_codes, obs_set))
-        i_next = torch.as_tensor(_rows_of(next_codes, obs_set))
-        i_goal = torch.as_tensor(_rows_of(goal_codes, goal_set))
+        i_obs, i_next = i_both[:b], i_both[b:]
         q = network.q_from_projections(p_obs[i_obs], p_goal[i_goal])
         with torch.no_grad():
             next_online = network.q_from_projections(
@@ -252,12 +253,10 @@ def index_batch_loss(
             )
         logp = None
         if config.pred:
-            f_next, next_set = subset(next_codes)
+            f_next, i_reach = _distinct_features(feats, encoded, next_codes)
             r_obs = network.project_obs(f_next, head="reach")
             r_goal = network.project_goal(f_goal, head="reach")
-            logp = network.reach_from_projections(
-                r_obs[torch.as_tensor(_rows_of(next_codes, next_set))], r_goal[i_goal]
-            )
+            logp = network.reach_from_projections(r_obs[i_reach], r_goal[i_goal])
     else:
         keys = np.concatenate([obs_keys, next_keys, goal_keys])
         images, inverse = features.gather(keys)
