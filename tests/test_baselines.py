@@ -188,11 +188,17 @@ def test_her_trains_checkpoints_without_env_and_evaluates(tmp_path):
     assert "success_rate" in summary["metrics"] and summary["history"]
     loaded = load_her(summary["checkpoint"])
     assert loaded.config == config
-    # The head's first layers run bf16 products like our controller's, online and target.
+    # The head's first layers follow the precision the CPU allows, like our controller's.
     from roughnav.learned.bf16 import Bf16Linear
+    from roughnav.learned.precision import resolve_precision
 
-    assert isinstance(loaded.policy.q_net.q_net[0], Bf16Linear)
-    assert isinstance(loaded.policy.q_net_target.q_net[0], Bf16Linear)
+    bf16 = resolve_precision(config.precision) == "bfloat16"
+    assert loaded.precision == summary["runtime"]["precision"]
+    assert isinstance(loaded.policy.q_net.q_net[0], Bf16Linear) == bf16
+    assert isinstance(loaded.policy.q_net_target.q_net[0], Bf16Linear) == bf16
+    forced = load_her(summary["checkpoint"], precision="bfloat16")
+    assert isinstance(forced.policy.q_net.q_net[0], Bf16Linear)
+    assert forced.policy.q_net.features_extractor.bf16
     maze = generate_maze(5, 0)
     env = GoalMazeEnv(maze=maze)
     obs, _ = env.reset(seed=0)

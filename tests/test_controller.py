@@ -17,13 +17,14 @@ from roughnav.learned.controller import (
     train_controller,
     with_changes,
 )
-from roughnav.learned.controller.network import PairLinear
-from roughnav.learned.controller.train import (
+from roughnav.learned.controller.batches import (
+    KeyBatch,
+    PanoramaSource,
     TargetProjector,
-    _Features,
-    index_batch_loss,
+    batch_loss,
     relabel_slots,
 )
+from roughnav.learned.controller.network import PairLinear
 from roughnav.maze import generate_maze
 from roughnav.sim import default_cache
 
@@ -74,18 +75,18 @@ def test_pixel_replay_keeps_frames_of_stored_transitions():
             prev = nxt
     batch = replay.sample(50, np.random.default_rng(0))
     stored = {(a[0], b[0]) for a, b in frames[-4:]}
-    pairs = zip(batch.obs, batch.next_obs, strict=True)
+    pairs = zip(replay.frames(batch.obs_frame), replay.frames(batch.next_frame), strict=True)
     assert {(int(a[0]), int(b[0])) for a, b in pairs} <= stored
 
 
-def _index_setup(fast: bool, batch_size: int = 32):
+def _index_setup(precision: str = "float32", batch_size: int = 32):
     maze = generate_maze(7, 0)
     panoramas = default_cache().get(maze)
     torch.manual_seed(0)
-    network = GoalQNetwork(pred=True, fast=fast)
-    target = GoalQNetwork(pred=True, fast=fast)
+    network = GoalQNetwork(pred=True, precision=precision)
+    target = GoalQNetwork(pred=True, precision=precision)
     target.load_state_dict(network.state_dict())
-    features = _Features([panoramas], [None])
+    features = PanoramaSource([panoramas], [None])
     replay = IndexReplay(100)
     rng = np.random.default_rng(0)
     n = len(maze.free_cells)
@@ -94,23 +95,18 @@ def _index_setup(fast: bool, batch_size: int = 32):
         replay.add(0, c, int(rng.integers(4)), int(rng.integers(n)), int(rng.integers(n)))
     batch = replay.sample(batch_size, rng)
 
-    return network, TargetProjector(target, features), features, batch
+    return network, TargetProjector(target, features, cache=False), features, batch
 
 
 def test_deduplicated_and_naive_encoding_give_identical_losses():
-    network, target_q, features, batch = _index_setup(fast=False)
-    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
-    slots = np.full(len(batch.cell), -1)
-    a, acc_a = index_batch_loss(network, target_q, features, batch, slots, config)
-    b, acc_b = index_batch_loss(
-        network, target_q, features, batch, slots, config, deduplicate=False
-    )
+    network, target_q, features, batch = _index_setup()
+    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, precision="float32")
+    keys = KeyBatch.from_index(batch, np.full(len(batch.cell), -1))
+    a, acc_a = batch_loss(network, target_q, features, keys, config)
+    b, acc_b = batch_loss(network, target_q, features, keys, config, deduplicate=False)
     assert acc_a == acc_b
-    keys = np.stack([np.zeros(len(features.panoramas[0]), int)] * 3, 1)
-    keys[:, 1] = np.arange(len(keys))
-    keys[:, 2] = -1
-    target_q.rebuild(keys)  # cached target projections give the same loss
-    c, _ = index_batch_loss(network, target_q, features, batch, slots, config)
+    target_q.rebuild()  # cached target projections give the same loss
+    c, _ = batch_loss(network, target_q, features, keys, config)
     assert float(c.detach()) == pytest.approx(float(a.detach()), rel=1e-5, abs=1e-6)
     assert float(a.detach()) == pytest.approx(float(b.detach()), rel=1e-5, abs=1e-6)
 
@@ -120,14 +116,12 @@ def test_deduplicated_and_naive_encoding_give_identical_gradients():
     # keep the loss and lose the encoder's gradient.
     grads = []
     for deduplicate in (True, False):
-        network, target_q, features, batch = _index_setup(fast=False, batch_size=6)
+        network, target_q, features, batch = _index_setup(batch_size=6)
         # Some next observations are neither an observation nor a goal of the batch.
         assert set(batch.next_cell) - set(batch.cell) - set(batch.goal_cell)
-        config = with_changes(CONTROLLER_CONFIGS["quick"], pred=False, fast=False)
-        slots = np.full(len(batch.cell), -1)
-        loss, _ = index_batch_loss(
-            network, target_q, features, batch, slots, config, deduplicate=deduplicate
-        )
+        config = with_changes(CONTROLLER_CONFIGS["quick"], pred=False, precision="float32")
+        keys = KeyBatch.from_index(batch, np.full(len(batch.cell), -1))
+        loss, _ = batch_loss(network, target_q, features, keys, config, deduplicate=deduplicate)
         loss.backward()
         grads.append(
             {n: p.grad.clone() for n, p in network.named_parameters() if p.grad is not None}
@@ -138,21 +132,21 @@ def test_deduplicated_and_naive_encoding_give_identical_gradients():
         torch.testing.assert_close(dedup[name], g, rtol=1e-4, atol=1e-6, msg=name)
 
 
-def test_bf16_channels_last_stays_within_tolerance_of_float32():
-    network, target_q, features, batch = _index_setup(fast=False)
-    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, fast=False)
-    slots = np.full(len(batch.cell), -1)
-    exact, _ = index_batch_loss(network, target_q, features, batch, slots, config)
-    network.set_fast(True)
-    target_q.target.set_fast(True)
-    fast, _ = index_batch_loss(network, target_q, features, batch, slots, config)
+def test_bf16_stays_within_tolerance_of_float32():
+    network, target_q, features, batch = _index_setup()
+    config = with_changes(CONTROLLER_CONFIGS["quick"], pred=True, precision="float32")
+    keys = KeyBatch.from_index(batch, np.full(len(batch.cell), -1))
+    exact, _ = batch_loss(network, target_q, features, keys, config)
+    network.set_precision("bfloat16")
+    target_q.target.set_precision("bfloat16")
+    fast, _ = batch_loss(network, target_q, features, keys, config)
     assert float(fast.detach()) == pytest.approx(float(exact.detach()), rel=0.05)
 
 
 def test_pred_head_learns_a_toy_problem():
     # Toy problem: is the observation the goal, among the panoramas of a small maze?
     torch.manual_seed(0)
-    network = GoalQNetwork(pred=True, fast=False)
+    network = GoalQNetwork(pred=True)
     panoramas = default_cache().get(generate_maze(7, 0))
     optimiser = torch.optim.Adam(network.parameters(), lr=3e-4)
     rng = np.random.default_rng(0)
@@ -305,3 +299,14 @@ def test_soft_update_moves_the_target_by_tau_and_hard_update_copies():
     hard_update(target, online)
     for a, b in zip(target.parameters(), online.parameters(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_the_training_bench_trains_our_side_as_the_config_does():
+    from roughnav.bench.train import RELABEL, ours_stepper
+
+    steps, info = ours_stepper(7, "quick", "float32")
+    # Relabelled goals in the configured proportion, from the generated pool.
+    assert info["relabelled_fraction_of_goals"] == pytest.approx(RELABEL, abs=0.03)
+    assert info["replay_bytes_per_transition"] == 20
+    assert info["encoder_work_ratio"] > 1
+    steps(2)  # the real update runs

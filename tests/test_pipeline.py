@@ -188,6 +188,28 @@ def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
     assert "| scripted |" in report["markdown"].read_text()
 
 
+@pytest.mark.parametrize("quiet", [True, False])
+def test_a_study_run_without_a_tty_prints_plain_lines_per_unit(tmp_path, capsys, quiet):
+    doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}], seeds=[0])
+    path = write_study(tmp_path, doc)
+    args = ["study", "run", str(path), "--workspace", str(tmp_path / "ws")]
+    assert main(args + (["--quiet"] if quiet else [])) == 0
+    err = capsys.readouterr().err
+    units = [u.name for u in expand(resolve_study(path), PIPELINE)]
+    ends = [line for line in err.splitlines() if " computed " in line]
+    # One end line per unit, naming it, with its headline (success per distance).
+    assert sorted(line.split(" computed ")[1].split(" in ")[0] for line in ends) == sorted(units)
+    assert all(
+        "success d1" in line for line in ends if "/evaluate" not in line and "evaluate/" in line
+    )
+    starts = [line for line in err.splitlines() if " started " in line]
+    assert len(starts) == (0 if quiet else len(units))
+    if quiet:
+        assert len(err.strip().splitlines()) == len(units)
+    # Library chatter stays out of the way.
+    assert "pybullet build time" not in err and "Creating initial MLflow" not in err
+
+
 def test_status_and_list_commands(finished, capsys, monkeypatch):
     path, workspace, _ = finished
     assert main(["study", "status", str(path), "--workspace", str(workspace.root), "--json"]) == 0

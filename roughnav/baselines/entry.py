@@ -12,15 +12,21 @@ from typing import Any
 
 from roughnav.baselines.her import HERConfig, save_her, train_her
 from roughnav.baselines.mapplanner import MapPlannerConfig, save_map_planner, train_map_planner
+from roughnav.learned.precision import runtime_info
 from roughnav.maze.specs import as_mazes
 
 Progress = Callable[[int, int, dict[str, float]], None]
 
 
-def _summary(checkpoint: Path, history: list[dict[str, float]]) -> dict[str, Any]:
+def _summary(checkpoint: Path, history: list[dict[str, float]], precision: str) -> dict[str, Any]:
     last = history[-1] if history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float))}
-    return {"checkpoint": str(checkpoint), "metrics": metrics, "history": history}
+    return {
+        "checkpoint": str(checkpoint),
+        "metrics": metrics,
+        "history": history,
+        "runtime": runtime_info(precision),
+    }
 
 
 def run_her_training(
@@ -33,7 +39,8 @@ def run_her_training(
     """Train SB3 DQN + HER on the mazes; write ``name``.pt."""
     mazes = as_mazes(maze_specs)
     result = train_her(mazes, config, progress=progress)
-    return _summary(save_her(result, Path(out_dir) / f"{name}.pt"), result.history)
+    checkpoint = save_her(result, Path(out_dir) / f"{name}.pt")
+    return _summary(checkpoint, result.history, result.precision)
 
 
 def run_map_planner_training(
@@ -46,4 +53,6 @@ def run_map_planner_training(
     """Train Map Planner's UVFA with HER on the mazes' true states; write ``name``.pt."""
     mazes = as_mazes(maze_specs)
     result = train_map_planner(mazes, config, progress=progress)
-    return _summary(save_map_planner(result, Path(out_dir) / f"{name}.pt"), result.history)
+    # Map Planner's UVFA is a small MLP on true states: float32 everywhere.
+    checkpoint = save_map_planner(result, Path(out_dir) / f"{name}.pt")
+    return _summary(checkpoint, result.history, "float32")

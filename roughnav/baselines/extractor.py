@@ -18,22 +18,22 @@ class PanoramaGoalExtractor(BaseFeaturesExtractor):
     """Dict(observation, desired_goal) of (24, H, W) stacks -> 8192 features.
 
     One ViewEncoder is shared over the 8 views of the observation and of the goal, like our
-    controller; ``fast`` runs it channels_last under bf16 autocast, like our controller.
+    controller: channels_last, under bf16 autocast with ``precision="bfloat16"`` (a resolved
+    precision, see ``roughnav.learned.precision``).
     """
 
-    def __init__(self, observation_space: gym.spaces.Dict, fast: bool = True) -> None:
+    def __init__(self, observation_space: gym.spaces.Dict, precision: str = "float32") -> None:
         super().__init__(observation_space, features_dim=2 * N_DIRECTIONS * VIEW_FEATURES)
-        self.encoder = ViewEncoder()
-        self.fast = fast
-        if fast:
-            self.encoder = self.encoder.to(memory_format=torch.channels_last)
+        if precision not in ("float32", "bfloat16"):
+            raise ValueError(f"precision {precision!r}: use float32 or bfloat16")
+        self.encoder = ViewEncoder().to(memory_format=torch.channels_last)
+        self.bf16 = precision == "bfloat16"
 
     def _encode(self, stacked: torch.Tensor) -> torch.Tensor:
         b, c, h, w = stacked.shape
         views = stacked.reshape(b * (c // 3), 3, h, w)  # SB3 already scaled images to [0, 1]
-        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.fast else nullcontext()
-        if self.fast:
-            views = views.contiguous(memory_format=torch.channels_last)
+        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else nullcontext()
+        views = views.contiguous(memory_format=torch.channels_last)
         with context:
             features = self.encoder(views)
         return features.float().reshape(b, -1)

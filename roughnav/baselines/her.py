@@ -23,6 +23,7 @@ from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
+from roughnav.learned.precision import check_precision, resolve_precision
 from roughnav.maze import Maze
 from roughnav.storage import atomic_torch_save, load_checkpoint
 
@@ -63,8 +64,12 @@ class HERConfig:
     """continuous env only."""
     log_every: int = 500
     seed: int = 0
+    precision: str = "auto"
+    """auto | float32 | bfloat16 for the encoder and the Q-nets' first layers (bf16 only where
+    the CPU runs it natively under auto; ``roughnav.learned.precision``)."""
 
     def __post_init__(self) -> None:
+        check_precision(self.precision)
         if self.env not in ENVS:
             raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
         if self.goal_selection_strategy not in STRATEGIES:
@@ -136,10 +141,23 @@ def _goal_env(maze: Maze, config: HERConfig) -> Any:
     return GoalMazeEnv(maze=maze, max_steps=config.episode_length)
 
 
+def _policy_kwargs(config: HERConfig, precision: str) -> dict[str, Any]:
+    return {
+        "features_extractor_class": PanoramaGoalExtractor,
+        "features_extractor_kwargs": {"precision": precision},
+        "net_arch": list(config.net_arch),
+    }
+
+
+def _set_head_precision(policy: Any, precision: str) -> Any:
+    return bf16_head_layers(policy) if precision == "bfloat16" else policy
+
+
 def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) -> Any:
     """The SB3 DQN with HerReplayBuffer on the mazes' goal env (alternating if several)."""
     from stable_baselines3 import DQN, HerReplayBuffer
 
+    precision = resolve_precision(config.precision)
     if env is None:
         envs = [_goal_env(m, config) for m in mazes]
         env = envs[0] if len(envs) == 1 else AlternatingGoalEnv(envs, config.switch_every)
@@ -162,14 +180,11 @@ def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) ->
             "n_sampled_goal": config.k,
             "goal_selection_strategy": config.goal_selection_strategy,
         },
-        policy_kwargs={
-            "features_extractor_class": PanoramaGoalExtractor,
-            "net_arch": list(config.net_arch),
-        },
+        policy_kwargs=_policy_kwargs(config, precision),
         seed=config.seed,
         device="cpu",
     )
-    bf16_head_layers(model.policy)
+    _set_head_precision(model.policy, precision)
     return model
 
 
@@ -181,6 +196,8 @@ class HERTrainResult:
     config: HERConfig
     history: list[dict[str, float]]
     mazes: list[str]
+    precision: str = "float32"
+    """The precision the run used (``config.precision`` resolved on its CPU)."""
 
 
 def train_her(
@@ -191,6 +208,7 @@ def train_her(
 
     model = make_her_model(mazes, config)
     history: list[dict[str, float]] = []
+    tick = max(1, config.total_steps // 200)
 
     class _Curve(BaseCallback):
         def _on_step(self) -> bool:
@@ -207,11 +225,15 @@ def train_her(
                 history.append(row)
                 if progress is not None:
                     progress(step, config.total_steps, row)
+            elif progress is not None and step % tick == 0:
+                progress(step, config.total_steps, {})
             return True
 
     model.learn(total_timesteps=config.total_steps, callback=_Curve())
     model.get_env().close()
-    return HERTrainResult(model.policy, config, history, [m.name for m in mazes])
+    return HERTrainResult(
+        model.policy, config, history, [m.name for m in mazes], resolve_precision(config.precision)
+    )
 
 
 def _spaces(resolution: int) -> tuple[spaces.Dict, spaces.Discrete]:
@@ -236,24 +258,25 @@ def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
     )
 
 
-def load_her(path: str | os.PathLike[str]) -> HERTrainResult:
-    """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed)."""
+def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERTrainResult:
+    """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed); runs at
+    ``precision`` if given, else at the checkpoint config's, resolved on this CPU."""
     from stable_baselines3.dqn.policies import MultiInputPolicy
 
     data = load_checkpoint(path, "her", "HER")
     config = HERConfig.from_dict(data["config"])
     observation_space, action_space = _spaces(int(data["resolution"]))
+    precision = resolve_precision(precision or config.precision)
     policy = MultiInputPolicy(
         observation_space,
         action_space,
         lr_schedule=lambda _: config.learning_rate,
-        net_arch=list(config.net_arch),
-        features_extractor_class=PanoramaGoalExtractor,
+        **_policy_kwargs(config, precision),
     )
     policy.load_state_dict(data["state_dict"])
-    bf16_head_layers(policy)
+    _set_head_precision(policy, precision)
     policy.set_training_mode(False)
-    return HERTrainResult(policy, config, data["history"], list(data["mazes"]))
+    return HERTrainResult(policy, config, data["history"], list(data["mazes"]), precision)
 
 
 class HERController:

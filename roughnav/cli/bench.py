@@ -45,8 +45,17 @@ def sim(
 def train(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     quick: bool = typer.Option(False, "--quick", help="Fewer updates; CVAE epoch extrapolated."),
+    precision: str = typer.Option(
+        "auto", "--precision", help="auto | float32 | bfloat16 (auto: bf16 only if native)."
+    ),
+    size: int = typer.Option(13, "--size", help="Maze size."),
 ) -> None:
-    """Controller updates/s and replay bytes against SB3 DQN; CVAE epoch time."""
+    """Controller updates/s (quick and paper configs) and replay bytes against SB3 DQN + HER."""
     from roughnav.bench.train import bench_train
+    from roughnav.learned.precision import check_precision
+    from roughnav.maze import check_size
 
-    print_result("roughnav bench train", bench_train(quick=quick), as_json)
+    check_precision(precision)
+    check_size(size)
+    result = bench_train(quick=quick, precision=precision, size=size)
+    print_result("roughnav bench train", result, as_json)

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 import roughnav
@@ -100,31 +99,19 @@ def run(
         None, "--workspace", help="Caches and the MLflow store (default ./workspace)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object at the end."),
+    quiet: bool = typer.Option(
+        False, "--quiet", "-q", help="Plain lines, one per finished unit, no bars."
+    ),
 ) -> None:
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
+    from roughnav.cli.display import make_display
     from roughnav.pipeline import run_study
 
     path, study, pipeline = _load(name, profile)
     ws = _workspace(workspace)
-    console = Console(stderr=True)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} units"),
-        TimeElapsedColumn(),
-        console=console,
-    ) as bar:
-        task = bar.add_task(f"{study.name} ({study.profile})", total=None)
-
-        def on_event(kind: str, unit, finished: int, total: int) -> None:
-            bar.update(task, total=total, completed=finished)
-            if kind == "started":
-                bar.update(task, description=f"{study.name}: {unit.name}")
-            elif kind in ("failed", "blocked"):
-                console.print(f"[red]{kind}[/red] {unit.name}")
-
+    with make_display(f"{study.name} ({study.profile})", quiet) as display:
         summary = run_study(
-            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=on_event
+            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=display
         )
     counts = {s: summary.count(s) for s in ("computed", "cached", "failed", "blocked")}
     if as_json:

@@ -11,6 +11,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from roughnav.cli.parsing import parse_maze_spec
 from roughnav.errors import RoughnavError
+from roughnav.learned.precision import check_precision
+
+PRECISION_DEFAULT = "auto"
+PRECISION_HELP = "auto | float32 | bfloat16 (auto: bf16 only where the CPU runs it natively)."
 
 train_app = typer.Typer(help="Train the learned components.", no_args_is_help=True)
 
@@ -83,6 +87,7 @@ def controller(
     pred: bool = typer.Option(False, "--pred", help="Train the reach head (our-pred)."),
     steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
     seed: int = typer.Option(0, "--seed", help="Training seed."),
+    precision: str = typer.Option(PRECISION_DEFAULT, "--precision", help=PRECISION_HELP),
     out: Path = typer.Option(Path("runs/controller"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
@@ -97,7 +102,9 @@ def controller(
     if config not in CONTROLLER_CONFIGS:
         allowed = ", ".join(CONTROLLER_CONFIGS)
         raise RoughnavError(f"unknown controller config {config!r}: use one of {allowed}")
-    cfg = with_changes(CONTROLLER_CONFIGS[config], pred=pred, seed=seed)
+    cfg = with_changes(
+        CONTROLLER_CONFIGS[config], pred=pred, seed=seed, precision=check_precision(precision)
+    )
     if relabel is not None:
         cfg = with_changes(cfg, relabel_proportion=check_proportion(relabel))
     if cvae_checkpoint is None:
@@ -121,6 +128,7 @@ def controller(
     if as_json:
         typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
         return
+    typer.echo(f"precision {summary['runtime']['precision']} ({summary['runtime']['cpu_model']})")
     for row in summary["history"]:
         typer.echo(
             f"step {int(row['step'])}: one-step success {row['eval/one_step_success']:.2f} "
@@ -152,6 +160,7 @@ def _run_baseline(run, cfg, config: str, kind: str, mazes: list[str], out: Path,
     if as_json:
         typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
         return
+    typer.echo(f"precision {summary['runtime']['precision']} ({summary['runtime']['cpu_model']})")
     for row in summary["history"]:
         typer.echo(
             f"step {int(row['step'])}: success_rate {row['success_rate']:.2f}, "
@@ -170,6 +179,7 @@ def her(
     relabel: float | None = typer.Option(None, "--relabel", help="HER relabel ratio p in [0, 1)."),
     steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
     seed: int = typer.Option(0, "--seed", help="Training seed."),
+    precision: str = typer.Option(PRECISION_DEFAULT, "--precision", help=PRECISION_HELP),
     out: Path = typer.Option(Path("runs/her"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
@@ -180,6 +190,7 @@ def her(
     from roughnav.baselines.her import HER_CONFIGS
 
     name, cfg = _baseline_config(HER_CONFIGS, "HER", config, env, seed)
+    cfg = replace(cfg, precision=check_precision(precision))
     if relabel is not None:
         cfg = replace(cfg, relabel_ratio=relabel)
     if steps is not None:

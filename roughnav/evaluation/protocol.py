@@ -8,7 +8,7 @@ give identical results.
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -107,6 +107,7 @@ def _block(
     roughmap: RoughMap,
     panoramas: np.ndarray,
     config: EvaluationConfig,
+    on_episode: Callable[[], None] | None = None,
 ) -> Generator[Any, Any, BlockOutcome]:
     nav = setup.navigator
     env = make_env(outcome.maze, panoramas, config)
@@ -117,6 +118,8 @@ def _block(
             topomap = TopologicalMap(roughmap, max_failures)
         record = yield from navigate(env, topomap, setup.generator, nav, task.start, task.goal)
         outcome.records.append(record)
+        if on_episode is not None:
+            on_episode()
     outcome.topomap = topomap.export()
     outcome.roughmap = roughmap
     env.close()
@@ -128,12 +131,23 @@ def evaluate(
     mazes: Sequence[Maze],
     config: EvaluationConfig | None = None,
     train_seeds: Sequence[int] = (0,),
+    progress: Callable[[int, int, dict[str, float]], None] | None = None,
 ) -> EvaluationResult:
-    """Run a method on every maze's task sets; one results row per episode."""
+    """Run a method on every maze's task sets; one results row per episode.
+
+    ``progress(episodes done, episodes in all, {})`` is called as episodes finish.
+    """
     config = config or EvaluationConfig()
     cache = default_cache()
     groups: dict[int, tuple[Any, list[Generator[Any, Any, BlockOutcome]]]] = {}
     missing_rows = []
+    counter = [0, 0]  # episodes done, episodes in all
+
+    def tick() -> None:
+        counter[0] += 1
+        if progress is not None:
+            progress(counter[0], counter[1], {})
+
     for maze in mazes:
         panoramas = cache.get(maze)
         roughmap = rough_map_for(maze, config)
@@ -156,7 +170,8 @@ def evaluate(
             group = groups.setdefault(id(setup.controller), (setup.controller, []))
             for d, tasks in taskset.tasks.items():
                 outcome = BlockOutcome(maze=maze, train_seed=train_seed, distance=d, tasks=tasks)
-                group[1].append(_block(outcome, setup, roughmap, panoramas, config))
+                group[1].append(_block(outcome, setup, roughmap, panoramas, config, tick))
+                counter[1] += len(tasks)
     blocks: list[BlockOutcome] = []
     for controller, gens in groups.values():
         if config.batched:

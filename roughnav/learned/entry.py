@@ -32,6 +32,7 @@ from roughnav.learned.cvae import (
     save_cvae,
     train_cvae,
 )
+from roughnav.learned.precision import runtime_info
 from roughnav.maze import CVAE_SEEDS, CVAE_SIZES, generate_maze
 from roughnav.maze.specs import as_mazes
 
@@ -89,6 +90,7 @@ def run_cvae_training(
         "dataset": str(data_path),
         "metrics": metrics,
         "history": result.history,
+        "runtime": runtime_info("float32"),
     }
 
 
@@ -109,4 +111,9 @@ def run_controller_training(
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")
     last = result.history[-1] if result.history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float, np.floating))}
-    return {"checkpoint": str(checkpoint), "metrics": metrics, "history": result.history}
+    return {
+        "checkpoint": str(checkpoint),
+        "metrics": metrics,
+        "history": result.history,
+        "runtime": runtime_info(result.precision),
+    }

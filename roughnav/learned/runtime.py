@@ -14,14 +14,21 @@ def deterministic_torch(threads: int | None = None) -> Iterator[None]:
 
     Without deterministic kernels, two seeded runs on 2 threads differed in the 4th decimal of
     the loss after a few dozen updates (measured here); with them they are identical.
+
+    Deterministic mode also fills every new tensor's memory with NaN by default
+    (``fill_uninitialized_memory``), a debugging aid that changes no result: a controller
+    update spent 58 of its 500 ms in those fills (float32, forced AVX2, 13x13). It is off here.
     """
     previous = torch.are_deterministic_algorithms_enabled()
+    previous_fill = torch.utils.deterministic.fill_uninitialized_memory
     previous_threads = torch.get_num_threads()
     torch.use_deterministic_algorithms(True)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     if threads is not None:
         torch.set_num_threads(threads)
     try:
         yield
     finally:
         torch.use_deterministic_algorithms(previous)
+        torch.utils.deterministic.fill_uninitialized_memory = previous_fill
         torch.set_num_threads(previous_threads)

@@ -72,6 +72,10 @@ class Workspace:
         self.failure_path(unit).unlink(missing_ok=True)
         return final
 
+    def progress_path(self, unit: Unit) -> Path:
+        """Where a running unit's worker writes its progress record."""
+        return self.root / "progress" / f"{unit.short}.json"
+
     def failure_path(self, unit: Unit) -> Path:
         """Where a unit's failure record lives."""
         return self.root / "failures" / f"{unit.short}.json"

@@ -24,6 +24,7 @@ from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
 from roughnav.pipeline.units import Unit, expand
 from roughnav.pipeline.worker import execute, unit_payload
+from roughnav.progress import read_progress
 
 EXECUTORS = ("local", "dask")
 #: Files up to this size are re-attached to the MLflow run of a cached unit.
@@ -51,13 +52,16 @@ class RunSummary:
         return [n for n, s in self.statuses.items() if s == "failed"]
 
 
-def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Executor, Any]:
-    """The executor and whatever must be closed after it."""
+def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Executor, Any, int]:
+    """The executor, whatever must be closed after it, and how many units run at once.
+
+    Units are submitted only as slots free up, so a unit reported as started is running.
+    """
     if kind == "local":
         if workers < 1:
             raise RoughnavError(f"--workers {workers}: use 1 or more")
         context = multiprocessing.get_context("spawn")
-        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=context), None
+        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=context), None, workers
     if kind == "dask":
         if not address:
             raise RoughnavError("--executor dask needs --address tcp://HOST:PORT")
@@ -67,7 +71,8 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
             client = Client(address, timeout=20)
         except OSError as error:
             raise RoughnavError(f"cannot reach the Dask scheduler at {address}: {error}") from None
-        return client.get_executor(pure=False), client
+        slots = max(1, sum(client.nthreads().values()))
+        return client.get_executor(pure=False), client, slots
     raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
 
 
@@ -94,9 +99,16 @@ def run_study(
     address: str | None = None,
     force: tuple[str, ...] = (),
     track: bool = True,
-    on_event: Callable[[str, Unit, int, int], None] | None = None,
+    on_event: Callable[[str, Unit, int, int, dict[str, Any]], None] | None = None,
+    poll_s: float = 0.5,
 ) -> RunSummary:
-    """Run every unit of a study that is not finished yet; return what happened."""
+    """Run every unit of a study that is not finished yet; return what happened.
+
+    ``on_event(kind, unit, finished, total, detail)`` hears of every unit: kind is started,
+    progress (detail: the unit's progress record, read from its worker's progress file every
+    ``poll_s`` seconds), computed or cached (detail: seconds and metrics), failed or blocked
+    (detail: the error).
+    """
     for stage in force:
         if stage not in pipeline.order:
             allowed = ", ".join(pipeline.order)
@@ -110,7 +122,7 @@ def run_study(
         if unit.stage in forced:
             _discard(workspace, unit)
     tracking = _start_tracking(study, workspace) if track else None
-    pool, closer = make_executor(executor, workers, address)
+    pool, closer, slots = make_executor(executor, workers, address)
     summary = RunSummary(parent_run_id=tracking and tracking["parent_run_id"])
     start = time.perf_counter()
     done: set[str] = set()
@@ -118,17 +130,32 @@ def run_study(
     running: dict[cf.Future, Unit] = {}
     total = len(units)
 
-    def event(kind: str, unit: Unit) -> None:
-        if on_event is not None:
-            on_event(kind, unit, len(done) + len(dead), total)
+    seen_progress: dict[str, float] = {}
 
-    def finish(unit: Unit, status: str, error: str | None = None) -> None:
+    def event(kind: str, unit: Unit, detail: dict[str, Any] | None = None) -> None:
+        if on_event is not None:
+            on_event(kind, unit, len(done) + len(dead), total, detail or {})
+
+    def finish(
+        unit: Unit, status: str, error: str | None = None, manifest: dict | None = None
+    ) -> None:
         summary.statuses[unit.name] = status
         (done if status in ("computed", "cached") else dead).add(unit.key)
         if error:
             summary.errors[unit.name] = error
-        event(status, unit)
+        workspace.progress_path(unit).unlink(missing_ok=True)
+        detail: dict[str, Any] = {"error": error} if error else {}
+        if manifest:
+            detail.update(seconds=manifest.get("seconds"), metrics=manifest.get("metrics", {}))
+        event(status, unit, detail)
         _write_record(workspace, study, summary, units)
+
+    def poll_progress() -> None:
+        for unit in running.values():
+            record = read_progress(workspace.progress_path(unit))
+            if record and record.get("time", 0) > seen_progress.get(unit.key, 0):
+                seen_progress[unit.key] = record["time"]
+                event("progress", unit, record)
 
     try:
         while len(done) + len(dead) < total:
@@ -141,10 +168,12 @@ def run_study(
                 if not all(k in done for k in unit.inputs):
                     continue
                 manifest = workspace.manifest(unit)
+                if manifest is None and len(running) >= slots:
+                    continue
                 if manifest is not None:
                     if tracking:
                         _track_cached(tracking, unit, manifest, workspace)
-                    finish(unit, "cached")
+                    finish(unit, "cached", manifest=manifest)
                     continue
                 job = {
                     "unit": unit_payload(unit),
@@ -161,7 +190,8 @@ def run_study(
                 event("started", unit)
             if not running:
                 continue
-            finished, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
+            finished, _ = cf.wait(list(running), timeout=poll_s, return_when=cf.FIRST_COMPLETED)
+            poll_progress()
             for future in finished:
                 unit = running.pop(future)
                 try:
@@ -171,7 +201,7 @@ def run_study(
                     workspace.record_failure(unit, repr(error))
                     continue
                 status = "computed" if outcome["status"] == "computed" else outcome["status"]
-                finish(unit, status, outcome.get("error"))
+                finish(unit, status, outcome.get("error"), outcome.get("manifest"))
     finally:
         for future in running:
             future.cancel()

@@ -60,16 +60,23 @@ def train_cvae(
 
     (data,) = inputs.values()
     config = component_config("cvae", spec["config"], spec["changes"])
+    progress = context.get("progress")
     summary = run_cvae_training(
         config,
         out,
         held_out=_specs(spec["held_out"]),
         dataset_path=data.output("dataset"),
+        progress=progress and (lambda n, t: progress(n, t, None, "updates")),
     )
+    return _trained(summary)
+
+
+def _trained(summary: dict[str, Any]) -> dict[str, Any]:
     return {
         "outputs": {"checkpoint": Path(summary["checkpoint"]).name},
         "metrics": summary["metrics"],
         "history": summary["history"],
+        "runtime": summary.get("runtime", {}),
     }
 
 
@@ -89,7 +96,12 @@ def train(
         if config.relabel_proportion > 0 and cvae is None:
             raise RoughnavError("controller relabelling needs the CVAE")
         summary = run_controller_training(
-            config, mazes, out, cvae if config.relabel_proportion > 0 else None, env=spec["env"]
+            config,
+            mazes,
+            out,
+            cvae if config.relabel_proportion > 0 else None,
+            progress=context.get("progress"),
+            env=spec["env"],
         )
     elif component in ("her", "map-planner"):
         changes.setdefault("env", spec["env"])
@@ -97,14 +109,10 @@ def train(
             changes.setdefault("threshold", 0.3)
         config = component_config(component, spec["config"], changes)
         run = run_her_training if component == "her" else run_map_planner_training
-        summary = run(config, mazes, out)
+        summary = run(config, mazes, out, progress=context.get("progress"))
     else:
         raise RoughnavError(f"unknown component {component!r}")
-    return {
-        "outputs": {"checkpoint": Path(summary["checkpoint"]).name},
-        "metrics": summary["metrics"],
-        "history": summary["history"],
-    }
+    return _trained(summary)
 
 
 def evaluate(
@@ -151,7 +159,14 @@ def evaluate(
         noise_seed=noise["seed"],
         env=spec["env"],
     )
-    result = run_evaluation(method, resolve_mazes(spec["mazes"]), config, (spec["seed"],))
+    progress = context.get("progress")
+    result = run_evaluation(
+        method,
+        resolve_mazes(spec["mazes"]),
+        config,
+        (spec["seed"],),
+        progress=progress and (lambda n, t, row=None: progress(n, t, row, "episodes")),
+    )
     extra = {
         "group": spec["group"],
         "noise": float(noise["proportion"]),

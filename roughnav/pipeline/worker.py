@@ -19,6 +19,7 @@ from roughnav.pipeline.cache import Workspace
 from roughnav.pipeline.registry import import_object
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
+from roughnav.progress import ProgressFile
 
 
 def _unit(d: dict[str, Any]) -> Unit:
@@ -53,7 +54,9 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             key: UnitInput(Path(folder), manifest)
             for key, (folder, manifest) in job["inputs"].items()
         }
-        result = import_object(job["run"])(unit.spec, inputs, staging, tracking=job.get("tracking"))
+        progress = ProgressFile(workspace.progress_path(unit), "steps")
+        run = import_object(job["run"])
+        result = run(unit.spec, inputs, staging, tracking=job.get("tracking"), progress=progress)
         manifest = {
             "key": unit.key,
             "stage": unit.stage,
@@ -63,6 +66,7 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             "outputs": result.get("outputs", {}),
             "metrics": result.get("metrics", {}),
             "history": result.get("history", []),
+            "runtime": result.get("runtime", {}),
             "version": __version__,
             "seconds": time.perf_counter() - start,
             "finished": time.time(),

@@ -10,9 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from roughnav.maze.core import MOVES, Maze
+from roughnav.sim.quiet import connect_direct
+from roughnav.sim.quiet import pybullet as p
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ class MazePhysics:
     def __init__(self, maze: Maze, settings: PhysicsSettings | None = None) -> None:
         self.maze = maze
         self.settings = s = settings or PhysicsSettings()
-        self._client = cid = p.connect(p.DIRECT)
+        self._client = cid = connect_direct()
         p.setGravity(0, 0, 0, physicsClientId=cid)
         p.setTimeStep(s.time_step, physicsClientId=cid)
         boxes = wall_boxes(maze)

@@ -10,11 +10,12 @@ import math
 import os
 
 import numpy as np
-import pybullet as p
 
 from roughnav.maze.core import Cell, Maze
 from roughnav.roughmap.directions import N_DIRECTIONS, YAWS_DEG
 from roughnav.sim.mesh import build_maze_mesh
+from roughnav.sim.quiet import connect_direct
+from roughnav.sim.quiet import pybullet as p
 from roughnav.sim.settings import RenderSettings
 from roughnav.sim.textures import texture_atlas
 
@@ -41,7 +42,7 @@ class PanoramaRenderer:
     ) -> None:
         self.maze = maze
         self.settings = settings or RenderSettings()
-        self._client = p.connect(p.DIRECT)
+        self._client = connect_direct()
         atlas = texture_atlas(self.settings.texture_px, cache_root)
         mesh = build_maze_mesh(maze, atlas, self.settings.wall_height)
         shape = p.createVisualShape(

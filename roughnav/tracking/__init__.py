@@ -8,6 +8,7 @@ Reports read results back from here, not from process memory.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import subprocess
@@ -20,6 +21,10 @@ import pandas as pd
 from roughnav import __version__
 
 PARAM_LIMIT = 6000
+# MLflow announces each new store's table creation and migration at INFO ("Creating initial
+# MLflow database tables..."): chatter between a user and their study's progress.
+for _name in ("mlflow.store.db.utils", "alembic"):
+    logging.getLogger(_name).setLevel(logging.WARNING)
 # Artifact downloads for reports would print a progress bar per file.
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
@@ -145,6 +150,8 @@ def log_unit(
         "unit": unit["name"],
         "stage": unit["stage"],
         "unit_key": unit["key"],
+        # The precision chosen and the CPU it was chosen on (roughnav.learned.precision).
+        **{f"runtime.{k}": str(v) for k, v in manifest.get("runtime", {}).items()},
     }
     run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
     run_id = run.info.run_id

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+from roughnav.learned.precision import check_precision
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -58,12 +60,16 @@ class ControllerConfig:
     """Weight of the reach head's cross-entropy (pred)."""
     switch_every: int = 100
     """Multi-maze training: episodes per maze before switching (Appendix A)."""
-    fast: bool = True
-    """channels_last + bf16 autocast in the encoder (tested against float32)."""
+    precision: str = "auto"
+    """auto | float32 | bfloat16: bf16 products (encoder autocast, heads' first layers) only
+    where the CPU runs bf16 natively under auto (``roughnav.learned.precision``)."""
     seed: int = 0
     """Seed of initialisation, exploration, sampling and relabelling."""
     reach_radius: float = 0.3
     """Continuous env: goal reached within this many tiles of its centre."""
+
+    def __post_init__(self) -> None:
+        check_precision(self.precision)
 
     def epsilon(self, step: int) -> float:
         """Linear decay from eps_start to eps_end over eps_fraction of the run."""
@@ -74,6 +80,14 @@ class ControllerConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain dict."""
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ControllerConfig:
+        """Inverse of to_dict; reads checkpoints written before ``precision`` replaced
+        ``fast`` (fast=True meant bf16 everywhere; such a network now follows ``auto``)."""
+        d = dict(d)
+        d.pop("fast", None)
+        return cls(**d)
 
 
 CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {

@@ -5,8 +5,9 @@ view, 4096 a panorama). State and goal features are concatenated (8192) -> FC 10
 Q-values. The ``pred`` variant adds a head 8192 -> 1024 -> 2 predicting that the observation
 is the goal (the authors' code, NOTES 1).
 
-Speed (NOTES 3): the encoder runs channels_last under bf16 autocast on CPU; callers encode each
-distinct panorama once and index the features (``encode``, then ``q_values``). Each head's first
+Speed (NOTES 3): the encoder runs channels_last, under bf16 autocast where the CPU has native
+bf16 (``precision``, chosen by ``roughnav.learned.precision``); callers encode each distinct
+panorama once and index the features (``encode``, then ``q_values``). Each head's first
 layer acts on [observation, goal] and is kept as two weights (``PairLinear``), so a panorama is
 projected only through the half it is used for, once per batch (``project``).
 """
@@ -78,10 +79,11 @@ class GoalQNetwork(nn.Module):
         hidden: int = 1024,
         n_actions: int = 4,
         batch_norm: bool = False,
-        fast: bool = True,
+        precision: str = "float32",
     ) -> None:
         super().__init__()
         self.pred = pred
+        self.hidden = hidden
         self.encoder = ViewEncoder(batch_norm=batch_norm)
         self.q_head = nn.Sequential(
             PairLinear(PANORAMA_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, n_actions)
@@ -91,24 +93,33 @@ class GoalQNetwork(nn.Module):
             if pred
             else None
         )
-        self.set_fast(fast)
+        self.encoder = self.encoder.to(memory_format=torch.channels_last)
+        self.set_precision(precision)
 
-    def set_fast(self, fast: bool) -> None:
-        """Encoder channels_last under bf16 autocast and bf16 head products, or all float32."""
-        self.fast = fast
-        memory = torch.channels_last if fast else torch.contiguous_format
-        self.encoder = self.encoder.to(memory_format=memory)
+    def set_precision(self, precision: str) -> None:
+        """``bfloat16``: bf16 autocast in the encoder and bf16 head products; or ``float32``.
+
+        The encoder is channels_last either way (fwd + bwd over 600 views here: float32
+        contiguous 237 ms, channels_last 144 ms; forced AVX2 278 and 241 ms).
+        """
+        if precision not in ("float32", "bfloat16"):
+            raise ValueError(f"precision {precision!r}: use float32 or bfloat16")
+        self.precision = precision
         for head in (self.q_head, self.reach_head):
             if head is not None:
-                head[0].bf16 = fast
+                head[0].bf16 = precision == "bfloat16"
+
+    @property
+    def bf16(self) -> bool:
+        """Whether products run in bf16."""
+        return self.precision == "bfloat16"
 
     def encode(self, panoramas: np.ndarray | torch.Tensor) -> torch.Tensor:
         """uint8 (N, 8, H, W, 3) panoramas -> float32 (N, 4096) features."""
         n = len(panoramas)
         x = views_to_tensor(panoramas)
-        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.fast else nullcontext()
-        if self.fast:
-            x = x.contiguous(memory_format=torch.channels_last)
+        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else nullcontext()
+        x = x.contiguous(memory_format=torch.channels_last)
         with context:
             features = self.encoder(x)
         return features.float().reshape(n, PANORAMA_FEATURES)

@@ -11,6 +11,7 @@ import torch
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
+from roughnav.learned.precision import resolve_precision
 from roughnav.storage import atomic_torch_save
 
 
@@ -79,11 +80,15 @@ def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str])
     )
 
 
-def load_controller(path: str | os.PathLike[str]) -> ControllerTrainResult:
-    """Load a checkpoint written by save_controller."""
+def load_controller(
+    path: str | os.PathLike[str], precision: str | None = None
+) -> ControllerTrainResult:
+    """Load a checkpoint written by save_controller; the network runs at ``precision`` if
+    given, else at the config's, resolved on this CPU."""
     data = torch.load(path, map_location="cpu", weights_only=False)
-    config = ControllerConfig(**data["config"])
-    network = GoalQNetwork(pred=config.pred, fast=config.fast)
+    config = ControllerConfig.from_dict(data["config"])
+    chosen = resolve_precision(precision or config.precision)
+    network = GoalQNetwork(pred=config.pred, precision=chosen)
     network.load_state_dict(data["state_dict"])
     network.eval()
     return ControllerTrainResult(
@@ -91,4 +96,5 @@ def load_controller(path: str | os.PathLike[str]) -> ControllerTrainResult:
         config=config,
         maze_specs=tuple(data["mazes"]),
         history=list(data["history"]),
+        precision=chosen,
     )

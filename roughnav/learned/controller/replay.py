@@ -68,11 +68,12 @@ class IndexReplay:
 
 @dataclass(frozen=True)
 class PixelBatch:
-    """A sampled batch of pixel transitions (goals as maze and cell indices)."""
+    """A sampled batch of pixel transitions: frame indices (``PixelReplay.frames`` gives the
+    pixels), goals as maze and cell indices."""
 
-    obs: np.ndarray
+    obs_frame: np.ndarray
     action: np.ndarray
-    next_obs: np.ndarray
+    next_frame: np.ndarray
     maze: np.ndarray
     goal_cell: np.ndarray
     reward: np.ndarray
@@ -129,15 +130,19 @@ class PixelReplay:
         self._next = (i + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
 
+    def frames(self, index: np.ndarray) -> np.ndarray:
+        """The stored frames at these indices."""
+        return self._frames[np.asarray(index)]
+
     def sample(self, batch_size: int, rng: np.random.Generator) -> PixelBatch:
         """A uniform batch of stored transitions."""
         idx = rng.integers(0, self._size, size=batch_size)
         ints = self._ints[idx]
         done = ints[:, 3].astype(bool)
         return PixelBatch(
-            obs=self._frames[self._obs[idx]],
+            obs_frame=self._obs[idx],
             action=ints[:, 0],
-            next_obs=self._frames[self._next_obs[idx]],
+            next_frame=self._next_obs[idx],
             maze=ints[:, 1],
             goal_cell=ints[:, 2],
             reward=np.where(done, 0.0, -1.0).astype(np.float32),

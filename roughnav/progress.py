@@ -1,0 +1,82 @@
+"""Progress of a running unit, visible from another process.
+
+A training loop or an evaluation calls a plain callback ``progress(done, total, row)`` and
+knows nothing of where it goes. In a study, the worker (a local process or a Dask worker)
+hands it a ``ProgressFile``: a small JSON record per unit under ``WORKSPACE/progress/``,
+rewritten atomically at most once a second, which the parent reads to draw its bars or print
+its lines. Files work for both executors, since a Dask cluster already shares the workspace.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from roughnav.storage import atomic_write_text
+
+Callback = Callable[[int, int, dict[str, float]], None]
+
+
+class ProgressFile:
+    """A progress callback writing ``{what, done, total, rate, eta_s, ...}`` to one file."""
+
+    def __init__(self, path: str | os.PathLike[str], what: str, min_interval: float = 1.0):
+        self.path = Path(path)
+        self.what = what
+        self.min_interval = min_interval
+        self.started = time.monotonic()
+        self._last = -float("inf")
+
+    def __call__(
+        self, done: int, total: int, row: dict[str, float] | None = None, what: str | None = None
+    ) -> None:
+        """Record ``done`` of ``total`` ``what`` (throttled; the last call is always written)."""
+        now = time.monotonic()
+        if now - self._last < self.min_interval and done < total:
+            return
+        self._last = now
+        elapsed = now - self.started
+        rate = done / elapsed if elapsed > 0 else 0.0
+        record = {
+            "what": what or self.what,
+            "done": int(done),
+            "total": int(total),
+            "elapsed_s": round(elapsed, 2),
+            "rate": round(rate, 3),
+            "eta_s": round((total - done) / rate, 1) if rate > 0 and total else None,
+            "time": time.time(),
+        }
+        try:
+            atomic_write_text(self.path, json.dumps(record))
+        except OSError:  # progress is a courtesy; it never fails a unit
+            pass
+
+
+def read_progress(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The last progress record at path, or None."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def describe(record: dict[str, Any]) -> str:
+    """'300/600 steps, 25.1/s, ETA 12 s' for a progress record."""
+    text = f"{record['done']}/{record['total']} {record['what']}"
+    if record.get("rate"):
+        text += f", {record['rate']:.1f}/s"
+    if record.get("eta_s") is not None:
+        text += f", ETA {format_seconds(record['eta_s'])}"
+    return text
+
+
+def format_seconds(seconds: float) -> str:
+    """'42 s' or '3 min 5 s'."""
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds} s"
+    return f"{seconds // 60} min {seconds % 60} s"
