@@ -260,11 +260,15 @@ def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monke
     workspace = tmp_path / "ws"
     code = main(["study", "run", str(path), "--workspace", str(workspace)])
     assert code == 1
+    # The report is still written, and lists the failed unit as missing with its reason.
+    report = next((workspace / "units" / "report").glob("*/tiny-success.md")).read_text()
+    assert "`evaluate/broken/g5/q0-flip/seed0`: RuntimeError" in report
+    assert "this method is broken" in report and "| mine |" in report
     summary = run_study(resolve_study(path), PIPELINE, Workspace(workspace), track=False)
     assert summary.statuses["evaluate/broken/g5/q0-flip/seed0"] == "failed"
     assert "this method is broken" in summary.errors["evaluate/broken/g5/q0-flip/seed0"]
     assert summary.statuses["evaluate/mine/g5/q0-flip/seed0"] == "cached"  # ran the first time
-    assert summary.statuses["report/tiny"] == "blocked"
+    assert summary.statuses["report/tiny"] == "cached"
     results = pd.read_parquet(next((workspace / "units" / "evaluate").glob("*/results.parquet")))
     assert set(results.method) <= {"mine", "random"}
 

@@ -156,12 +156,16 @@ def status(
     if as_json:
         typer.echo(json.dumps(groups))
         return
+    kinds = ("done", "cached", "failed", "pending")
     typer.echo(
-        f"{study.name} ({study.profile}): " + ", ".join(f"{len(v)} {k}" for k, v in groups.items())
+        f"{study.name} ({study.profile}): " + ", ".join(f"{len(groups[k])} {k}" for k in kinds)
     )
     for kind in ("failed", "pending"):
         for unit in groups[kind]:
-            typer.echo(f"{kind}: {unit}")
+            info = groups["units"][unit]
+            typer.echo(f"{kind}: {unit}" + (f": {info['error']}" if "error" in info else ""))
+            for reason in info.get("why", []):
+                typer.echo(f"    {reason}")
 
 
 def report(

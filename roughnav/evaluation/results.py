@@ -53,7 +53,9 @@ def success_by_distance(
     summary["episodes"] = episodes
     summary["missing"] = False
     if missing is not None and len(missing):
-        absent = missing[keys].drop_duplicates()
+        # Missing tables concatenated with empty ones come back with object columns; match the
+        # summary's dtypes so the keys merge and the figure gets numbers.
+        absent = missing[keys].drop_duplicates().astype({k: summary[k].dtype for k in keys})
         absent = absent.merge(summary[keys], on=keys, how="left", indicator=True)
         absent = absent[absent["_merge"] == "left_only"].drop(columns="_merge")
         if len(absent):

@@ -47,6 +47,16 @@ class Workspace:
             return None
         return json.loads(path.read_text())
 
+    def manifests(self, stage: str) -> list[dict[str, Any]]:
+        """Every finished unit's manifest of a stage (any key), oldest first."""
+        found = []
+        for path in (self.root / "units" / stage).glob(f"*/{MANIFEST}"):
+            try:
+                found.append(json.loads(path.read_text()))
+            except (OSError, ValueError):
+                continue
+        return sorted(found, key=lambda m: m.get("finished", 0))
+
     def staging_dir(self, unit: Unit) -> Path:
         """A fresh private folder to build a unit in."""
         path = (

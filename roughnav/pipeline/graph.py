@@ -10,6 +10,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from roughnav.errors import RoughnavError
+from roughnav.pipeline.fingerprint import subpackages
 
 #: Stages the study expander knows how to fill with units.
 KNOWN_STAGES = ("collect", "train-cvae", "train", "evaluate", "report")
@@ -20,7 +21,9 @@ class _Stage(BaseModel):
     name: str
     run: str
     consumes: list[str] = []
+    code: list[str] = []
     description: str = ""
+    tolerates_failed_inputs: bool = False
 
 
 class _Pipeline(BaseModel):
@@ -37,6 +40,10 @@ class Stage:
     run: str
     consumes: tuple[str, ...]
     description: str
+    code: tuple[str, ...] = ()
+    """roughnav subpackages whose source the stage's numbers depend on (hashed into keys)."""
+    tolerates_failed_inputs: bool = False
+    """Runs once its inputs are finished or failed (a report that lists what is missing)."""
 
 
 @dataclass(frozen=True)
@@ -87,9 +94,26 @@ def load_pipeline(path: str | os.PathLike[str]) -> Pipeline:
                     f"{path}: stage {stage.name!r} consumes {consumed!r}, "
                     "which is not declared before it"
                 )
+        unknown = sorted(set(stage.code) - set(subpackages()))
+        if unknown:
+            allowed = ", ".join(subpackages())
+            raise RoughnavError(
+                f"{path}: stage {stage.name!r}: code {unknown[0]!r} is not a roughnav "
+                f"subpackage: use {allowed}"
+            )
         seen.append(stage.name)
     missing = set(KNOWN_STAGES) - set(seen)
     if missing:
         raise RoughnavError(f"{path}: missing stages {', '.join(sorted(missing))}")
-    stages = tuple(Stage(s.name, s.run, tuple(s.consumes), s.description) for s in spec.stages)
+    stages = tuple(
+        Stage(
+            s.name,
+            s.run,
+            tuple(s.consumes),
+            s.description,
+            tuple(s.code),
+            s.tolerates_failed_inputs,
+        )
+        for s in spec.stages
+    )
     return Pipeline(spec.name, stages)

@@ -9,6 +9,7 @@ and ``file:PATH`` (a DeepMind Lab text file). Map-noise kinds: ``roughnav.roughm
 from __future__ import annotations
 
 import dataclasses
+import glob
 import importlib
 from dataclasses import dataclass
 from functools import cache
@@ -173,13 +174,26 @@ def check_maze_ref(ref: str) -> None:
     resolve_maze_ref(ref, read_files=False)
 
 
+def maze_files(ref: str) -> list[Path]:
+    """The files of a ``file:PATH`` reference (PATH may be a glob, in sorted order); [] for a
+    labmaze reference. A glob that matches nothing, or a missing file, is an error."""
+    if not isinstance(ref, str) or not ref.startswith("file:"):
+        return []
+    pattern = ref.removeprefix("file:")
+    if any(c in pattern for c in "*?["):
+        matches = sorted(Path(p) for p in glob.glob(pattern))
+        if not matches:
+            raise RoughnavError(f"maze {ref!r}: no file matches {pattern!r}")
+        return matches
+    return [Path(pattern)]
+
+
 def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
     """The mazes of one reference."""
     if not isinstance(ref, str):
         raise RoughnavError(f"maze {ref!r} is not a string 'SIZE:SEEDS' or 'file:PATH'")
     if ref.startswith("file:"):
-        path = Path(ref.removeprefix("file:"))
-        return [read_dmlab(path)] if read_files else []
+        return [read_dmlab(path) for path in maze_files(ref)] if read_files else []
     from roughnav.maze import check_size
 
     size, seeds = parse_maze_spec(ref, "maze")

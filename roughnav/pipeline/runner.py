@@ -20,6 +20,7 @@ from typing import Any
 
 from roughnav.errors import RoughnavError
 from roughnav.pipeline.cache import Workspace
+from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
 from roughnav.pipeline.units import Unit, expand
@@ -121,6 +122,7 @@ def run_study(
     for unit in units:
         if unit.stage in forced:
             _discard(workspace, unit)
+    provenance = invocation_provenance()
     tracking = _start_tracking(study, workspace) if track else None
     pool, closer, slots = make_executor(executor, workers, address)
     summary = RunSummary(parent_run_id=tracking and tracking["parent_run_id"])
@@ -162,10 +164,11 @@ def run_study(
             for unit in units:
                 if unit.key in done or unit.key in dead or unit in running.values():
                     continue
-                if any(k in dead for k in unit.inputs):
+                tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
+                if not tolerant and any(k in dead for k in unit.inputs):
                     finish(unit, "blocked", "an input unit failed")
                     continue
-                if not all(k in done for k in unit.inputs):
+                if not all(k in done or (tolerant and k in dead) for k in unit.inputs):
                     continue
                 manifest = workspace.manifest(unit)
                 if manifest is None and len(running) >= slots:
@@ -182,7 +185,9 @@ def run_study(
                     "inputs": {
                         k: (str(workspace.unit_dir(by_key[k])), workspace.manifest(by_key[k]))
                         for k in unit.inputs
+                        if k in done
                     },
+                    "provenance": provenance,
                     "threads": _threads(study, workers),
                     "tracking": tracking,
                 }
@@ -263,18 +268,39 @@ def _write_record(ws: Workspace, study: Study, summary: RunSummary, units: list[
     ws.write_run_record(study.name, study.profile, record)
 
 
-def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, list[str]]:
-    """Units grouped as done (computed by the latest run), cached, failed and pending."""
+def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, Any]:
+    """Units grouped as done (computed by the latest run), cached, failed and pending; and per
+    unit its status, key, provenance (finished units) and, for a pending unit computed before
+    under another key, what changed (``why``)."""
+    from roughnav.pipeline.changes import what_changed
+
     record = workspace.run_record(study.name, study.profile) or {"statuses": {}}
-    groups: dict[str, list[str]] = {"done": [], "cached": [], "failed": [], "pending": []}
-    for unit in expand(study, pipeline):
+    groups: dict[str, Any] = {"done": [], "cached": [], "failed": [], "pending": []}
+    details: dict[str, dict[str, Any]] = {}
+    units = expand(study, pipeline)
+    names = {u.key: u.name for u in units}
+    older: dict[str, dict[str, dict[str, Any]]] = {}
+    for unit in units:
         latest = record["statuses"].get(unit.name)
-        if workspace.manifest(unit) is not None:
-            groups["done" if latest == "computed" else "cached"].append(unit.name)
+        manifest = workspace.manifest(unit)
+        info: dict[str, Any] = {"stage": unit.stage, "key": unit.key}
+        if manifest is not None:
+            status = "done" if latest == "computed" else "cached"
+            info["provenance"] = manifest.get("provenance", {})
         elif workspace.failure(unit) is not None:
-            groups["failed"].append(unit.name)
+            status = "failed"
+            info["error"] = workspace.failure(unit)["traceback"].strip().splitlines()[-1]
         else:
-            groups["pending"].append(unit.name)
+            status = "pending"
+            if unit.stage not in older:
+                older[unit.stage] = {m["name"]: m for m in workspace.manifests(unit.stage)}
+            old = older[unit.stage].get(unit.name)
+            if old is not None:
+                info["why"] = what_changed(unit, old, names)
+        info["status"] = status
+        groups[status].append(unit.name)
+        details[unit.name] = info
+    groups["units"] = details
     return groups
 
 

@@ -1,8 +1,12 @@
 """A study expanded into units (stage x method x maze group x seed), content-addressed.
 
-A unit's key hashes its stage, its resolved spec, its inputs' keys and the roughnav version,
-so identical work (one controller shared by three ablation methods) is one unit, and a rerun
-finds finished units by key.
+A unit's key hashes its stage, its spec, its inputs' keys and its ``deps``: the fully resolved
+config (every field after the named config and its changes), the digest of every input file
+(a ``file:`` maze by its text), the source of the subpackages its stage declares, the
+versions of the libraries that change numbers, and the precision chosen on this CPU
+(``roughnav.pipeline.fingerprint``). Identical work (one controller shared by three ablation
+methods) is one unit, a rerun finds finished units by key, and a change of any of these makes
+a new key: the old unit stays on disk and ``roughnav study status`` says what changed.
 """
 
 from __future__ import annotations
@@ -10,13 +14,16 @@ from __future__ import annotations
 import hashlib
 import json
 from collections import Counter
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from roughnav import __version__
+from roughnav.pipeline.fingerprint import code_fingerprint, file_digest, library_versions
 from roughnav.pipeline.graph import Pipeline
-from roughnav.pipeline.registry import method_kind
+from roughnav.pipeline.registry import component_config, method_kind
 from roughnav.pipeline.study import Study
+
+Fingerprint = Callable[[tuple[str, ...], str], dict[str, str]]
 
 
 @dataclass(frozen=True)
@@ -28,6 +35,8 @@ class Unit:
     spec: dict[str, Any]
     inputs: tuple[str, ...] = ()
     key: str = field(default="")
+    deps: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+    """What the key hashes besides spec and inputs: config, files, code, libraries, precision."""
 
     @property
     def short(self) -> str:
@@ -35,35 +44,86 @@ class Unit:
         return self.key[:16]
 
 
-def unit_key(stage: str, spec: dict[str, Any], inputs: tuple[str, ...]) -> str:
-    """sha256 of the stage, spec, input keys and roughnav version."""
-    payload = {"stage": stage, "spec": spec, "inputs": sorted(inputs), "version": __version__}
+def unit_key(
+    stage: str, spec: dict[str, Any], inputs: tuple[str, ...], deps: dict[str, Any] | None = None
+) -> str:
+    """sha256 of the stage, spec, input keys and deps."""
+    payload = {"stage": stage, "spec": spec, "inputs": sorted(inputs), "deps": deps or {}}
     text = json.dumps(payload, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-class _Units:
-    def __init__(self) -> None:
-        self.by_key: dict[str, Unit] = {}
+def _files(refs: list[str]) -> dict[str, str]:
+    """Digests of the ``file:`` mazes among maze references (globs expanded)."""
+    from roughnav.pipeline.registry import maze_files
 
-    def add(self, stage: str, name: str, spec: dict[str, Any], inputs: tuple[str, ...]) -> Unit:
-        key = unit_key(stage, spec, inputs)
+    return {str(path): file_digest(path) for ref in refs for path in maze_files(ref)}
+
+
+def _resolved(component: str, config: str, changes: dict[str, Any]) -> dict[str, Any]:
+    return asdict(component_config(component, config, changes))
+
+
+def _precision(setting: str) -> str:
+    from roughnav.learned.precision import resolve_precision
+
+    return resolve_precision(setting)
+
+
+class _Units:
+    def __init__(self, pipeline: Pipeline, fingerprint: Fingerprint) -> None:
+        self.by_key: dict[str, Unit] = {}
+        self.pipeline = pipeline
+        self.fingerprint = fingerprint
+
+    def add(
+        self,
+        stage: str,
+        name: str,
+        spec: dict[str, Any],
+        inputs: tuple[str, ...],
+        config: dict[str, Any] | None = None,
+        mazes: list[str] = (),  # type: ignore[assignment]
+        precision: str | None = None,
+    ) -> Unit:
+        declared = self.pipeline.stage(stage)
+        deps = {
+            "config": spec if config is None else config,
+            "files": _files(list(mazes)),
+            "code": self.fingerprint(declared.code, declared.run),
+            "libraries": library_versions(),
+            "precision": precision,
+        }
+        key = unit_key(stage, spec, inputs, deps)
         if key not in self.by_key:
-            self.by_key[key] = Unit(stage, name, spec, inputs, key)
+            self.by_key[key] = Unit(stage, name, spec, inputs, key, deps)
         return self.by_key[key]
 
 
-def expand(study: Study, pipeline: Pipeline) -> list[Unit]:
-    """Every unit of a resolved study, inputs before consumers."""
-    units = _Units()
+def expand(
+    study: Study, pipeline: Pipeline, fingerprint: Fingerprint = code_fingerprint
+) -> list[Unit]:
+    """Every unit of a resolved study, inputs before consumers.
+
+    ``fingerprint(packages, run)`` gives the code digests of a stage (injectable for tests).
+    """
+    units = _Units(pipeline, fingerprint)
     kinds = {m.name: method_kind(m.registry_name, m.entry) for m in study.methods}
     cvae_key = None
     if any("cvae" in k.components for k in kinds.values()):
         data = study.cvae_data.model_dump()
-        collect = units.add("collect", "collect/cvae-data", data, ())
+        collect = units.add("collect", "collect/cvae-data", data, (), mazes=data["mazes"])
         cvae = study.components["cvae"]
         spec = {"config": cvae.config, "changes": cvae.changes, "held_out": data["held_out"]}
-        cvae_key = units.add("train-cvae", f"train-cvae/{cvae.config}", spec, (collect.key,)).key
+        resolved = {**_resolved("cvae", cvae.config, cvae.changes), "held_out": data["held_out"]}
+        cvae_key = units.add(
+            "train-cvae",
+            f"train-cvae/{cvae.config}",
+            spec,
+            (collect.key,),
+            config=resolved,
+            mazes=data["held_out"],
+        ).key
     evaluations = []
     for group in study.groups:
         for seed in study.seeds:
@@ -87,7 +147,18 @@ def expand(study: Study, pipeline: Pipeline) -> list[Unit]:
                     }
                     inputs = (cvae_key,) if component == "controller" and cvae_key else ()
                     name = f"train/{component}/{method.name}/{group.name}/seed{seed}"
-                    trained[component] = units.add("train", name, spec, inputs).key
+                    resolved = _resolved(component, base.config, changes)
+                    trained[component] = units.add(
+                        "train",
+                        name,
+                        spec,
+                        inputs,
+                        config={**resolved, "mazes": group.train, "env": study.env},
+                        mazes=group.train,
+                        precision=_precision(resolved["precision"])
+                        if "precision" in resolved
+                        else None,
+                    ).key
                 for noise in study.noise:
                     spec = {
                         "method": method.model_dump(),
@@ -101,7 +172,16 @@ def expand(study: Study, pipeline: Pipeline) -> list[Unit]:
                     }
                     tag = f"q{noise.proportion:g}-{noise.kind.value}"
                     name = f"evaluate/{method.name}/{group.name}/{tag}/seed{seed}"
-                    unit = units.add("evaluate", name, spec, tuple(sorted(set(trained.values()))))
+                    unit = units.add(
+                        "evaluate",
+                        name,
+                        spec,
+                        tuple(sorted(set(trained.values()))),
+                        mazes=group.evaluate,
+                        # A checkpoint's network runs at the precision its config resolves to
+                        # here; ``auto`` is every named config's setting.
+                        precision=_precision("auto") if trained else None,
+                    )
                     evaluations.append(unit.key)
     units.add("report", f"report/{study.name}", {"study": study.name}, tuple(evaluations))
     ordered = sorted(units.by_key.values(), key=lambda u: pipeline.order.index(u.stage))

@@ -9,6 +9,7 @@ unit behind.
 from __future__ import annotations
 
 import shutil
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -23,7 +24,7 @@ from roughnav.progress import ProgressFile
 
 
 def _unit(d: dict[str, Any]) -> Unit:
-    return Unit(d["stage"], d["name"], d["spec"], tuple(d["inputs"]), d["key"])
+    return Unit(d["stage"], d["name"], d["spec"], tuple(d["inputs"]), d["key"], d.get("deps", {}))
 
 
 def unit_payload(unit: Unit) -> dict[str, Any]:
@@ -34,6 +35,23 @@ def unit_payload(unit: Unit) -> dict[str, Any]:
         "spec": unit.spec,
         "inputs": list(unit.inputs),
         "key": unit.key,
+        "deps": unit.deps,
+    }
+
+
+def worker_provenance(threads: int, seconds: float) -> dict[str, Any]:
+    """What the worker adds to the invocation's provenance: its CPU, threads, wall time."""
+    import platform
+
+    from roughnav.learned.precision import probe_cpu
+
+    cpu = probe_cpu()
+    return {
+        "host": platform.node(),
+        "cpu_model": cpu.model,
+        "cpu_capability": cpu.capability,
+        "threads": threads,
+        "wall_s": round(seconds, 3),
     }
 
 
@@ -67,6 +85,11 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             "metrics": result.get("metrics", {}),
             "history": result.get("history", []),
             "runtime": result.get("runtime", {}),
+            "deps": unit.deps,
+            "provenance": {
+                **job.get("provenance", {}),
+                **worker_provenance(int(job["threads"]), time.perf_counter() - start),
+            },
             "version": __version__,
             "seconds": time.perf_counter() - start,
             "finished": time.time(),
@@ -117,5 +140,8 @@ def _track_failure(job: dict[str, Any], text: str) -> None:
             text,
             {**tracking["tags"], "cached": "false"},
         )
-    except Exception:  # noqa: BLE001 - tracking trouble must not hide the unit's own error
-        pass
+    except Exception as error:  # noqa: BLE001 - tracking trouble must not hide the unit's error
+        print(
+            f"roughnav: could not record the failure of {job['unit']['name']} in MLflow: {error!r}",
+            file=sys.stderr,
+        )

@@ -25,8 +25,12 @@ SERIES = ("method", "noise", "noise_kind", "group")
 
 def results_from_mlflow(
     uri: str, study: str, parent_run_id: str | None = None, profile: str | None = None
-) -> tuple[pd.DataFrame, pd.DataFrame, str]:
-    """(results, missing, parent run id) of a study invocation, read back from MLflow."""
+) -> tuple[pd.DataFrame, pd.DataFrame, str, pd.DataFrame]:
+    """(results, missing, parent run id, failures) of a study invocation, read from MLflow.
+
+    ``failures`` lists the evaluate units without results (a FAILED run, or results that
+    cannot be read) with the reason; they are left out of the tables, not fatal.
+    """
     from roughnav.tracking import _client, latest_parent_run, unit_runs
 
     if parent_run_id is None:
@@ -42,19 +46,31 @@ def results_from_mlflow(
     runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
     if runs.empty:
         raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
-    frames, missing = [], []
+    frames, missing, failures = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         from roughnav.tracking import download_artifact
 
-        for run_id in runs.run_id:
-            folder = Path(tmp) / run_id
+        for _, run in runs.iterrows():
+            unit = run.get("tags.unit", run.run_id)
+            if run.status != "FINISHED":
+                reason = run.get("tags.error") or f"the unit's run is {run.status}"
+                failures.append({"unit": unit, "reason": str(reason)})
+                continue
+            folder = Path(tmp) / run.run_id
             folder.mkdir()
-            frames.append(read_table(download_artifact(uri, run_id, "results.parquet", folder)))
-            missing.append(read_table(download_artifact(uri, run_id, "missing.parquet", folder)))
+            try:
+                results = read_table(download_artifact(uri, run.run_id, "results.parquet", folder))
+                absent = read_table(download_artifact(uri, run.run_id, "missing.parquet", folder))
+            except Exception as error:  # noqa: BLE001 - one unreadable run must not sink the report
+                failures.append({"unit": unit, "reason": f"results unreadable: {error}"})
+                continue
+            frames.append(results)
+            missing.append(absent)
     return (
-        pd.concat(frames, ignore_index=True),
-        pd.concat(missing, ignore_index=True),
+        pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(),
+        pd.concat(missing, ignore_index=True) if missing else pd.DataFrame(),
         parent_run_id,
+        pd.DataFrame(failures, columns=["unit", "reason"]),
     )
 
 
@@ -78,7 +94,8 @@ def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
 
 def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
     """Success vs distance: a panel per maze size, a line and stderr band per series."""
-    sizes = sorted(table.maze_size.unique())
+    table = table.assign(missing=table.missing.astype(bool))
+    sizes = sorted(table.maze_size.unique()) or ["no results"]
     fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
     colours = plt.get_cmap("tab10")
     series = list(dict.fromkeys(table.series))
@@ -88,12 +105,13 @@ def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
             rows = panel[panel.series == name].sort_values("distance")
             if rows.empty:
                 continue
-            mean = rows["mean"].to_numpy() * 100
-            err = rows.stderr.to_numpy() * 100
+            distance = rows.distance.to_numpy(dtype=float)
+            mean = rows["mean"].to_numpy(dtype=float) * 100
+            err = np.nan_to_num(rows.stderr.to_numpy(dtype=float)) * 100
             colour = colours(i % 10)
-            ax.plot(rows.distance, mean, "o-", color=colour, label=name, lw=1.6, ms=4)
-            ax.fill_between(rows.distance, mean - err, mean + err, color=colour, alpha=0.2)
-        ax.set_title(f"{size}x{size}")
+            ax.plot(distance, mean, "o-", color=colour, label=name, lw=1.6, ms=4)
+            ax.fill_between(distance, mean - err, mean + err, color=colour, alpha=0.2)
+        ax.set_title(f"{size}x{size}" if size != "no results" else "no results")
         ax.set_xlabel("start-goal distance (tiles)")
         ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
@@ -153,16 +171,32 @@ def build_report(
     from roughnav.evaluation import write_table
     from roughnav.tracking import log_artifacts
 
-    results, missing, parent = results_from_mlflow(uri, study, parent_run_id, profile)
-    table = summarise(results, missing)
+    results, missing, parent, failures = results_from_mlflow(uri, study, parent_run_id, profile)
+    if results.empty:
+        table = pd.DataFrame(
+            columns=["series", "maze_size", "distance", "mean", "stderr", "seeds", "missing"]
+        )
+    else:
+        table = summarise(results, missing)
     out = Path(out_dir)
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
-    md = atomic_write_text(
-        out / f"{study}-success.md", f"# {title or study}\n\n" + markdown_table(table)
-    )
+    text = f"# {title or study}\n\n" + markdown_table(table)
+    if len(failures):
+        text += "\n## Missing units\n\n" + "\n".join(
+            f"- `{r.unit}`: {r.reason}" for r in failures.itertuples()
+        )
+        text += "\n"
+    md = atomic_write_text(out / f"{study}-success.md", text)
     log_artifacts(uri, parent, [figure, csv, md], "report")
-    return {"figure": figure, "csv": csv, "markdown": md, "parent_run_id": parent, "table": table}
+    return {
+        "figure": figure,
+        "csv": csv,
+        "markdown": md,
+        "parent_run_id": parent,
+        "table": table,
+        "failures": failures,
+    }
 
 
 def report_stage(

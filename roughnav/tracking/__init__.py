@@ -152,11 +152,21 @@ def log_unit(
         "unit_key": unit["key"],
         # The precision chosen and the CPU it was chosen on (roughnav.learned.precision).
         **{f"runtime.{k}": str(v) for k, v in manifest.get("runtime", {}).items()},
+        # What computed this unit (a cached unit keeps its own commit, not today's).
+        **{f"provenance.{k}": v for k, v in flatten(manifest.get("provenance", {})).items()},
     }
+    provenance = manifest.get("provenance", {})
+    if "git_commit" in provenance:
+        run_tags["git_commit"] = str(provenance["git_commit"])
     run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
     run_id = run.info.run_id
     try:
-        _log_params(client, run_id, unit["spec"])
+        params = dict(unit["spec"])
+        resolved = unit.get("deps", {}).get("config")
+        if resolved is not None and resolved != unit["spec"]:
+            params["resolved"] = resolved  # every field after the named config and its changes
+        params["lib"] = provenance.get("libraries", {})
+        _log_params(client, run_id, params)
         metrics = _metrics(manifest.get("metrics", {}), manifest.get("history", []))
         for i in range(0, len(metrics), 1000):
             client.log_batch(run_id, metrics=metrics[i : i + 1000])
@@ -176,6 +186,8 @@ def log_failure(
     client = _client(uri)
     run_tags = {**tags, "mlflow.parentRunId": parent_run_id, "unit": unit["name"]}
     run_tags["stage"] = unit["stage"]
+    lines = traceback.strip().splitlines()
+    run_tags["error"] = (lines[-1] if lines else "failed")[:500]
     run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
     client.log_text(run.info.run_id, traceback, "traceback.txt")
     client.set_terminated(run.info.run_id, "FAILED")

@@ -1,0 +1,57 @@
+"""Why a unit is pending: what differs from the same unit computed under an older key."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from roughnav.pipeline.units import Unit
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix.rstrip("."): d}
+
+
+def _short(value: Any) -> str:
+    text = str(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def what_changed(unit: Unit, old: dict[str, Any], names: dict[str, str]) -> list[str]:
+    """Lines naming each difference between a unit and an older manifest of the same name.
+
+    ``names`` maps input keys to unit names (of the current study).
+    """
+    deps = old.get("deps")
+    if not deps:
+        return ["computed by a roughnav that recorded no dependencies (before keys hashed them)"]
+    reasons = []
+    before, now = _flat(deps.get("config", {})), _flat(unit.deps.get("config", {}))
+    for key in sorted(set(before) | set(now)):
+        if before.get(key) != now.get(key):
+            reasons.append(
+                f"config {key}: {_short(before.get(key, '-'))} -> {_short(now.get(key, '-'))}"
+            )
+    old_files, new_files = deps.get("files", {}), unit.deps.get("files", {})
+    for path in sorted(set(old_files) | set(new_files)):
+        if old_files.get(path) != new_files.get(path):
+            reasons.append(f"input file {path} changed")
+    old_code, new_code = deps.get("code", {}), unit.deps.get("code", {})
+    for package in sorted(set(old_code) | set(new_code)):
+        if old_code.get(package) != new_code.get(package):
+            reasons.append(f"code of {package} changed")
+    old_libs, new_libs = deps.get("libraries", {}), unit.deps.get("libraries", {})
+    for name in sorted(set(old_libs) | set(new_libs)):
+        if old_libs.get(name) != new_libs.get(name):
+            reasons.append(f"{name} {old_libs.get(name, '-')} -> {new_libs.get(name, '-')}")
+    if deps.get("precision") != unit.deps.get("precision"):
+        reasons.append(f"precision {deps.get('precision')} -> {unit.deps.get('precision')}")
+    if old.get("spec") != unit.spec and not reasons:
+        reasons.append("spec changed")
+    for key in sorted(set(unit.inputs) - set(old.get("inputs", []))):
+        reasons.append(f"input {names.get(key, key[:16])} changed")
+    return reasons

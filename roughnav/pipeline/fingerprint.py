@@ -1,0 +1,119 @@
+"""What computed a unit's result, as digests: code, input files, libraries, provenance.
+
+A unit's key hashes its resolved config, the digests of its input files, the source of the
+roughnav subpackages its stage declares in the pipeline file (``code:``), the versions of the
+libraries that change numbers, and the precision chosen on this CPU: DVC's declared
+dependencies, for Python packages. Editing ``roughnav/report`` then recomputes only reports,
+editing ``roughnav/learned`` recomputes training and everything after it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shlex
+import subprocess
+import sys
+from functools import cache
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The roughnav package folder."""
+#: Libraries whose versions change numbers.
+NUMERIC_LIBRARIES = (
+    "torch",
+    "stable-baselines3",
+    "gymnasium",
+    "pybullet",
+    "labmaze",
+    "numpy",
+    "scipy",
+)
+
+
+def subpackages() -> list[str]:
+    """roughnav's subpackages (what a stage's ``code:`` may name)."""
+    return sorted(p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file())
+
+
+def _digest_files(paths: list[Path], base: Path) -> str:
+    h = hashlib.sha256()
+    for path in sorted(paths):
+        h.update(str(path.relative_to(base)).encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+@cache
+def package_digest(package: str, root: Path = ROOT) -> str:
+    """sha256 of the source text of one subpackage (every .py file below it)."""
+    folder = root / package
+    return _digest_files(list(folder.rglob("*.py")), root)
+
+
+def module_digest(ref: str) -> str:
+    """sha256 of the source file of the module of a 'module:function' reference."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(ref.partition(":")[0])
+    if spec is None or not spec.origin or not os.path.isfile(spec.origin):
+        return "unknown"
+    path = Path(spec.origin)
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def code_fingerprint(packages: tuple[str, ...], run: str) -> dict[str, str]:
+    """Digests of the declared subpackages and of the stage function's module."""
+    out = {f"roughnav/{p}": package_digest(p) for p in packages}
+    out[run.partition(":")[0]] = module_digest(run)
+    return out
+
+
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """sha256 of a file's bytes ('missing' if it cannot be read)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "missing"
+
+
+@cache
+def library_versions() -> dict[str, str]:
+    """Installed versions of the libraries that change numbers."""
+    out = {}
+    for name in NUMERIC_LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def _git(*args: str) -> str | None:
+    try:
+        done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout if done.returncode == 0 else None
+
+
+def git_state() -> dict[str, Any]:
+    """The source tree's commit and whether tracked files differ from it."""
+    commit = (_git("rev-parse", "HEAD") or "").strip() or "unknown"
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return {"git_commit": commit, "git_dirty": None if status is None else bool(status.strip())}
+
+
+def invocation_provenance() -> dict[str, Any]:
+    """What the parent process knows of a study invocation: commit, command, libraries."""
+    return {
+        **git_state(),
+        "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "python": platform.python_version(),
+        "libraries": library_versions(),
+    }
