@@ -395,3 +395,111 @@ def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
             if proc is not None:
                 os.killpg(proc.pid, signal.SIGTERM)
                 proc.wait(timeout=30)
+
+
+# -- keys over what computed a result ---------------------------------------------------------
+def _keys(study, fingerprint=None) -> dict[str, str]:
+    from roughnav.pipeline.fingerprint import code_fingerprint
+
+    units = expand(study, PIPELINE, fingerprint or code_fingerprint)
+    return {u.name: u.key for u in units}
+
+
+def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_only(tmp_path):
+    from roughnav.pipeline.fingerprint import code_fingerprint
+
+    doc = tiny_with(
+        methods=[{"name": "our-oracle"}, {"name": "random"}],
+        components={"controller": {"config": "quick"}, "cvae": {"config": "default"}},
+        cvae_data={"views": 100, "mazes": ["5:0"], "held_out": ["5:1"]},
+    )
+    study = resolve_study(write_study(tmp_path, doc))
+    base = _keys(study)
+
+    def edited(package):
+        def fingerprint(packages, run):
+            digests = code_fingerprint(packages, run)
+            if f"roughnav/{package}" in digests:
+                digests[f"roughnav/{package}"] = "edited"
+            return digests
+
+        return fingerprint
+
+    after_report = _keys(study, edited("report"))
+    changed = {n for n in base if base[n] != after_report[n]}
+    assert changed == {"report/tiny"}  # nothing upstream
+    after_learned = _keys(study, edited("learned"))
+    changed = {n.split("/")[0] for n in base if base[n] != after_learned[n]}
+    assert changed == {"collect", "train-cvae", "train", "evaluate", "report"}
+    after_planning = _keys(study, edited("planning"))
+    changed = {n.split("/")[0] for n in base if base[n] != after_planning[n]}
+    assert changed == {"evaluate", "report"}
+
+
+def test_editing_a_maze_file_rekeys_its_evaluation(tmp_path):
+    from roughnav.maze import generate_maze, write_dmlab
+
+    maze_file = tmp_path / "m.txt"
+    write_dmlab(generate_maze(7, 0), maze_file)
+    doc = tiny_with(
+        groups=[{"name": "g", "train": ["5:0"], "evaluate": [f"file:{maze_file}"]}],
+        methods=[{"name": "random"}],
+    )
+    study = resolve_study(write_study(tmp_path, doc))
+    before = _keys(study)
+    write_dmlab(generate_maze(7, 1), maze_file)  # same path, other text
+    after = _keys(study)
+    assert {n for n in before if before[n] != after[n]} == {
+        n for n in before if n.startswith(("evaluate/", "report/"))
+    }
+
+
+def test_status_says_why_a_unit_is_pending_and_cached_runs_keep_their_commit(
+    tmp_path, monkeypatch, capsys
+):
+    from roughnav.pipeline import runner
+    from roughnav.tracking import tracking_uri, unit_runs
+
+    doc = tiny_with(methods=[{"name": "random"}], seeds=[0])
+    path = write_study(tmp_path, doc)
+    ws = Workspace(tmp_path / "ws")
+    real = runner.invocation_provenance
+    monkeypatch.setattr(
+        runner, "invocation_provenance", lambda: {**real(), "git_commit": "c0ffee" * 6}
+    )
+    run_study(resolve_study(path), PIPELINE, ws)
+    monkeypatch.setattr(runner, "invocation_provenance", real)
+    second = run_study(resolve_study(path), PIPELINE, ws)  # everything cached
+    assert set(second.statuses.values()) == {"cached"}
+    uri = tracking_uri(ws.root)
+    from mlflow.tracking import MlflowClient
+
+    parent = MlflowClient(uri).get_run(second.parent_run_id)
+    runs = unit_runs(uri, second.parent_run_id, parent.info.experiment_id, "evaluate")
+    assert set(runs["tags.git_commit"]) == {"c0ffee" * 6}  # the commit that computed them
+    assert set(runs["tags.provenance.git_commit"]) == {"c0ffee" * 6}
+    assert (runs["tags.cached"] == "true").all()
+    # Change the evaluation config: status names the field that changed.
+    doc["study"]["evaluation"]["n_tasks"] = 5
+    write_study(tmp_path, doc)
+    assert main(["study", "status", str(path), "--workspace", str(ws.root), "--json"]) == 0
+    status = json.loads(capsys.readouterr().out)
+    unit = status["units"]["evaluate/random/g5/q0-flip/seed0"]
+    assert unit["status"] == "pending"
+    assert any(r.startswith("config evaluation.n_tasks: 4 -> 5") for r in unit["why"])
+    report = status["units"]["report/tiny"]
+    assert any(r.startswith("input evaluate/random") for r in report["why"])
+    assert main(["study", "status", str(path), "--workspace", str(ws.root)]) == 0
+    assert "config evaluation.n_tasks: 4 -> 5" in capsys.readouterr().out
+
+
+def test_finished_units_record_their_provenance(finished):
+    path, workspace, _ = finished
+    unit = expand(resolve_study(path), PIPELINE)[0]
+    manifest = workspace.manifest(unit)
+    provenance = manifest["provenance"]
+    assert {"git_commit", "git_dirty", "command", "libraries", "cpu_model", "threads"} <= set(
+        provenance
+    )
+    assert provenance["libraries"]["torch"] and provenance["wall_s"] >= 0
+    assert manifest["deps"]["code"] and manifest["deps"]["libraries"]["numpy"]
