@@ -56,20 +56,51 @@ def atomic_torch_save(obj: object, path: str | os.PathLike[str]) -> Path:
     import torch
 
     buffer = io.BytesIO()
-    torch.save(obj, buffer)
+    torch.save(plain(obj), buffer)
     return atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_checkpoint(path: str | os.PathLike[str], kind: str, what: str) -> dict:
-    """A torch checkpoint dict saved with ``"kind": kind``; a one-line error otherwise."""
+def plain(obj: object) -> object:
+    """numpy scalars to Python numbers and numpy arrays to tensors, through dicts, lists and
+    tuples: what ``torch.load(weights_only=True)`` accepts."""
+    import torch
+
+    if isinstance(obj, dict):
+        return type(obj)((k, plain(v)) for k, v in obj.items())
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(plain(v) for v in obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(obj))
+    return obj
+
+
+def load_checkpoint(path: str | os.PathLike[str], kind: str | None, what: str) -> dict:
+    """A torch checkpoint dict (saved with ``"kind": kind`` unless kind is None); a one-line
+    error otherwise.
+
+    Loaded with ``weights_only=True``: a checkpoint holds tensors and plain data only
+    (numbers, strings, lists, tuples, dicts), so one fetched from a shared MLflow server
+    cannot run code when it is opened; anything else is refused.
+    """
+    import pickle
+
     import torch
 
     from roughnav.errors import RoughnavError
 
     try:
-        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+        data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        lines = [ln.strip() for ln in str(error).splitlines() if "Unsupported global" in ln]
+        first = lines[0].removeprefix("WeightsUnpickler error: ") if lines else "unsafe object"
+        raise RoughnavError(
+            f"{what} checkpoint {path} holds objects that are not plain data; refusing to load "
+            f"it ({first[:160]})"
+        ) from None
     except (OSError, RuntimeError, EOFError) as error:
         raise RoughnavError(f"cannot read {what} checkpoint {path}: {error}") from None
-    if not isinstance(data, dict) or data.get("kind") != kind:
+    if not isinstance(data, dict) or (kind is not None and data.get("kind", kind) != kind):
         raise RoughnavError(f"{path} is not a {what} checkpoint")
     return data

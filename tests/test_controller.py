@@ -238,7 +238,8 @@ def test_continuous_training_stores_compact_pixels_and_learns_curves():
     assert row["train/updates"] == (120 - 40) // config.update_every + 1
     # One uint8 panorama per transition plus a frame per episode start, not four panoramas.
     assert row["train/replay_bytes_per_transition"] < 1.2 * 8 * 32 * 32 * 3
-    assert 0.0 <= row["eval/one_step_success"] <= 1.0
+    assert 0.0 <= row["eval/one_step_success_true_goal"] <= 1.0
+    assert "eval/one_step_success" not in row  # no generator, no generated-goal success
 
 
 def test_multi_maze_training_alternates_mazes(monkeypatch):
@@ -310,3 +311,33 @@ def test_the_training_bench_trains_our_side_as_the_config_does():
     assert info["replay_bytes_per_transition"] == 20
     assert info["encoder_work_ratio"] > 1
     steps(2)  # the real update runs
+
+
+def test_train_controller_without_a_cvae_says_it_trains_with_p_zero(tmp_path, capsys):
+    from roughnav.cli import main
+
+    args = ["train", "controller", "--mazes", "5:0", "--steps", "30", "--out", str(tmp_path)]
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    assert "relabels with p = 0.5, but without --cvae" in captured.err
+    assert "training with p = 0" in captured.err
+    assert "(true goals)" in captured.out and "(generated goals)" not in captured.out
+
+
+def test_a_deterministic_generator_pools_one_panorama_per_cell():
+    from dataclasses import replace
+
+    from roughnav.learned.controller import generate_pool
+    from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+
+    maze = generate_maze(5, 0)
+    config = CVAE_CONFIGS["default"]
+    torch.manual_seed(0)
+    model = CVAE(config.arch)
+    assert config.decode_at_zero
+    fixed = generate_pool(CVAEGenerator(model, config), maze, pool_size=4, seed=0)
+    assert fixed.shape[:2] == (len(maze.free_cells), 1)
+    sampling = replace(config, decode_at_zero=False)
+    drawn = generate_pool(CVAEGenerator(model, sampling), maze, pool_size=4, seed=0)
+    assert drawn.shape[:2] == (len(maze.free_cells), 4)
+    assert not np.array_equal(drawn[:, 0], drawn[:, 1])  # four goals, not four copies

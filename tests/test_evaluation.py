@@ -139,3 +139,74 @@ def test_cli_bad_inputs(args, message, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+class _Captured(Exception):
+    pass
+
+
+def _capture_method(monkeypatch) -> dict:
+    import roughnav.evaluation as evaluation
+
+    captured: dict = {}
+
+    def fake(method, mazes, config, seeds):
+        captured.update(method=method, mazes=mazes, seeds=seeds)
+        raise _Captured
+
+    monkeypatch.setattr(evaluation, "evaluate", fake)
+    return captured
+
+
+@pytest.mark.parametrize("env", ["discrete", "continuous"])
+def test_the_cli_and_the_pipeline_build_the_same_method(tmp_path, monkeypatch, env):
+    from roughnav.cli import main
+    from roughnav.pipeline.registry import build_method
+
+    captured = _capture_method(monkeypatch)
+    ctrl, cvae = tmp_path / "c.pt", tmp_path / "v.pt"
+    args = ["evaluate", "--method", "our-oracle", "--mazes", "5:0", "--env", env]
+    with pytest.raises(_Captured):
+        main([*args, "--controller", str(ctrl), "--cvae", str(cvae)])
+    checkpoints = {"controller": str(ctrl), "cvae": str(cvae)}
+    # A study entry {name: our-oracle} with no options, as the evaluate stage builds it.
+    staged = build_method("our-oracle", None, "our-oracle", {}, env, checkpoints)
+    assert captured["method"] == staged
+    nav = staged.navigator
+    assert (nav.steps_per_landmark, nav.max_failures) == (
+        (20, 3) if env == "continuous" else (1, 10)
+    )
+
+
+def test_train_seeds_need_one_checkpoint_per_seed(tmp_path, monkeypatch, capsys):
+    from roughnav.cli import main
+
+    captured = _capture_method(monkeypatch)
+    ctrl = tmp_path / "c.pt"
+    args = ["evaluate", "--method", "our-oracle", "--mazes", "5:0", "--cvae", str(ctrl)]
+    assert main([*args, "--controller", str(ctrl), "--train-seeds", "0,1"]) == 2
+    assert "--train-seeds 0,1 needs one --controller per seed, got 1" in capsys.readouterr().err
+    other = tmp_path / "d.pt"
+    with pytest.raises(_Captured):
+        main([*args, "--controller", str(ctrl), "--controller", str(other), "--train-seeds", "0,1"])
+    method = captured["method"]
+    assert dict(method.controller) == {0: str(ctrl), 1: str(other)}
+    assert captured["seeds"] == (0, 1) or list(captured["seeds"]) == [0, 1]
+
+
+def test_evaluate_reads_deepmind_lab_maze_files_and_globs(tmp_path, capsys):
+    import json
+
+    from roughnav.cli import main
+    from roughnav.maze import generate_maze, write_dmlab
+
+    for seed in (0, 1):
+        write_dmlab(generate_maze(7, seed), tmp_path / f"maze{seed}.txt")
+    base = ["evaluate", "--method", "random", "--distances", "1", "--tasks", "3", "--json"]
+    assert main([*base, "--mazes", f"file:{tmp_path / 'maze0.txt'}"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 3
+    assert main([*base, "--mazes", f"file:{tmp_path}/maze*.txt"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["episodes"] == 6 and len(payload["mazes"]) == 2
+    assert main([*base, "--mazes", f"file:{tmp_path}/none*.txt"]) == 2
+    assert "no file matches" in capsys.readouterr().err

@@ -503,3 +503,18 @@ def test_finished_units_record_their_provenance(finished):
     )
     assert provenance["libraries"]["torch"] and provenance["wall_s"] >= 0
     assert manifest["deps"]["code"] and manifest["deps"]["libraries"]["numpy"]
+
+
+def test_a_two_seed_study_trains_two_different_models(finished):
+    import torch
+
+    path, workspace, _ = finished
+    trained = [u for u in expand(resolve_study(path), PIPELINE) if u.stage == "train"]
+    assert sorted(u.spec["changes"]["seed"] for u in trained) == [0, 1]
+    weights = []
+    for unit in trained:
+        manifest = workspace.manifest(unit)
+        file = workspace.unit_dir(unit) / manifest["outputs"]["checkpoint"]
+        state = torch.load(file, weights_only=True)["state_dict"]
+        weights.append(torch.cat([v.flatten().float() for v in state.values()]))
+    assert not torch.equal(weights[0], weights[1])

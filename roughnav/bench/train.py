@@ -17,8 +17,10 @@ default million would be ~147 GB of pixels). Rows are timed in alternating round
 this machine's speed drifts by 10-30% over minutes; a speed-up is the median of per-round
 ratios.
 
-The goal pool comes from an untrained ``default`` CVAE: what sets the work of an update is
-how many distinct panoramas a batch names (its keys), not what the pixels show.
+The goal pool comes from an untrained ``default`` CVAE, the CVAE the studies train: what sets
+the work of an update is how many distinct panoramas a batch names (its keys), not what the
+pixels show. The ``default`` CVAE decodes at z = 0, so its pool holds one panorama per cell
+(``generate_pool``); a generator sampling z (the paper's) would add up to ``pool_size``.
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
     torch.manual_seed(0)
     cvae = CVAE_CONFIGS["default"]
     pool = generate_pool(CVAEGenerator(CVAE(cvae.arch), cvae), maze, config.pool_size, seed=0)
+    width = pool.shape[1]  # 1: the default CVAE decodes at z = 0 (a deterministic generator)
     source = PanoramaSource([default_cache().get(maze)], [pool])
     learner = Learner(config, source, precision)
     copy_every = max(1, config.target_period // config.update_every)
@@ -89,11 +92,11 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
     def steps(n: int) -> None:
         with deterministic_torch():
             for _ in range(n):
-                learner.update(memory.sample(BATCH, rng, config))
+                learner.update(memory.sample(BATCH, rng, RELABEL, width))
                 if config.target_update == "hard" and learner.updates % copy_every == 0:
                     learner.copy_target()
 
-    batches = [memory.sample(BATCH, np.random.default_rng(i), config) for i in range(50)]
+    batches = [memory.sample(BATCH, np.random.default_rng(i), RELABEL, width) for i in range(50)]
     relabelled = np.mean([decode_codes(b.goal)[:, 2] >= 0 for b in batches])
     distinct = float(np.mean([b.distinct(with_next=config.pred) for b in batches]))
     extra = float(np.mean([len(np.setdiff1d(b.next_obs, np.r_[b.obs, b.goal])) for b in batches]))
@@ -111,6 +114,7 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
         "replay_bytes_per_transition": float(memory.replay.bytes_per_transition),
         "distinct_panoramas_per_batch": distinct,
         "relabelled_fraction_of_goals": float(relabelled),
+        "pool_panoramas_per_cell": float(width),
         "encoder_work_ratio": sb3_work / ours_work,
     }
 

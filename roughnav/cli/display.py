@@ -29,6 +29,7 @@ from roughnav.progress import describe, format_seconds
 #: Metrics worth one number in a unit's end line, by preference.
 HEADLINE = (
     "eval/one_step_success",
+    "eval/one_step_success_true_goal",
     "success_rate",
     "patch_fidelity",
     "views",

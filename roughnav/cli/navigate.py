@@ -115,7 +115,9 @@ def evaluate(
     method: str = typer.Option(
         ..., "--method", help="random | scripted | our-oracle | our-pred | her | map-planner."
     ),
-    mazes: list[str] = typer.Option(..., "--mazes", help="SIZE:SEEDS, e.g. 15:0-4 (repeatable)."),
+    mazes: list[str] = typer.Option(
+        ..., "--mazes", help="SIZE:SEEDS (e.g. 15:0-4) or file:PATH (a glob too); repeatable."
+    ),
     distances: str = typer.Option("1,5,10,15,20,25,30,35,40,45,50", "--distances"),
     tasks: int = typer.Option(50, "--tasks", help="Start-goal pairs per distance and maze."),
     task_seed: int = typer.Option(0, "--seed", help="Seed of the task sets."),
@@ -127,10 +129,14 @@ def evaluate(
     noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
     env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
     budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
-    controller: Path | None = typer.Option(None, "--controller", help="our-*: controller .pt."),
+    controller: list[Path] | None = typer.Option(
+        None, "--controller", help="our-*: controller .pt, one per training seed (repeatable)."
+    ),
     cvae: Path | None = typer.Option(None, "--cvae", help="our-*: CVAE checkpoint."),
-    checkpoint: Path | None = typer.Option(
-        None, "--checkpoint", help="her | map-planner: a trained checkpoint."
+    checkpoint: list[Path] | None = typer.Option(
+        None,
+        "--checkpoint",
+        help="her | map-planner: a trained checkpoint, one per training seed (repeatable).",
     ),
     train_config: str | None = typer.Option(
         None, "--train-config", help="her | map-planner: train first with this named config."
@@ -147,47 +153,53 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate a method on the paper's task sets; print success per distance."""
-    from roughnav.evaluation import (
-        EvaluationConfig,
-        make_method,
-        success_by_distance,
-        write_table,
-    )
+    from roughnav.evaluation import EvaluationConfig, success_by_distance, write_table
     from roughnav.evaluation import evaluate as run_evaluation
-    from roughnav.maze import generate_maze
+    from roughnav.pipeline.registry import build_method, resolve_mazes
     from roughnav.roughmap import check_proportion, parse_noise_kind
 
-    specs = [parse_maze_spec(spec) for spec in mazes]
-    maze_list = [generate_maze(size, s) for size, seeds in specs for s in seeds]
-    steps = 20 if env == "continuous" else 1
+    if env not in ("discrete", "continuous"):
+        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
+    refs = [spec if spec.startswith("file:") else _labmaze_ref(spec) for spec in mazes]
+    maze_list = resolve_mazes(refs)
+    seeds = parse_int_list(train_seeds, "--train-seeds")
     options: dict = {}
+    checkpoints: dict = {}
     if method == "scripted":
-        options["navigator"] = _navigator_config(planner or "dynamic", reach_signal, steps, budget)
+        options.update(planner=planner or "dynamic", reach_signal=reach_signal)
         options["fail_edges"] = check_proportion(fail_edges or 0.0)
     elif method in ("our-oracle", "our-pred"):
         if fail_edges is not None:
             raise RoughnavError("--fail-edges applies to --method scripted only")
-        options["navigator"] = _navigator_config(planner or "dynamic", reach_signal, steps, budget)
-        options["controller"] = controller
-        options["cvae"] = cvae
+        options.update(planner=planner or "dynamic", reach_signal=reach_signal)
+        checkpoints["controller"] = _per_seed(controller, seeds, "--controller", method)
+        if cvae is not None:
+            checkpoints["cvae"] = str(cvae)
     elif method == "random":
         if planner is not None or fail_edges is not None:
             raise RoughnavError("--planner and --fail-edges apply to --method scripted only")
     elif method in ("her", "map-planner"):
         if planner is not None or fail_edges is not None:
             raise RoughnavError(f"--planner and --fail-edges do not apply to --method {method}")
-        if (checkpoint is None) == (train_config is None):
+        if bool(checkpoint) == (train_config is not None):
             raise RoughnavError(f"--method {method} needs --checkpoint or --train-config (one)")
-        if checkpoint is None:
-            checkpoint = _train_baseline(
-                method,
-                train_config,
-                env,
-                train_mazes or [f"{specs[0][0]}:{specs[0][1][0]}"],
-                train_out or Path("runs") / method,
-                parse_int_list(train_seeds, "--train-seeds")[0],
-            )
-        options["checkpoint"] = checkpoint
+        if not checkpoint:
+            default_train = mazes[0] if mazes[0].startswith("file:") else None
+            checkpoint = [
+                Path(
+                    _train_baseline(
+                        method,
+                        train_config,
+                        env,
+                        train_mazes or [default_train or _first_labmaze(refs[0])],
+                        (train_out or Path("runs") / method)
+                        / (f"seed{seed}" if len(seeds) > 1 else ""),
+                        seed,
+                    )
+                )
+                for seed in seeds
+            ]
+        checkpoints[method] = _per_seed(checkpoint, seeds, "--checkpoint", method)
         if method == "her":
             options["epsilon"] = check_proportion(epsilon)
     if method != "her" and epsilon:
@@ -201,12 +213,8 @@ def evaluate(
         noise_kind=parse_noise_kind(noise_kind),
         env=env,
     )
-    result = run_evaluation(
-        make_method(method, **options),
-        maze_list,
-        config,
-        parse_int_list(train_seeds, "--train-seeds"),
-    )
+    built = build_method(method, None, method, options, env, checkpoints)
+    result = run_evaluation(built, maze_list, config, seeds)
     pooled = success_by_distance(result.results, result.missing, by=("method",))
     written = []
     if out is not None:
@@ -251,6 +259,30 @@ def evaluate(
         typer.echo(f"wrote {path}")
 
 
+def _labmaze_ref(spec: str) -> str:
+    size, seeds = parse_maze_spec(spec)
+    return f"{size}:{','.join(str(s) for s in seeds)}"
+
+
+def _first_labmaze(ref: str) -> str:
+    size, seeds = parse_maze_spec(ref)
+    return f"{size}:{seeds[0]}"
+
+
+def _per_seed(paths: list[Path] | None, seeds: tuple[int, ...], flag: str, method: str):
+    """One checkpoint per training seed: a path for one seed, {seed: path} for several."""
+    if not paths:
+        raise RoughnavError(f"--method {method} needs {flag} CHECKPOINT")
+    if len(paths) != len(seeds):
+        raise RoughnavError(
+            f"--train-seeds {','.join(map(str, seeds))} needs one {flag} per seed, got "
+            f"{len(paths)}: statistics over seeds need distinct trained models"
+        )
+    if len(seeds) == 1:
+        return str(paths[0])
+    return {seed: str(path) for seed, path in zip(seeds, paths, strict=True)}
+
+
 def _train_baseline(
     method: str, config: str, env: str, mazes: list[str], out: Path, seed: int
 ) -> str:
@@ -265,8 +297,10 @@ def _train_baseline(
         if method == "her"
         else (MAP_PLANNER_CONFIGS, run_map_planner_training)
     )
+    from roughnav.pipeline.registry import resolve_mazes
+
     name, cfg = _baseline_config(configs, method, config, env, seed)
-    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    specs = resolve_mazes([m if m.startswith("file:") else _labmaze_ref(m) for m in mazes])
     with _progress() as bar:
         task = bar.add_task(f"train {method} ({name})", total=cfg.total_steps)
         summary = run(cfg, specs, out, progress=lambda n, t, row: bar.update(task, completed=n))

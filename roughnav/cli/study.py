@@ -183,8 +183,8 @@ def report(
     try:
         _, study, _ = _load(name, profile)
         title = f"{study.title} ({study.paper.section})"
-    except RoughnavError:
-        pass
+    except RoughnavError as error:  # the records are in MLflow; the file only gives a title
+        typer.echo(f"roughnav: note: {error}; the report is titled {name!r}", err=True)
     result = build_report(
         tracking_uri(ws.root), name, out or Path("reports") / name, profile=profile, title=title
     )

@@ -107,8 +107,13 @@ def controller(
     )
     if relabel is not None:
         cfg = with_changes(cfg, relabel_proportion=check_proportion(relabel))
-    if cvae_checkpoint is None:
-        cfg = with_changes(cfg, relabel_proportion=0.0) if relabel is None else cfg
+    if cvae_checkpoint is None and relabel is None and cfg.relabel_proportion > 0:
+        typer.echo(
+            f"roughnav: config {config!r} relabels with p = {cfg.relabel_proportion:g}, but "
+            "without --cvae there are no generated goals: training with p = 0 (true goals only)",
+            err=True,
+        )
+        cfg = with_changes(cfg, relabel_proportion=0.0)
     if cfg.relabel_proportion > 0 and cvae_checkpoint is None:
         raise RoughnavError("--relabel > 0 needs --cvae CHECKPOINT for the generated goals")
     if steps is not None:
@@ -130,11 +135,12 @@ def controller(
         return
     typer.echo(f"precision {summary['runtime']['precision']} ({summary['runtime']['cpu_model']})")
     for row in summary["history"]:
-        typer.echo(
-            f"step {int(row['step'])}: one-step success {row['eval/one_step_success']:.2f} "
-            f"(true goals {row['eval/one_step_success_true_goal']:.2f}), "
-            f"loss {row['train/loss']:.3f}"
-        )
+        generated = row.get("eval/one_step_success")
+        text = f"step {int(row['step'])}: "
+        if generated is not None:
+            text += f"one-step success {generated:.2f} (generated goals), "
+        text += f"{row['eval/one_step_success_true_goal']:.2f} (true goals)"
+        typer.echo(f"{text}, loss {row['train/loss']:.3f}")
     typer.echo(f"wrote {summary['checkpoint']}")
 
 

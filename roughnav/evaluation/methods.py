@@ -28,6 +28,50 @@ from roughnav.planning import (
 )
 from roughnav.roughmap import RoughMap
 
+Checkpoints = str | tuple[tuple[int, str], ...]
+"""One checkpoint, or one per training seed as (seed, path) pairs."""
+
+
+def per_seed(checkpoints: Checkpoints | dict[int, str], seed: int, method: str) -> str:
+    """The checkpoint a training seed evaluates (one file serves a single seed only)."""
+    if isinstance(checkpoints, str):
+        return checkpoints
+    mapping = dict(checkpoints.items() if isinstance(checkpoints, dict) else checkpoints)
+    if seed not in mapping:
+        raise RoughnavError(
+            f"method {method}: no checkpoint for training seed {seed} (have {sorted(mapping)})"
+        )
+    return mapping[seed]
+
+
+def as_checkpoints(value: Any) -> Checkpoints:
+    """A path, or a {seed: path} mapping, as a hashable Checkpoints value."""
+    if isinstance(value, dict):
+        return tuple(sorted((int(k), str(v)) for k, v in value.items()))
+    return str(value)
+
+
+def navigator_for(env: str, options: dict[str, Any], planner: str = "dynamic") -> NavigatorConfig:
+    """The navigator settings of a method in an env, taking its keys out of ``options``.
+
+    The one place for the env's defaults: one step per landmark and deletion after more than
+    10 failures for tiles; about 20 steps per landmark and more than 3 failures for continuous
+    control (the authors' code, NOTES 1).
+    """
+    from roughnav.planning import parse_choice
+
+    continuous = env == "continuous"
+    return NavigatorConfig(
+        planner=parse_choice(Planner, options.pop("planner", planner), "planner"),
+        reach_signal=parse_choice(
+            ReachSignal, options.pop("reach_signal", "oracle"), "reach signal"
+        ),
+        steps_per_landmark=int(options.pop("steps_per_landmark", 20 if continuous else 1)),
+        max_failures=int(options.pop("max_failures", 3 if continuous else 10)),
+        persist_deletions=bool(options.pop("persist_deletions", True)),
+        budget=int(options.pop("budget", 100)),
+    )
+
 
 @dataclass(frozen=True)
 class MethodSetup:
@@ -98,18 +142,16 @@ class LearnedMethod:
     """
 
     name: str
-    controller: str
+    controller: Checkpoints
     cvae: str | None = None
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
-
-    def _parts(self) -> tuple[Any, Any]:
-        return _load_parts(self.controller, self.cvae)
 
     def setup(
         self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
     ) -> MethodSetup:
-        """The loaded controller and generator; the reach signal follows the method's name."""
-        controller, generator = self._parts()
+        """The seed's controller and the generator; the reach signal follows the method's name."""
+        path = per_seed(self.controller, train_seed, self.name)
+        controller, generator = _load_parts(path, self.cvae)
         if generator is None and self.navigator.planner is not Planner.NONE:
             raise RoughnavError(f"method {self.name!r} needs a CVAE checkpoint (--cvae)")
         return MethodSetup(controller, generator, self.navigator)
@@ -138,7 +180,7 @@ def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
 
 def _learned(reach: ReachSignal) -> Callable[..., Method]:
     def build(
-        controller: str | None = None,
+        controller: Any = None,
         cvae: str | None = None,
         navigator: NavigatorConfig | None = None,
         name: str | None = None,
@@ -146,7 +188,9 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
         if controller is None:
             raise RoughnavError(f"method our-{reach.value} needs a controller checkpoint")
         nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
-        return LearnedMethod(name or f"our-{reach.value}", str(controller), cvae and str(cvae), nav)
+        return LearnedMethod(
+            name or f"our-{reach.value}", as_checkpoints(controller), cvae and str(cvae), nav
+        )
 
     return build
 
@@ -154,14 +198,16 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
 _NO_PLANNER = NavigatorConfig(planner=Planner.NONE)
 
 
-def _checkpoint(path: str | None, method: str) -> str:
+def _checkpoint(path: Any, method: str) -> Checkpoints:
     from pathlib import Path
 
     if path is None:
         raise RoughnavError(f"method {method} needs a checkpoint (--checkpoint or --train-config)")
-    if not Path(path).is_file():
-        raise RoughnavError(f"checkpoint {path} does not exist")
-    return str(path)
+    checkpoints = as_checkpoints(path)
+    for _, one in checkpoints if isinstance(checkpoints, tuple) else [(0, checkpoints)]:
+        if not Path(one).is_file():
+            raise RoughnavError(f"checkpoint {one} does not exist")
+    return checkpoints
 
 
 @dataclass(frozen=True)
@@ -172,7 +218,7 @@ class HERMethod:
     HER can do worse than random in large mazes).
     """
 
-    checkpoint: str
+    checkpoint: Checkpoints
     epsilon: float = 0.0
     name: str = "her"
     navigator: NavigatorConfig = _NO_PLANNER
@@ -180,12 +226,13 @@ class HERMethod:
     def setup(
         self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
     ) -> MethodSetup:
-        """The loaded policy as a controller; no planner, the goal panorama as its goal."""
+        """The seed's policy as a controller; no planner, the goal panorama as its goal."""
         from roughnav.baselines.her import HERController, load_her
 
-        key = ("her", self.checkpoint)
+        path = per_seed(self.checkpoint, train_seed, self.name)
+        key = ("her", path)
         if key not in _PARTS:
-            _PARTS[key] = (load_her(self.checkpoint).policy, None)
+            _PARTS[key] = (load_her(path).policy, None)
         policy = _PARTS[key][0]
         return MethodSetup(
             HERController(policy, self.epsilon, seed=train_seed), None, self.navigator
@@ -201,7 +248,7 @@ class MapPlannerMethod:
     checkpoint's (n_landmarks, clip, heat, ...).
     """
 
-    checkpoint: str
+    checkpoint: Checkpoints
     planner_options: tuple[tuple[str, Any], ...] = ()
     name: str = "map-planner"
     navigator: NavigatorConfig = _NO_PLANNER
@@ -212,9 +259,10 @@ class MapPlannerMethod:
         """A MapPlannerController for this maze (its graph is built here)."""
         from roughnav.baselines.mapplanner import MapPlannerController, load_map_planner
 
-        key = ("map-planner", self.checkpoint)
+        path = per_seed(self.checkpoint, train_seed, self.name)
+        key = ("map-planner", path)
         if key not in _PARTS:
-            _PARTS[key] = (load_map_planner(self.checkpoint), None)
+            _PARTS[key] = (load_map_planner(path), None)
         trained = _PARTS[key][0]
         config = replace(trained.config, **dict(self.planner_options))
         pool = trained.pools.get(maze.digest)
@@ -222,12 +270,12 @@ class MapPlannerMethod:
         return MethodSetup(controller, None, self.navigator)
 
 
-def _her(checkpoint: str | None = None, epsilon: float = 0.0, name: str = "her") -> Method:
+def _her(checkpoint: Any = None, epsilon: float = 0.0, name: str = "her") -> Method:
     return HERMethod(_checkpoint(checkpoint, "her"), float(epsilon), name)
 
 
 def _map_planner(
-    checkpoint: str | None = None, name: str = "map-planner", **planner_options: Any
+    checkpoint: Any = None, name: str = "map-planner", **planner_options: Any
 ) -> Method:
     from dataclasses import fields
 

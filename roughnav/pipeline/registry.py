@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import glob
 import importlib
+import inspect
 from dataclasses import dataclass
 from functools import cache
 from importlib.metadata import entry_points
@@ -99,18 +100,53 @@ def _user_factory(entry: str) -> Any:
     raise RoughnavError(f"entry {entry!r} is neither a method (with setup) nor a callable")
 
 
-def build_method(name: str, entry: str | None, label: str, options: dict[str, Any]) -> Method:
-    """The evaluation method of a study entry, checked to have ``setup``."""
+def _check_options(factory: Any, options: dict[str, Any], label: str) -> None:
+    """A one-line error if the factory does not take these options (its own errors rise)."""
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):  # a builtin or C callable: nothing to check up front
+        return
+    try:
+        signature.bind(**options)
+    except TypeError as error:
+        raise RoughnavError(f"method {label!r}: bad options {sorted(options)}: {error}") from None
+
+
+def build_method(
+    name: str,
+    entry: str | None,
+    label: str,
+    options: dict[str, Any],
+    env: str = "discrete",
+    checkpoints: dict[str, Any] | None = None,
+) -> Method:
+    """The evaluation method of a method spec in an env: the one builder of the CLI and the
+    pipeline. ``checkpoints`` maps a trained component (controller, cvae, her, map-planner) to
+    its checkpoint, or to {training seed: checkpoint}; navigator settings in ``options``
+    (planner, reach_signal, steps_per_landmark, max_failures, persist_deletions) get the env's
+    defaults (``roughnav.evaluation.methods.navigator_for``)."""
+    from roughnav.evaluation.methods import navigator_for
+
+    options = dict(options)
+    checkpoints = checkpoints or {}
+    if entry is None and name in ("our-oracle", "our-pred"):
+        options["navigator"] = navigator_for(env, options)
+        options["controller"] = checkpoints.get("controller", options.get("controller"))
+        options["cvae"] = checkpoints.get("cvae", options.get("cvae"))
+    elif entry is None and name == "scripted" and "navigator" not in options:
+        options["navigator"] = navigator_for(env, options)
+    elif entry is None and name in ("her", "map-planner") and name in checkpoints:
+        options["checkpoint"] = checkpoints[name]
     if entry is not None:
         factory = _user_factory(entry)
     elif name in METHODS:
         factory = METHODS[name]
-    else:
+    elif name in _entry_point_methods():
         factory = _entry_point_methods()[name].load()
-    try:
-        method = factory(**options)
-    except TypeError as error:
-        raise RoughnavError(f"method {label!r}: bad options {sorted(options)}: {error}") from None
+    else:
+        method_kind(name)  # raises the one-line error naming the known methods
+    _check_options(factory, options, label)
+    method = factory(**options)
     if not callable(getattr(method, "setup", None)):
         raise RoughnavError(f"method {label!r} does not provide setup(maze, roughmap, ...)")
     if getattr(method, "name", None) != label:

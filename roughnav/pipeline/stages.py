@@ -121,32 +121,14 @@ def evaluate(
     """Evaluate one method on a group's evaluation mazes under one noise setting and seed."""
     from roughnav.evaluation import EvaluationConfig, success_by_distance, write_table
     from roughnav.evaluation import evaluate as run_evaluation
-    from roughnav.planning import NavigatorConfig, Planner, ReachSignal
     from roughnav.roughmap import NoiseKind
 
     entry = spec["method"]
     name = entry["method"] or entry["name"]
-    options = dict(entry["options"])
-    checkpoints = {c: inputs[k].output("checkpoint") for c, k in spec["trained"].items()}
-    if name in ("our-oracle", "our-pred"):
-        steps = 20 if spec["env"] == "continuous" else 1
-        planner = Planner(options.pop("planner", "dynamic"))
-        reach = ReachSignal.PRED if name == "our-pred" else ReachSignal.ORACLE
-        navigator = NavigatorConfig(
-            planner=planner,
-            reach_signal=reach,
-            steps_per_landmark=options.pop("steps_per_landmark", steps),
-            max_failures=options.pop("max_failures", 3 if spec["env"] == "continuous" else 10),
-            persist_deletions=options.pop("persist_deletions", True),
-        )
-        options.update(
-            controller=str(checkpoints["controller"]),
-            cvae=str(checkpoints["cvae"]),
-            navigator=navigator,
-        )
-    elif name in ("her", "map-planner"):
-        options["checkpoint"] = str(checkpoints[name])
-    method = build_method(name, entry.get("entry"), entry["name"], options)
+    checkpoints = {c: str(inputs[k].output("checkpoint")) for c, k in spec["trained"].items()}
+    method = build_method(
+        name, entry.get("entry"), entry["name"], entry["options"], spec["env"], checkpoints
+    )
     ev = spec["evaluation"]
     noise = spec["noise"]
     config = EvaluationConfig(

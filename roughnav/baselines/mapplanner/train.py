@@ -259,7 +259,8 @@ def save_map_planner(result: MapPlannerTrainResult, path: str | os.PathLike[str]
             "state_dict": result.network.state_dict(),
             "state_dim": result.network.state_dim,
             "config": result.config.to_dict(),
-            "pools": result.pools,
+            # Tensors, not numpy arrays: checkpoints load with weights_only=True.
+            "pools": {k: torch.as_tensor(np.asarray(v)) for k, v in result.pools.items()},
             "mazes": result.mazes,
             "history": result.history,
         },
@@ -274,7 +275,7 @@ def load_map_planner(path: str | os.PathLike[str]) -> MapPlannerTrainResult:
     network = UVFA(int(data["state_dim"]), config.hidden)
     network.load_state_dict(data["state_dict"])
     network.eval()
-    pools = {k: np.asarray(v) for k, v in data["pools"].items()}
+    pools = {k: np.asarray(v, dtype=np.float32) for k, v in data["pools"].items()}
     return MapPlannerTrainResult(network, config, pools, list(data["mazes"]), data["history"])
 
 

@@ -12,7 +12,7 @@ from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
 from roughnav.learned.precision import resolve_precision
-from roughnav.storage import atomic_torch_save
+from roughnav.storage import atomic_torch_save, load_checkpoint
 
 
 def _distinct(panoramas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -71,6 +71,7 @@ def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str])
     """A checkpoint carrying the config, training mazes and curves, written atomically."""
     return atomic_torch_save(
         {
+            "kind": "controller",
             "state_dict": result.network.state_dict(),
             "config": result.config.to_dict(),
             "mazes": list(result.maze_specs),
@@ -85,7 +86,7 @@ def load_controller(
 ) -> ControllerTrainResult:
     """Load a checkpoint written by save_controller; the network runs at ``precision`` if
     given, else at the config's, resolved on this CPU."""
-    data = torch.load(path, map_location="cpu", weights_only=False)
+    data = load_checkpoint(path, "controller", "controller")
     config = ControllerConfig.from_dict(data["config"])
     chosen = resolve_precision(precision or config.precision)
     network = GoalQNetwork(pred=config.pred, precision=chosen)

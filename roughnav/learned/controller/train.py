@@ -38,7 +38,14 @@ ENVS = ("discrete", "continuous")
 
 
 def generate_pool(generator: Any, maze: Maze, pool_size: int, seed: int) -> np.ndarray:
-    """(n_cells, pool_size, 8, H, W, 3) generated panoramas of every cell's exact patch."""
+    """(n_cells, k, 8, H, W, 3) generated panoramas of every cell's exact patch.
+
+    k is ``pool_size`` for a generator that samples z (the paper), and 1 for a deterministic
+    one (``generator.deterministic``, e.g. decoding at z = 0): k copies of one image would
+    only pretend to be k goals.
+    """
+    if getattr(generator, "deterministic", False):
+        pool_size = 1
     rough = RoughMap.from_maze(maze)
     cells = maze.free_cells
     patches = rough.patches[cells[:, 0], cells[:, 1]].reshape(len(cells), 9)
@@ -167,10 +174,9 @@ class CellMemory:
         self.replay.add(maze, self.cell, action, nxt, goal)
         self.cell = nxt
 
-    def sample(self, n: int, rng: np.random.Generator, config: ControllerConfig) -> KeyBatch:
+    def sample(self, n: int, rng: np.random.Generator, p: float, pool: int) -> KeyBatch:
         batch = self.replay.sample(n, rng)
-        slots = relabel_slots(n, config.relabel_proportion, config.pool_size, rng)
-        return KeyBatch.from_index(batch, slots)
+        return KeyBatch.from_index(batch, relabel_slots(n, p, pool, rng))
 
 
 class FrameMemory:
@@ -186,10 +192,9 @@ class FrameMemory:
     def add(self, maze: int, action: int, obs: np.ndarray, info: dict, goal: int, done: bool):
         self.replay.add(action, obs, maze, goal, done)
 
-    def sample(self, n: int, rng: np.random.Generator, config: ControllerConfig) -> KeyBatch:
+    def sample(self, n: int, rng: np.random.Generator, p: float, pool: int) -> KeyBatch:
         batch = self.replay.sample(n, rng)
-        slots = relabel_slots(n, config.relabel_proportion, config.pool_size, rng)
-        return KeyBatch.from_pixels(batch, slots)
+        return KeyBatch.from_pixels(batch, relabel_slots(n, p, pool, rng))
 
 
 def _make_envs(env: str, mazes: Sequence[Maze], config: ControllerConfig) -> list[Any]:
@@ -286,8 +291,11 @@ def _train(
                 else:
                     rate = evaluate_one_step(network, maze, panoramas[i], starts, goals, views)
                 rates.append(rate)
+        # One-step success with generated goals (the paper's Appendix D curve) exists only
+        # when a generator made the goals; with true goals it has its own key.
         row["eval/one_step_success_true_goal"] = float(np.mean(true_rates))
-        row["eval/one_step_success"] = float(np.mean(gen_rates or true_rates))
+        if gen_rates:
+            row["eval/one_step_success"] = float(np.mean(gen_rates))
 
     if generator is not None:
         refresh_pools(0)
@@ -316,7 +324,9 @@ def _train(
             refresh_pools(step // config.pool_refresh)
         # Learn: a batch with relabelled goals, one double-DQN update, the target's update.
         if step >= config.learning_starts and step % config.update_every == 0:
-            loss, accuracy = learner.update(memory.sample(config.batch_size, rng, config))
+            pool = pools[maze_i].shape[1] if pools[maze_i] is not None else 1
+            batch = memory.sample(config.batch_size, rng, config.relabel_proportion, pool)
+            loss, accuracy = learner.update(batch)
             losses.append(loss)
             if accuracy is not None:
                 reach_acc.append(accuracy)

@@ -23,6 +23,8 @@ class ReferenceGenerator:
     """Mean training view per (patch, direction)."""
 
     name = "reference"
+    deterministic = True
+    """The mean view of a (patch, direction) is one image."""
 
     def __init__(self, dataset: ViewDataset) -> None:
         views, patches, _ = dataset.batch(np.arange(len(dataset)))

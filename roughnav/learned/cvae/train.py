@@ -27,7 +27,7 @@ from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_t
 from roughnav.learned.encoder import views_to_tensor
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
-from roughnav.storage import atomic_torch_save
+from roughnav.storage import atomic_torch_save, load_checkpoint
 
 
 @dataclass(frozen=True)
@@ -135,6 +135,11 @@ class CVAEGenerator:
             zt = torch.randn(len(patch), latent, generator=generator or self._generator)
         images = self.model.decode(zt, c)
         return (images.permute(0, 2, 3, 1) * 255.0).round().to(torch.uint8).numpy()
+
+    @property
+    def deterministic(self) -> bool:
+        """Whether a patch always gives the same panorama (decoding at z = 0)."""
+        return self.config.decode_at_zero
 
     def view(self, patch: np.ndarray, direction: int) -> np.ndarray:
         """One view."""
@@ -273,6 +278,7 @@ def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
     """A checkpoint that carries its config and history, written atomically."""
     return atomic_torch_save(
         {
+            "kind": "cvae",
             "state_dict": result.model.state_dict(),
             "config": result.config.to_dict(),
             "history": result.history,
@@ -283,7 +289,7 @@ def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
 
 def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
     """Load a checkpoint written by save_cvae."""
-    data = torch.load(path, map_location="cpu", weights_only=False)
+    data = load_checkpoint(path, "cvae", "CVAE")
     config = CVAEConfig.from_dict(data["config"])
     model = CVAE(config.arch)
     model.load_state_dict(data["state_dict"])
