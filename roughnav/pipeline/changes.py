@@ -32,6 +32,8 @@ def what_changed(unit: Unit, old: dict[str, Any], names: dict[str, str]) -> list
     reasons = []
     before, now = _flat(deps.get("config", {})), _flat(unit.deps.get("config", {}))
     for key in sorted(set(before) | set(now)):
+        if key.startswith("trained."):  # input unit keys: named below as changed inputs
+            continue
         if before.get(key) != now.get(key):
             reasons.append(
                 f"config {key}: {_short(before.get(key, '-'))} -> {_short(now.get(key, '-'))}"
