@@ -55,4 +55,54 @@ def test_groups_with_different_distance_ranges_get_their_figure(tmp_path):
     assert len(row) == 1 and bool(row.missing.iloc[0])
     figure = success_figure(table, "uneven", tmp_path / "fig.png")
     assert figure.stat().st_size > 10_000
-    assert "| random, g13 | 50.0 ± 0.0 | 50.0 ± 0.0 | - |" in markdown_table(table)
+    assert "| random, g13 | 50.0 [0.0, 100.0] | 50.0 [0.0, 100.0] | - |" in markdown_table(table)
+    assert "±" not in markdown_table(table)
+
+
+def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():
+    from roughnav.report.larger_mazes import (
+        band_summary,
+        markdown,
+        published_table,
+        reproduced_table,
+        side_by_side,
+    )
+
+    published = published_table()
+    assert len(published) == 3 * 8
+    cell = published[(published.maze_size == 19) & (published.distance == 20)].iloc[0]
+    assert (cell["mean"], cell["stderr"]) == (32.1, 4.7)  # claims.yaml, Appendix A
+    # A synthetic reproduction: every cell succeeds on 3 of 4 tasks, in each of 2 mazes.
+    frames = []
+    for size in (17, 19, 21):
+        for maze in (0, 1):
+            frame = _episodes("g", size, [1, 5, 10, 15, 20, 25, 30, 35])
+            frame["maze"] = f"labmaze-{size}-{maze}"
+            frame["success"] = frame.task < 3
+            frames.append(frame)
+    table = side_by_side(reproduced_table(pd.concat(frames, ignore_index=True)))
+    assert (table["ours"] == 75.0).all()
+    assert table["difference"].round(1).tolist() == (75.0 - table["paper"]).round(1).tolist()
+    first = table[(table.maze_size == 17) & (table.distance == 1)].iloc[0]
+    assert round(first["difference"], 1) == -20.1 and first["basis"] == "mazes"
+    summary = band_summary(table).set_index("band")
+    assert summary.loc["distance <= 10", "paper_cells_mean"] == 77.2  # as printed
+    assert summary.loc["10 < distance <= 20", "paper_cells_mean"] == 43.7  # as printed
+    assert summary.loc["20 < distance <= 35", "paper_cells_mean"] == 23.4  # printed: 35.1
+    assert summary.loc["20 < distance <= 35", "paper_printed"] == 35.1
+    assert (summary["ours"] == 75.0).all()
+    assert round(summary.loc["distance <= 10", "difference"], 1) == -2.2
+    text = markdown(table, band_summary(table))
+    assert "75.0 [75.0, 75.0] / 95.1 (-20.1)" in text
+
+
+def test_intervals_say_what_they_resample():
+    from roughnav.report.intervals import success_intervals
+
+    one = _episodes("g", 13, [1])
+    one["success"] = [True, False, True, True]
+    table = success_intervals(one, ("method",))
+    assert table.basis.tolist() == ["tasks"]
+    assert 0 <= table.lo[0] < 0.75 < table.hi[0] <= 1
+    seeds = pd.concat([one.assign(train_seed=0), one.assign(train_seed=1, success=True)])
+    assert success_intervals(seeds, ("method",)).basis.tolist() == ["seeds"]

@@ -17,6 +17,7 @@ import pandas as pd
 
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import read_table, success_by_distance
+from roughnav.report.intervals import format_interval, success_intervals
 from roughnav.report.plotting import plt, save_figure
 from roughnav.storage import atomic_write_text
 
@@ -84,16 +85,18 @@ def _label(row: pd.Series, varying: list[str]) -> str:
 
 
 def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
-    """Success per (series, maze size, distance): mean, stderr over seeds, episodes."""
+    """Success per (series, maze size, distance): mean, 95% interval, basis, episodes."""
     by = tuple(c for c in SERIES if c in results.columns) + ("maze_size",)
     table = success_by_distance(results, missing if len(missing) else None, by=by)
+    # 95% bootstrap intervals over seeds, else mazes, else tasks (roughnav.report.intervals).
+    table = table.merge(success_intervals(results, by), on=[*by, "distance"], how="left")
     varying = [c for c in SERIES if c in table.columns and table[c].nunique() > 1]
     table.insert(0, "series", [_label(r, varying) for _, r in table.iterrows()])
     return table
 
 
 def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
-    """Success vs distance: a panel per maze size, a line and stderr band per series."""
+    """Success vs distance: a panel per maze size, a line and 95% band per series."""
     table = table.assign(missing=table.missing.astype(bool))
     sizes = sorted(table.maze_size.unique()) or ["no results"]
     fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
@@ -107,10 +110,11 @@ def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
                 continue
             distance = rows.distance.to_numpy(dtype=float)
             mean = rows["mean"].to_numpy(dtype=float) * 100
-            err = np.nan_to_num(rows.stderr.to_numpy(dtype=float)) * 100
+            lo = rows["lo"].to_numpy(dtype=float) * 100
+            hi = rows["hi"].to_numpy(dtype=float) * 100
             colour = colours(i % 10)
             ax.plot(distance, mean, "o-", color=colour, label=name, lw=1.6, ms=4)
-            ax.fill_between(distance, mean - err, mean + err, color=colour, alpha=0.2)
+            ax.fill_between(distance, lo, hi, color=colour, alpha=0.2)  # 95% bootstrap
         ax.set_title(f"{size}x{size}" if size != "no results" else "no results")
         ax.set_xlabel("start-goal distance (tiles)")
         ax.set_ylim(-3, 103)
@@ -136,8 +140,11 @@ def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
 
 
 def markdown_table(table: pd.DataFrame) -> str:
-    """Series x distance success (%), mean +- stderr, one block per maze size."""
+    """Series x distance success (%), mean [95% interval], one block per maze size."""
     lines = []
+    if "basis" in table.columns and table.basis.notna().any():
+        bases = ", ".join(sorted(table.basis.dropna().unique()))
+        lines += [f"Success (%) with 95% bootstrap intervals over {bases}.", ""]
     distances = sorted(table.distance.unique())
     for size in sorted(table.maze_size.unique()):
         lines += [f"### {size}x{size}", ""]
@@ -151,9 +158,8 @@ def markdown_table(table: pd.DataFrame) -> str:
                 if d not in rows.index or bool(rows.loc[d, "missing"]):
                     cells.append("-")
                 else:
-                    cells.append(
-                        f"{100 * rows.loc[d, 'mean']:.1f} ± {100 * rows.loc[d, 'stderr']:.1f}"
-                    )
+                    r = rows.loc[d]
+                    cells.append(format_interval(r["mean"], r["lo"], r["hi"]))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
@@ -174,7 +180,7 @@ def build_report(
     results, missing, parent, failures = results_from_mlflow(uri, study, parent_run_id, profile)
     if results.empty:
         table = pd.DataFrame(
-            columns=["series", "maze_size", "distance", "mean", "stderr", "seeds", "missing"]
+            columns=["series", "maze_size", "distance", "mean", "lo", "hi", "basis", "missing"]
         )
     else:
         table = summarise(results, missing)

@@ -1,0 +1,55 @@
+"""95% bootstrap intervals for success rates (``scipy.stats.bootstrap``).
+
+The unit resampled is the most independent one the data has: training seeds where there are at
+least two (each seed's rate pools its mazes and tasks), otherwise mazes (each maze's rate pools
+its tasks), otherwise single episodes. The basis is reported with every interval, so a reader
+knows what the interval is over; a single training seed never pretends to a standard error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+CONFIDENCE = 0.95
+RESAMPLES = 2_000
+
+
+def bootstrap_mean(values: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, lo, hi): a 95% percentile-bootstrap interval of the mean of ``values``."""
+    values = np.asarray(values, dtype=float)
+    mean = float(values.mean())
+    if len(values) < 2 or np.all(values == values[0]):
+        return mean, mean, mean  # nothing varies: the interval is the point
+    result = stats.bootstrap(
+        (values,),
+        np.mean,
+        confidence_level=CONFIDENCE,
+        n_resamples=RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    return mean, float(result.confidence_interval.low), float(result.confidence_interval.high)
+
+
+def success_intervals(results: pd.DataFrame, by: tuple[str, ...]) -> pd.DataFrame:
+    """Per (by..., distance): mean success, 95% interval [lo, hi] and the resampled basis."""
+    keys = [*by, "distance"]
+    rows = []
+    for group, frame in results.groupby(keys, sort=True):
+        group = group if isinstance(group, tuple) else (group,)
+        if frame.train_seed.nunique() >= 2:
+            basis, units = "seeds", frame.groupby("train_seed")["success"].mean()
+        elif frame.maze.nunique() >= 2:
+            basis, units = "mazes", frame.groupby("maze")["success"].mean()
+        else:
+            basis, units = "tasks", frame["success"].astype(float)
+        _, lo, hi = bootstrap_mean(units.to_numpy())
+        rows.append({**dict(zip(keys, group, strict=True)), "lo": lo, "hi": hi, "basis": basis})
+    return pd.DataFrame(rows, columns=[*keys, "lo", "hi", "basis"])
+
+
+def format_interval(mean: float, lo: float, hi: float, scale: float = 100.0) -> str:
+    """'77.3 [72.1, 82.0]' in percent."""
+    return f"{scale * mean:.1f} [{scale * lo:.1f}, {scale * hi:.1f}]"

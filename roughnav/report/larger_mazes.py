@@ -1,0 +1,104 @@
+"""Appendix A's table, reproduced beside the published one: rows 17 / 19 / 21, d = 1..35.
+
+Published values come from ``claims.yaml`` (``table_larger_mazes``). A summary row is the mean
+of the table's cells (sizes x distances) inside its distance band. Recomputed that way, the
+published cells give 77.2 and 43.7 for the first two bands, as printed, but 23.4 for
+"20 < distance <= 35", where the paper prints 35.1: the report shows both.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from roughnav.claims import paper_claims
+from roughnav.report.intervals import success_intervals
+
+BANDS = {
+    "distance <= 10": (0, 10),
+    "10 < distance <= 20": (10, 20),
+    "20 < distance <= 35": (20, 35),
+}
+
+
+def published_table() -> pd.DataFrame:
+    """The paper's cells: size, distance, mean and stderr (percent)."""
+    spec = paper_claims()["table_larger_mazes"]
+    rows = []
+    for size, cells in spec["rows"].items():
+        for d, mean, err in zip(spec["distances"], cells["mean"], cells["stderr"], strict=True):
+            rows.append({"maze_size": int(size), "distance": int(d), "mean": mean, "stderr": err})
+    return pd.DataFrame(rows)
+
+
+def reproduced_table(results: pd.DataFrame) -> pd.DataFrame:
+    """Our cells from an evaluation's episodes: size, distance, mean, lo, hi (percent), basis."""
+    spec = paper_claims()["table_larger_mazes"]
+    sizes = [int(s) for s in spec["rows"]]
+    frame = results[results.maze_size.isin(sizes) & results.distance.isin(spec["distances"])]
+    means = frame.groupby(["maze_size", "distance"])["success"].mean().rename("mean")
+    table = means.reset_index().merge(
+        success_intervals(frame, ("maze_size",)), on=["maze_size", "distance"]
+    )
+    for column in ("mean", "lo", "hi"):
+        table[column] = 100 * table[column]
+    return table
+
+
+def side_by_side(reproduced: pd.DataFrame) -> pd.DataFrame:
+    """Each published cell with ours beside it and the difference (ours - paper, points)."""
+    table = published_table().merge(
+        reproduced, on=["maze_size", "distance"], how="left", suffixes=("_paper", "")
+    )
+    table = table.rename(columns={"mean": "ours", "mean_paper": "paper", "stderr": "paper_se"})
+    table["difference"] = table["ours"] - table["paper"]
+    return table
+
+
+def band_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per band: the published summary, the mean of the published cells and of ours."""
+    printed = paper_claims()["table_larger_mazes"]["summary"]
+    rows = []
+    for band, (low, high) in BANDS.items():
+        cells = table[(table.distance > low) & (table.distance <= high)]
+        ours = cells["ours"].dropna()
+        rows.append(
+            {
+                "band": band,
+                "paper_printed": float(printed[band]),
+                "paper_cells_mean": round(float(cells["paper"].mean()), 1),
+                "ours": float(ours.mean()) if len(ours) == len(cells) else np.nan,
+            }
+        )
+    summary = pd.DataFrame(rows)
+    summary["difference"] = summary["ours"] - summary["paper_cells_mean"]
+    return summary
+
+
+def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
+    """Rows 17 / 19 / 21 x d = 1..35: ours [interval] | paper | difference; then the bands."""
+    distances = sorted(table.distance.unique())
+    lines = ["| size | " + " | ".join(f"d={d}" for d in distances) + " |"]
+    lines.append("| --- |" + " --- |" * len(distances))
+    for size in sorted(table.maze_size.unique()):
+        rows = table[table.maze_size == size].set_index("distance")
+        cells = []
+        for d in distances:
+            r = rows.loc[d]
+            if np.isnan(r["ours"]):
+                cells.append(f"missing / {r['paper']:.1f}")
+            else:
+                cells.append(
+                    f"{r['ours']:.1f} [{r['lo']:.1f}, {r['hi']:.1f}] / {r['paper']:.1f} "
+                    f"({r['difference']:+.1f})"
+                )
+        lines.append(f"| {size} | " + " | ".join(cells) + " |")
+    lines += ["", "| band | ours | paper (cells) | paper (printed) | difference |"]
+    lines.append("| --- | --- | --- | --- | --- |")
+    for r in summary.itertuples():
+        ours = "missing" if np.isnan(r.ours) else f"{r.ours:.1f}"
+        diff = "" if np.isnan(r.difference) else f"{r.difference:+.1f}"
+        lines.append(
+            f"| {r.band} | {ours} | {r.paper_cells_mean:.1f} | {r.paper_printed:.1f} | {diff} |"
+        )
+    return "\n".join(lines) + "\n"
