@@ -106,3 +106,36 @@ def test_intervals_say_what_they_resample():
     assert 0 <= table.lo[0] < 0.75 < table.hi[0] <= 1
     seeds = pd.concat([one.assign(train_seed=0), one.assign(train_seed=1, success=True)])
     assert success_intervals(seeds, ("method",)).basis.tolist() == ["seeds"]
+
+
+def _summary(rows):
+    return pd.DataFrame(
+        [
+            {"method": m, "maze_size": s, "distance": d, "mean": v, "missing": False}
+            for m, s, d, v in rows
+        ]
+    )
+
+
+def test_every_claim_has_a_rule_and_verdicts_follow_the_numbers():
+    from roughnav.claims import claim_ids
+    from roughnav.report.verdicts import RULES, verdicts
+
+    assert set(RULES) == set(claim_ids())
+    good = _summary(
+        [
+            ("random", 15, 10, 0.08),
+            ("our-dyna-map", 15, 10, 0.8),
+            ("our-2d-map", 15, 10, 0.5),
+            ("our-no-map", 15, 5, 0.04),
+            ("our-no-map", 15, 10, 0.0),
+        ]
+    )
+    found = {v.claim: v for v in verdicts(good, ["seen-random", "ablation", "seen-her-greedy"])}
+    assert found["seen-random"].status == "reproduced"
+    assert found["seen-random"].numbers == {"random d10 15x15": 8.0}
+    assert found["ablation"].status == "reproduced"
+    assert found["seen-her-greedy"].status == "not testable here"  # no her, no 17x17
+    bad = good.assign(mean=[0.2, 0.4, 0.5, 0.3, 0.0])
+    found = {v.claim: v for v in verdicts(bad, ["seen-random", "ablation"])}
+    assert {v.status for v in found.values()} == {"not reproduced"}

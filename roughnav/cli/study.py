@@ -173,20 +173,40 @@ def report(
     out: Path | None = typer.Option(None, "--out", help="Output folder (default reports/NAME)."),
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+    as_json: bool = typer.Option(False, "--json", help="Print the verdicts as one JSON object."),
 ) -> None:
-    """The success-vs-distance figure and tables of a study, from its tracked MLflow runs."""
+    """The figure, tables and claim verdicts of a study, from its tracked MLflow runs."""
     from roughnav.report.study import build_report
     from roughnav.tracking import tracking_uri
 
     ws = _workspace(workspace)
-    title = name
+    title, claims, table_name = name, [], None
     try:
         _, study, _ = _load(name, profile)
         title = f"{study.title} ({study.paper.section})"
-    except RoughnavError as error:  # the records are in MLflow; the file only gives a title
+        claims, table_name = list(study.claims), study.paper.table
+    except RoughnavError as error:  # the records are in MLflow; the file gives title and claims
         typer.echo(f"roughnav: note: {error}; the report is titled {name!r}", err=True)
     result = build_report(
-        tracking_uri(ws.root), name, out or Path("reports") / name, profile=profile, title=title
+        tracking_uri(ws.root),
+        name,
+        out or Path("reports") / name,
+        profile=profile,
+        title=title,
+        claims=claims,
+        table_name=table_name,
     )
+    if as_json:
+        payload = {
+            "study": name,
+            "parent_run_id": result["parent_run_id"],
+            "verdicts": [v.to_dict() for v in result["verdicts"]],
+            "missing_units": result["failures"].to_dict(orient="records"),
+            "files": {k: str(result[k]) for k in ("figure", "csv", "markdown")},
+        }
+        typer.echo(json.dumps(payload))
+        return
     for key in ("figure", "csv", "markdown"):
         typer.echo(f"wrote {result[key]}")
+    for verdict in result["verdicts"]:
+        typer.echo(f"{verdict.claim}: {verdict.status}")

@@ -183,7 +183,8 @@ def expand(
                         precision=_precision("auto") if trained else None,
                     )
                     evaluations.append(unit.key)
-    units.add("report", f"report/{study.name}", {"study": study.name}, tuple(evaluations))
+    report = {"study": study.name, "claims": list(study.claims), "table": study.paper.table}
+    units.add("report", f"report/{study.name}", report, tuple(evaluations))
     ordered = sorted(units.by_key.values(), key=lambda u: pipeline.order.index(u.stage))
     unknown = {u.stage for u in ordered} - set(pipeline.order)
     if unknown:  # pragma: no cover - guarded by Pipeline's own check

@@ -172,9 +172,16 @@ def build_report(
     parent_run_id: str | None = None,
     profile: str | None = None,
     title: str | None = None,
+    claims: list[str] | None = None,
+    table_name: str | None = None,
 ) -> dict[str, Any]:
-    """Write the figure and tables of a tracked study into out_dir and log them to MLflow."""
+    """Write the figure and tables of a tracked study into out_dir and log them to MLflow.
+
+    ``claims``: the claim ids whose verdicts the report gives; ``table_name``
+    ``"table_larger_mazes"`` adds Appendix A's table beside the published one.
+    """
     from roughnav.evaluation import write_table
+    from roughnav.report.verdicts import verdict_markdown, verdicts
     from roughnav.tracking import log_artifacts
 
     results, missing, parent, failures = results_from_mlflow(uri, study, parent_run_id, profile)
@@ -188,6 +195,20 @@ def build_report(
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
     text = f"# {title or study}\n\n" + markdown_table(table)
+    found = verdicts(table, list(claims or [])) if len(table) else []
+    if found:
+        text += "\n## Claims\n\n" + verdict_markdown(found)
+    larger = None
+    if table_name == "table_larger_mazes" and len(results):
+        from roughnav.report import larger_mazes
+
+        larger = larger_mazes.side_by_side(larger_mazes.reproduced_table(results))
+        bands = larger_mazes.band_summary(larger)
+        text += (
+            "\n## Appendix A: larger mazes (ours [95% interval] / paper (difference), %)\n\n"
+            + larger_mazes.markdown(larger, bands)
+        )
+        write_table(larger, out / f"{study}-larger-mazes.csv")
     if len(failures):
         text += "\n## Missing units\n\n" + "\n".join(
             f"- `{r.unit}`: {r.reason}" for r in failures.itertuples()
@@ -202,6 +223,8 @@ def build_report(
         "parent_run_id": parent,
         "table": table,
         "failures": failures,
+        "verdicts": found,
+        "larger_mazes": larger,
     }
 
 
@@ -212,7 +235,14 @@ def report_stage(
     tracking = context.get("tracking")
     if not tracking:
         raise RoughnavError("the report stage reads MLflow: run the study with tracking on")
-    report = build_report(tracking["uri"], spec["study"], out, tracking["parent_run_id"])
+    report = build_report(
+        tracking["uri"],
+        spec["study"],
+        out,
+        tracking["parent_run_id"],
+        claims=spec.get("claims"),
+        table_name=spec.get("table"),
+    )
     names = {k: Path(report[k]).name for k in ("figure", "csv", "markdown")}
     table = report["table"]
     metrics = {"series": float(table.series.nunique()), "rows": float(len(table))}
