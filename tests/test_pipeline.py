@@ -518,3 +518,26 @@ def test_a_two_seed_study_trains_two_different_models(finished):
         state = torch.load(file, weights_only=True)["state_dict"]
         weights.append(torch.cat([v.flatten().float() for v in state.values()]))
     assert not torch.equal(weights[0], weights[1])
+
+
+def test_the_html_report_and_the_index_of_every_study(finished, tmp_path, capsys):
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    path, workspace, _ = finished
+    report = build_report(
+        tracking_uri(workspace.root), "tiny", tmp_path / "r", claims=["seen-random"]
+    )
+    html = report["html"].read_text()
+    assert "data:image/png;base64," in html  # self-contained
+    assert "seen-random" in html and "not testable here" in html  # tiny runs d = 1, 2 only
+    commit = report["provenance"]["table"]["git commit"]
+    assert commit != "-" and commit in html and "numpy" in html
+    assert "[" in html and "±" not in html
+    args = ["report", "--all", "--workspace", str(workspace.root), "--out", str(tmp_path / "all")]
+    assert main(args) == 0
+    index = (tmp_path / "all" / "index.html").read_text()
+    assert 'href="tiny/index.html"' in index
+    assert (tmp_path / "all" / "tiny" / "index.html").is_file()
+    assert main(["report", "--workspace", str(workspace.root)]) == 2
+    assert "give a study NAME or --all" in capsys.readouterr().err

@@ -169,17 +169,25 @@ def status(
 
 
 def report(
-    name: str = typer.Argument(..., help="A study name."),
+    name: str | None = typer.Argument(None, help="A study name (or --all)."),
     out: Path | None = typer.Option(None, "--out", help="Output folder (default reports/NAME)."),
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print the verdicts as one JSON object."),
+    every: bool = typer.Option(
+        False, "--all", help="Every tracked study's report, and reports/index.html."
+    ),
 ) -> None:
     """The figure, tables and claim verdicts of a study, from its tracked MLflow runs."""
     from roughnav.report.study import build_report
     from roughnav.tracking import tracking_uri
 
     ws = _workspace(workspace)
+    if every:
+        _report_all(ws, out or Path("reports"), profile, as_json)
+        return
+    if name is None:
+        raise RoughnavError("roughnav report: give a study NAME or --all")
     title, claims, table_name = name, [], None
     try:
         _, study, _ = _load(name, profile)
@@ -202,11 +210,57 @@ def report(
             "parent_run_id": result["parent_run_id"],
             "verdicts": [v.to_dict() for v in result["verdicts"]],
             "missing_units": result["failures"].to_dict(orient="records"),
-            "files": {k: str(result[k]) for k in ("figure", "csv", "markdown")},
+            "files": {k: str(result[k]) for k in ("figure", "csv", "markdown", "html")},
         }
         typer.echo(json.dumps(payload))
         return
-    for key in ("figure", "csv", "markdown"):
+    for key in ("figure", "csv", "markdown", "html"):
         typer.echo(f"wrote {result[key]}")
     for verdict in result["verdicts"]:
         typer.echo(f"{verdict.claim}: {verdict.status}")
+
+
+def _report_all(ws, out: Path, profile: str | None, as_json: bool) -> None:
+    """Build every tracked study's report under out/NAME and an index at out/index.html."""
+    from roughnav.report.html import render_index
+    from roughnav.report.study import build_report
+    from roughnav.tracking import study_names, tracking_uri
+
+    uri = tracking_uri(ws.root)
+    rows = []
+    for study_name in study_names(uri):
+        title, claims, table_name = study_name, [], None
+        try:
+            _, study, _ = _load(study_name, profile)
+            title = f"{study.title} ({study.paper.section})"
+            claims, table_name = list(study.claims), study.paper.table
+        except RoughnavError:
+            pass  # a study file no longer on disk: its records still report, untitled
+        try:
+            result = build_report(
+                uri,
+                study_name,
+                out / study_name,
+                profile=profile,
+                title=title,
+                claims=claims,
+                table_name=table_name,
+            )
+        except RoughnavError as error:
+            typer.echo(f"roughnav: {study_name}: {error}", err=True)
+            continue
+        commit = result["provenance"]["table"]["git commit"]
+        rows.append(
+            {
+                "study": study_name,
+                "profile": result["provenance"]["table"]["profile"],
+                "commit": commit[:12],
+                "link": f"{study_name}/index.html",
+                "verdicts": [v.to_dict() for v in result["verdicts"]],
+            }
+        )
+    index = render_index(out / "index.html", rows)
+    if as_json:
+        typer.echo(json.dumps({"index": str(index), "reports": rows}))
+    else:
+        typer.echo(f"wrote {index} ({len(rows)} studies)")

@@ -166,7 +166,11 @@ def evaluate(
         if not r.missing
     }
     metrics["episodes"] = float(len(results))
+    from roughnav.learned.precision import resolve_precision, runtime_info
+
     return {
         "outputs": {"results": "results.parquet", "missing": "missing.parquet"},
         "metrics": metrics,
+        # Checkpoints run at their config's precision (auto) resolved on this CPU.
+        "runtime": runtime_info(resolve_precision("auto")) if checkpoints else {},
     }

@@ -75,6 +75,16 @@ def band_summary(table: pd.DataFrame) -> pd.DataFrame:
     return summary
 
 
+def cell_text(r: pd.Series) -> str:
+    """'77.0 [71.0, 83.0] / 95.1 (-18.1)': ours [interval] / paper (difference)."""
+    if np.isnan(r["ours"]):
+        return f"missing / {r['paper']:.1f}"
+    return (
+        f"{r['ours']:.1f} [{r['lo']:.1f}, {r['hi']:.1f}] / {r['paper']:.1f} "
+        f"({r['difference']:+.1f})"
+    )
+
+
 def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
     """Rows 17 / 19 / 21 x d = 1..35: ours [interval] | paper | difference; then the bands."""
     distances = sorted(table.distance.unique())
@@ -82,16 +92,7 @@ def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
     lines.append("| --- |" + " --- |" * len(distances))
     for size in sorted(table.maze_size.unique()):
         rows = table[table.maze_size == size].set_index("distance")
-        cells = []
-        for d in distances:
-            r = rows.loc[d]
-            if np.isnan(r["ours"]):
-                cells.append(f"missing / {r['paper']:.1f}")
-            else:
-                cells.append(
-                    f"{r['ours']:.1f} [{r['lo']:.1f}, {r['hi']:.1f}] / {r['paper']:.1f} "
-                    f"({r['difference']:+.1f})"
-                )
+        cells = [cell_text(rows.loc[d]) for d in distances]
         lines.append(f"| {size} | " + " | ".join(cells) + " |")
     lines += ["", "| band | ours | paper (cells) | paper (printed) | difference |"]
     lines.append("| --- | --- | --- | --- | --- |")

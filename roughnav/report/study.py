@@ -17,6 +17,7 @@ import pandas as pd
 
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import read_table, success_by_distance
+from roughnav.report.html import render_report, table_html
 from roughnav.report.intervals import format_interval, success_intervals
 from roughnav.report.plotting import plt, save_figure
 from roughnav.storage import atomic_write_text
@@ -72,7 +73,39 @@ def results_from_mlflow(
         pd.concat(missing, ignore_index=True) if missing else pd.DataFrame(),
         parent_run_id,
         pd.DataFrame(failures, columns=["unit", "reason"]),
+        _provenance(runs, experiment_id),
     )
+
+
+def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
+    """What computed the evaluate units, as the report shows it (distinct values joined)."""
+
+    def values(column: str) -> str:
+        if column not in runs:
+            return "-"
+        found = sorted({str(v) for v in runs[column].dropna()})
+        return ", ".join(found) or "-"
+
+    libraries = ", ".join(
+        f"{c.removeprefix('params.lib.')} {values(c)}"
+        for c in sorted(runs.columns)
+        if c.startswith("params.lib.")
+    )
+    return {
+        "experiment_id": experiment_id,
+        "run_ids": list(runs.run_id),
+        "table": {
+            "git commit": values("tags.provenance.git_commit"),
+            "uncommitted changes": values("tags.provenance.git_dirty"),
+            "profile": values("tags.profile"),
+            "command": values("tags.provenance.command"),
+            "CPU": values("tags.provenance.cpu_model"),
+            "torch CPU capability": values("tags.provenance.cpu_capability"),
+            "precision": values("tags.runtime.precision"),
+            "threads": values("tags.provenance.threads"),
+            "libraries": libraries or "-",
+        },
+    }
 
 
 def _label(row: pd.Series, varying: list[str]) -> str:
@@ -165,6 +198,37 @@ def markdown_table(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def html_table(table: pd.DataFrame) -> str:
+    """Series x distance cells 'mean [lo, hi]' (%) per maze size, as HTML."""
+    if table.empty:
+        return "<p>No results.</p>"
+    cells = table.assign(
+        cell=[
+            "missing" if bool(r.missing) else format_interval(r["mean"], r["lo"], r["hi"])
+            for _, r in table.iterrows()
+        ]
+    )
+    blocks = []
+    for size in sorted(cells.maze_size.unique()):
+        wide = cells[cells.maze_size == size].pivot_table(
+            index="series", columns="distance", values="cell", aggfunc="first"
+        )
+        wide.columns = [f"d={d}" for d in wide.columns]
+        blocks.append(f"<h3>{size}x{size}</h3>" + table_html(wide.reset_index()))
+    return "\n".join(blocks)
+
+
+def html_larger(larger: pd.DataFrame) -> str:
+    """The larger-mazes cells 'ours [lo, hi] / paper (difference)' as HTML."""
+    from roughnav.report.larger_mazes import cell_text
+
+    wide = larger.assign(cell=[cell_text(r) for _, r in larger.iterrows()]).pivot_table(
+        index="maze_size", columns="distance", values="cell", aggfunc="first"
+    )
+    wide.columns = [f"d={d}" for d in wide.columns]
+    return table_html(wide.reset_index())
+
+
 def build_report(
     uri: str,
     study: str,
@@ -184,7 +248,9 @@ def build_report(
     from roughnav.report.verdicts import verdict_markdown, verdicts
     from roughnav.tracking import log_artifacts
 
-    results, missing, parent, failures = results_from_mlflow(uri, study, parent_run_id, profile)
+    results, missing, parent, failures, provenance = results_from_mlflow(
+        uri, study, parent_run_id, profile
+    )
     if results.empty:
         table = pd.DataFrame(
             columns=["series", "maze_size", "distance", "mean", "lo", "hi", "basis", "missing"]
@@ -198,7 +264,7 @@ def build_report(
     found = verdicts(table, list(claims or [])) if len(table) else []
     if found:
         text += "\n## Claims\n\n" + verdict_markdown(found)
-    larger = None
+    larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
 
@@ -215,7 +281,28 @@ def build_report(
         )
         text += "\n"
     md = atomic_write_text(out / f"{study}-success.md", text)
-    log_artifacts(uri, parent, [figure, csv, md], "report")
+    bases = ", ".join(sorted(table.basis.dropna().unique())) if "basis" in table else "-"
+    html = render_report(
+        out / "index.html",
+        figure,
+        {
+            "title": title or study,
+            "study": study,
+            "profile": profile,
+            "tracking": uri,
+            "experiment_id": provenance["experiment_id"],
+            "parent_run_id": parent,
+            "verdicts": found,
+            "bases": bases or "-",
+            "table_html": html_table(table),
+            "larger_html": larger is not None and html_larger(larger),
+            "bands_html": larger is not None and table_html(bands),
+            "failures": failures.to_dict(orient="records"),
+            "provenance": provenance["table"],
+            "run_ids": provenance["run_ids"],
+        },
+    )
+    log_artifacts(uri, parent, [figure, csv, md, html], "report")
     return {
         "figure": figure,
         "csv": csv,
@@ -225,6 +312,8 @@ def build_report(
         "failures": failures,
         "verdicts": found,
         "larger_mazes": larger,
+        "html": html,
+        "provenance": provenance,
     }
 
 

@@ -194,6 +194,17 @@ def log_failure(
     return run.info.run_id
 
 
+def study_names(uri: str) -> list[str]:
+    """The experiments (studies) of a store that hold at least one study invocation."""
+    client = _client(uri)
+    names = []
+    for experiment in client.search_experiments():
+        runs = client.search_runs([experiment.experiment_id], "tags.role = 'study'", max_results=1)
+        if runs:
+            names.append(experiment.name)
+    return sorted(names)
+
+
 def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
     """The newest parent run of a study (optionally of one profile), or None."""
     client = _client(uri)
