@@ -18,7 +18,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/roughnav study run smoke
 	$(VENV)/bin/roughnav report smoke --out reports/smoke
-	@echo "figure: reports/smoke/smoke-success.png"
+	@echo "report: reports/smoke/index.html (figure reports/smoke/smoke-success.png)"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check roughnav tests
