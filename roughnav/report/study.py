@@ -296,7 +296,7 @@ def build_report(
             "bases": bases or "-",
             "table_html": html_table(table),
             "larger_html": larger is not None and html_larger(larger),
-            "bands_html": larger is not None and table_html(bands),
+            "bands_html": larger is not None and table_html(bands.round(1)),
             "failures": failures.to_dict(orient="records"),
             "provenance": provenance["table"],
             "run_ids": provenance["run_ids"],
