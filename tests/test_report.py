@@ -139,3 +139,13 @@ def test_every_claim_has_a_rule_and_verdicts_follow_the_numbers():
     bad = good.assign(mean=[0.2, 0.4, 0.5, 0.3, 0.0])
     found = {v.claim: v for v in verdicts(bad, ["seen-random", "ablation"])}
     assert {v.status for v in found.values()} == {"not reproduced"}
+
+
+def test_verdicts_set_the_published_values_beside_ours():
+    from roughnav.report.verdicts import verdicts
+
+    table = _summary([("our-oracle", 13, 1, 0.9), ("her", 13, 1, 0.7)])
+    (found,) = verdicts(table, ["unseen-short"])
+    assert found.status == "reproduced"
+    assert found.numbers["paper ours"] == 90 and found.numbers["paper her"] == 78
+    assert found.numbers["our-oracle d<=3"] == 90.0

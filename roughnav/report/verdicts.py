@@ -63,7 +63,20 @@ def _pct(x: float | None) -> float | None:
 
 
 def _verdict(claim: str, ok: bool, rule: str, numbers: dict[str, Any]) -> Verdict:
+    published = _published(claim)
+    if published:
+        numbers = {**numbers, **{f"paper {k}": v for k, v in published.items()}}
     return Verdict(claim, REPRODUCED if ok else NOT_REPRODUCED, rule, numbers)
+
+
+def _published(claim: str) -> dict[str, Any]:
+    """The claim's published values in claims.yaml (``values``), shown beside ours."""
+    from roughnav.claims import claim as find
+
+    try:
+        return dict(find(claim).get("values") or {})
+    except KeyError:
+        return {}
 
 
 def _untestable(claim: str, rule: str, why: str) -> Verdict:
