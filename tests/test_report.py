@@ -149,3 +149,34 @@ def test_verdicts_set_the_published_values_beside_ours():
     assert found.status == "reproduced"
     assert found.numbers["paper ours"] == 90 and found.numbers["paper her"] == 78
     assert found.numbers["our-oracle d<=3"] == 90.0
+
+
+def test_relabel_50_reads_the_final_one_step_success_per_proportion(tmp_path):
+    from roughnav.report.curves import METRICS, curves_figure, final_success
+    from roughnav.report.verdicts import verdicts
+
+    rows = []
+    for p, last in ((0.0, 0.6), (0.25, 0.7), (0.5, 0.9), (1.0, 0.5)):
+        for step, value in ((100, 0.3), (200, last)):
+            for metric in METRICS:
+                rows.append(
+                    {
+                        "unit": f"train/controller/p{p}/g/seed0",
+                        "p": p,
+                        "group": "g",
+                        "metric": metric,
+                        "step": step,
+                        "value": value,
+                    }
+                )
+    curves = pd.DataFrame(rows)
+    final = final_success(curves)
+    assert final.to_dict() == {0.0: 0.6, 0.25: 0.7, 0.5: 0.9, 1.0: 0.5}
+    table = _summary([("our-oracle-p50", 13, 1, 0.9)])
+    (found,) = verdicts(table, ["relabel-50"], final)
+    assert found.status == "reproduced" and found.numbers["p=0.5"] == 90.0
+    (worse,) = verdicts(table, ["relabel-50"], final.replace({0.9: 0.4}))
+    assert worse.status == "not reproduced"
+    (none,) = verdicts(table, ["relabel-50"], None)
+    assert none.status == "not testable here"
+    assert curves_figure(curves, "relabel", tmp_path / "c.png").stat().st_size > 5_000

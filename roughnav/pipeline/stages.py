@@ -99,7 +99,9 @@ def train(
             config,
             mazes,
             out,
-            cvae if config.relabel_proportion > 0 else None,
+            # With p = 0 the CVAE still makes the curve's generated goals (Appendix D measures
+            # every proportion's one-step success on generated goals).
+            cvae,
             progress=context.get("progress"),
             env=spec["env"],
         )

@@ -8,6 +8,7 @@ per maze size. The figure and a CSV and Markdown table are written and logged ba
 
 from __future__ import annotations
 
+import base64
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -261,7 +262,14 @@ def build_report(
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
     text = f"# {title or study}\n\n" + markdown_table(table)
-    found = verdicts(table, list(claims or [])) if len(table) else []
+    from roughnav.report.curves import curves_figure, final_success, training_curves
+
+    curves = training_curves(uri, parent, provenance["experiment_id"])
+    curve_png = None
+    if len(curves):  # Appendix D: one-step success during training, a line per controller
+        curve_png = curves_figure(curves, title or study, out / f"{study}-training.png")
+    final = final_success(curves) if len(curves) else None
+    found = verdicts(table, list(claims or []), final) if len(table) else []
     if found:
         text += "\n## Claims\n\n" + verdict_markdown(found)
     larger = bands = None
@@ -300,9 +308,10 @@ def build_report(
             "failures": failures.to_dict(orient="records"),
             "provenance": provenance["table"],
             "run_ids": provenance["run_ids"],
+            "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
         },
     )
-    log_artifacts(uri, parent, [figure, csv, md, html], "report")
+    log_artifacts(uri, parent, [p for p in (figure, csv, md, html, curve_png) if p], "report")
     return {
         "figure": figure,
         "csv": csv,
@@ -314,6 +323,7 @@ def build_report(
         "larger_mazes": larger,
         "html": html,
         "provenance": provenance,
+        "curves": curve_png,
     }
 
 

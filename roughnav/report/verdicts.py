@@ -252,11 +252,16 @@ def multi_maze(table: pd.DataFrame) -> Verdict:
     return _verdict("multi-maze", bool(five >= one + 0.10), rule, numbers)
 
 
-def relabel_50(table: pd.DataFrame) -> Verdict:
-    """Of relabel proportions 0, 0.25, 0.5 and 1, 0.5 gives the best one-step success with
-    generated goals (the tuning study's trials)."""
+def relabel_50(table: pd.DataFrame, final: pd.Series | None = None) -> Verdict:
+    """Of relabel proportions 0, 0.25, 0.5 and 1, 0.5 gives the best final one-step success
+    with generated goals (the controllers' training curves; ties count for 0.5)."""
     rule = relabel_50.__doc__ or ""
-    return _untestable("relabel-50", rule, "needs the relabel tuning trials (roughnav tune)")
+    wanted = (0.0, 0.25, 0.5, 1.0)
+    if final is None or not all(any(np.isclose(final.index, p)) for p in wanted):
+        return _untestable("relabel-50", rule, "needs training curves for p = 0, 0.25, 0.5, 1")
+    rates = {p: float(final[np.isclose(final.index, p)].iloc[0]) for p in wanted}
+    ok = rates[0.5] >= max(rates.values())
+    return _verdict("relabel-50", ok, rule, {f"p={p:g}": _pct(v) for p, v in rates.items()})
 
 
 RULES: dict[str, Callable[[pd.DataFrame], Verdict]] = {
@@ -275,9 +280,15 @@ RULES: dict[str, Callable[[pd.DataFrame], Verdict]] = {
 }
 
 
-def verdicts(table: pd.DataFrame, claim_ids: list[str]) -> list[Verdict]:
-    """The verdicts of the claims a study names."""
-    return [RULES[c](table) for c in claim_ids]
+def verdicts(
+    table: pd.DataFrame, claim_ids: list[str], final_one_step: pd.Series | None = None
+) -> list[Verdict]:
+    """The verdicts of the claims a study names (``final_one_step``: the last one-step success
+    per relabel proportion, for relabel-50)."""
+    return [
+        relabel_50(table, final_one_step) if c == "relabel-50" else RULES[c](table)
+        for c in claim_ids
+    ]
 
 
 def verdict_markdown(found: list[Verdict]) -> str:

@@ -120,16 +120,21 @@ def _metrics(metrics: dict[str, Any], history: Iterable[dict[str, Any]]) -> list
     from mlflow.entities import Metric
 
     out = []
+    final_step = 0
     for row in history:
         step = int(row.get("step", row.get("epoch", 0)))
+        final_step = max(final_step, step)
         for key, value in row.items():
             if key in ("step", "epoch") or not isinstance(value, (int, float)):
                 continue
             if math.isfinite(float(value)):
                 out.append(Metric(key, float(value), 0, step))
+    # The unit's final metrics at the curve's last step, so a curve has no stray point at 0.
+    seen = {(m.key, m.step) for m in out}
     for key, value in metrics.items():
         if isinstance(value, (int, float)) and math.isfinite(float(value)):
-            out.append(Metric(key, float(value), 0, 0))
+            if (key, final_step) not in seen:
+                out.append(Metric(key, float(value), 0, final_step))
     return out
 
 

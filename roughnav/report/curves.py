@@ -1,0 +1,85 @@
+"""Training curves read back from MLflow: Appendix D's one-step success per relabel proportion.
+
+Each controller training unit logs ``eval/one_step_success`` (generated goals) and
+``eval/one_step_success_true_goal`` against env steps, and its resolved config as params
+(``resolved.relabel_proportion``); the figure draws one line per unit, labelled by its
+proportion (and group when several).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from roughnav.report.plotting import plt, save_figure
+
+METRICS = ("eval/one_step_success", "eval/one_step_success_true_goal")
+
+
+def training_curves(uri: str, parent_run_id: str, experiment_id: str) -> pd.DataFrame:
+    """One row per (controller training unit, metric, step): unit, p, group, metric, step, value."""
+    from roughnav.tracking import _client, unit_runs
+
+    runs = unit_runs(uri, parent_run_id, experiment_id, "train")
+    if runs.empty or "params.component" not in runs:
+        return pd.DataFrame(columns=["unit", "p", "group", "metric", "step", "value"])
+    runs = runs[runs["params.component"] == "controller"]
+    client = _client(uri)
+    rows = []
+    for _, run in runs.iterrows():
+        p = float(run.get("params.resolved.relabel_proportion", "nan"))
+        unit = str(run.get("tags.unit", run.run_id))
+        group = unit.split("/")[3] if unit.count("/") >= 4 else ""
+        for metric in METRICS:
+            for m in client.get_metric_history(run.run_id, metric):
+                rows.append(
+                    {
+                        "unit": unit,
+                        "p": p,
+                        "group": group,
+                        "metric": metric,
+                        "step": m.step,
+                        "value": m.value,
+                    }
+                )
+    return pd.DataFrame(rows, columns=["unit", "p", "group", "metric", "step", "value"])
+
+
+def final_success(curves: pd.DataFrame) -> pd.Series:
+    """Per relabel proportion: the last one-step success with generated goals (mean of units)."""
+    generated = curves[curves.metric == METRICS[0]]
+    if generated.empty:
+        return pd.Series(dtype=float)
+    last = generated.sort_values("step").groupby("unit").tail(1)
+    return last.groupby("p")["value"].mean()
+
+
+def curves_figure(curves: pd.DataFrame, title: str, path: Path) -> Path:
+    """One-step success against env steps, a line per unit (solid: generated goals)."""
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    colours = plt.get_cmap("tab10")
+    several_groups = curves.group.nunique() > 1
+    order = curves.sort_values(["p", "group", "unit"]).unit.unique()
+    for i, unit in enumerate(order):
+        rows = curves[curves.unit == unit]
+        p = rows.p.iloc[0]
+        label = f"p = {p:g}" + (f", {rows.group.iloc[0]}" if several_groups else "")
+        for metric, style in zip(METRICS, ("o-", "o:"), strict=True):
+            line = rows[rows.metric == metric].sort_values("step")
+            if len(line):
+                ax.plot(
+                    line.step,
+                    100 * line.value,
+                    style,
+                    color=colours(i % 10),
+                    ms=3,
+                    label=label if metric == METRICS[0] else None,
+                )
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("one-step success (%)")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"{title}\nsolid: generated goals, dotted: true goals", fontsize=9)
+    ax.legend(frameon=False, fontsize=8)
+    return save_figure(fig, path)
