@@ -180,3 +180,14 @@ def test_relabel_50_reads_the_final_one_step_success_per_proportion(tmp_path):
     (none,) = verdicts(table, ["relabel-50"], None)
     assert none.status == "not testable here"
     assert curves_figure(curves, "relabel", tmp_path / "c.png").stat().st_size > 5_000
+
+
+def test_the_short_distance_summary_pools_distances_up_to_three():
+    from roughnav.report.intervals import short_distance_summary
+
+    results = _episodes("g", 13, [1, 2, 3, 5])
+    results["success"] = results.distance <= 2  # d 1 and 2 succeed, d 3 and 5 fail
+    summary = short_distance_summary(results)
+    assert summary.method.tolist() == ["random"]
+    assert round(float(summary["mean"].iloc[0]), 4) == round(2 / 3, 4)
+    assert summary.basis.iloc[0] == "tasks"

@@ -19,7 +19,11 @@ import pandas as pd
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import read_table, success_by_distance
 from roughnav.report.html import render_report, table_html
-from roughnav.report.intervals import format_interval, success_intervals
+from roughnav.report.intervals import (
+    format_interval,
+    short_distance_summary,
+    success_intervals,
+)
 from roughnav.report.plotting import plt, save_figure
 from roughnav.storage import atomic_write_text
 
@@ -199,6 +203,11 @@ def markdown_table(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _percent(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rates in [0, 1] as percent with one decimal (mean, lo, hi)."""
+    return frame.assign(**{c: (100 * frame[c]).round(1) for c in ("mean", "lo", "hi")})
+
+
 def html_table(table: pd.DataFrame) -> str:
     """Series x distance cells 'mean [lo, hi]' (%) per maze size, as HTML."""
     if table.empty:
@@ -272,6 +281,16 @@ def build_report(
     found = verdicts(table, list(claims or []), final) if len(table) else []
     if found:
         text += "\n## Claims\n\n" + verdict_markdown(found)
+    short = None
+    if "unseen-short" in (claims or []) and len(results) and (results.distance <= 3).any():
+        short = short_distance_summary(results)  # Section 5.2 quotes d <= 3: ours 90, HER 78
+        text += (
+            "\n## Success at distance <= 3 (%, 95% interval)\n\n"
+            + "\n".join(
+                f"- {r.method}: {format_interval(r.mean, r.lo, r.hi)}" for r in short.itertuples()
+            )
+            + "\n\nThe paper: ours about 90, HER 78.\n"
+        )
     larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
@@ -309,6 +328,7 @@ def build_report(
             "provenance": provenance["table"],
             "run_ids": provenance["run_ids"],
             "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
+            "short_html": short is not None and table_html(_percent(short)),
         },
     )
     log_artifacts(uri, parent, [p for p in (figure, csv, md, html, curve_png) if p], "report")
