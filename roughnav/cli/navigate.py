@@ -260,8 +260,9 @@ def evaluate(
 
 
 def _labmaze_ref(spec: str) -> str:
-    size, seeds = parse_maze_spec(spec)
-    return f"{size}:{','.join(str(s) for s in seeds)}"
+    """The spec itself, checked with the --mazes wording of its errors."""
+    parse_maze_spec(spec)
+    return spec
 
 
 def _first_labmaze(ref: str) -> str:

@@ -283,13 +283,14 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
     for unit in units:
         latest = record["statuses"].get(unit.name)
         manifest = workspace.manifest(unit)
+        failure = workspace.failure(unit) if manifest is None else None
         info: dict[str, Any] = {"stage": unit.stage, "key": unit.key}
         if manifest is not None:
             status = "done" if latest == "computed" else "cached"
             info["provenance"] = manifest.get("provenance", {})
-        elif workspace.failure(unit) is not None:
+        elif failure is not None:
             status = "failed"
-            info["error"] = workspace.failure(unit)["traceback"].strip().splitlines()[-1]
+            info["error"] = failure["traceback"].strip().splitlines()[-1]
         else:
             status = "pending"
             if unit.stage not in older:
