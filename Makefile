@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install clean
+.PHONY: demo test lint install browser clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -24,8 +24,20 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check roughnav tests
 	$(VENV)/bin/ruff format --check roughnav tests
 
-test: lint
-	$(VENV)/bin/python -m pytest -q
+# The report's browser test opens a page in Debian's chromium: installed here when missing
+# (apt-get as root, else sudo). Where there is no apt-get, the test is skipped with a note.
+browser:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Debian's chromium for the report's browser test"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium >/dev/null; \
+	else echo "note: no chromium and no apt-get: install Chromium for the browser test"; fi
+
+test: lint browser
+	ROUGHNAV_REQUIRE_BROWSER=$$(command -v apt-get >/dev/null 2>&1 && echo 1 || echo 0) \
+	  $(VENV)/bin/python -m pytest -q
 
 clean:
 	rm -rf $(VENV) demo .pytest_cache .ruff_cache

@@ -326,8 +326,13 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
-def test_a_real_mlflow_server_receives_the_runs(tmp_path, monkeypatch):
+def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_store(
+    tmp_path, monkeypatch
+):
     from mlflow.tracking import MlflowClient
+
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
 
     port = _free_port()
     server = subprocess.Popen(
@@ -357,6 +362,18 @@ def test_a_real_mlflow_server_receives_the_runs(tmp_path, monkeypatch):
         assert {a.path for a in client.list_artifacts(evaluate[0].info.run_id)} >= {
             "results.parquet"
         }
+        # The same study tracked in the embedded store reports the same tables and verdicts.
+        monkeypatch.delenv("MLFLOW_TRACKING_URI")
+        embedded = Workspace(tmp_path / "embedded")
+        assert not run_study(resolve_study(path), PIPELINE, embedded).failed
+        served = build_report(uri, "tiny", tmp_path / "served", claims=["seen-random"])
+        local = build_report(
+            tracking_uri(embedded.root), "tiny", tmp_path / "local", claims=["seen-random"]
+        )
+        pd.testing.assert_frame_equal(served["table"], local["table"])
+        assert served["verdicts"] == local["verdicts"]
+        assert served["markdown"].read_text() == local["markdown"].read_text()
+        assert served["provenance"]["table"] == local["provenance"]["table"]
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)

@@ -1,5 +1,6 @@
 """The study report: tables and figures survive uneven groups and missing distances."""
 
+import numpy as np
 import pandas as pd
 
 from roughnav.evaluation.results import COLUMNS
@@ -191,3 +192,181 @@ def test_the_short_distance_summary_pools_distances_up_to_three():
     assert summary.method.tolist() == ["random"]
     assert round(float(summary["mean"].iloc[0]), 4) == round(2 / 3, 4)
     assert summary.basis.iloc[0] == "tasks"
+
+
+# -- every claim's rule: reproduced, not reproduced, not testable -----------------------------
+def _rows(*rows: dict) -> pd.DataFrame:
+    base = {"noise": 0.0, "noise_kind": "flip", "group": "g", "missing": False}
+    return pd.DataFrame([{**base, **r} for r in rows])
+
+
+def _r(method, size, d, mean, **extra):
+    return {"method": method, "maze_size": size, "distance": d, "mean": mean, **extra}
+
+
+def _scenarios(mean):
+    kinds = ("wall-to-corridor", "corridor-to-wall", "mixed")
+    return [_r("our-oracle", 15, d, mean, noise=0.1, noise_kind=k) for k in kinds for d in (1, 15)]
+
+
+# claim id -> (a table that satisfies its rule, one that does not)
+CLAIM_CASES = {
+    "seen-ordering": (
+        [_r("our-oracle", 13, 5, 0.8), _r("map-planner", 13, 5, 0.9), _r("her", 13, 5, 0.5),
+         _r("random", 13, 5, 0.3), _r("our-oracle", 15, 5, 0.8), _r("map-planner", 15, 5, 0.5),
+         _r("her", 15, 5, 0.4), _r("random", 15, 5, 0.2)],
+        [_r("our-oracle", 13, 5, 0.8), _r("map-planner", 13, 5, 0.9), _r("her", 13, 5, 0.5),
+         _r("random", 13, 5, 0.3), _r("our-oracle", 15, 5, 0.3), _r("map-planner", 15, 5, 0.5),
+         _r("her", 15, 5, 0.4), _r("random", 15, 5, 0.2)],
+    ),
+    "seen-random": ([_r("random", 15, 10, 0.08)], [_r("random", 15, 10, 0.2)]),
+    "seen-her-greedy": (
+        [_r("her", 17, 5, 0.1), _r("random", 17, 5, 0.2)],
+        [_r("her", 17, 5, 0.3), _r("random", 17, 5, 0.2)],
+    ),
+    "unseen-short": (
+        [_r("our-oracle", 13, 1, 0.9), _r("her", 13, 1, 0.78)],
+        [_r("our-oracle", 13, 1, 0.5), _r("her", 13, 1, 0.78)],
+    ),
+    "unseen-mapplanner": (
+        [_r("map-planner", 13, 1, 0.5), _r("map-planner", 13, 15, 0.05),
+         _r("her", 13, 1, 0.6), _r("her", 13, 15, 0.1)],
+        [_r("map-planner", 13, 1, 0.5), _r("map-planner", 13, 15, 0.5),
+         _r("her", 13, 1, 0.6), _r("her", 13, 15, 0.1)],
+    ),
+    "imprecise-10": (
+        [_r("our-oracle", 15, d, 0.7, noise=0.1) for d in (1, 15)],
+        [_r("our-oracle", 15, d, v, noise=0.1) for d, v in ((1, 0.9), (15, 0.5))],
+    ),
+    "imprecise-scenarios": (_scenarios(0.75), _scenarios(0.3)),
+    "ablation": (
+        [_r("our-dyna-map", 15, 10, 0.8), _r("our-2d-map", 15, 10, 0.5),
+         _r("our-no-map", 15, 5, 0.04)],
+        [_r("our-dyna-map", 15, 10, 0.4), _r("our-2d-map", 15, 10, 0.5),
+         _r("our-no-map", 15, 5, 0.04)],
+    ),
+    "continuous-her": (
+        [_r("her", 13, 1, 0.4), _r("our-oracle", 13, 1, 0.8)],
+        [_r("her", 13, 1, 0.4), _r("our-oracle", 13, 1, 0.5)],
+    ),
+    "multi-maze": (
+        [_r("our-oracle", 13, 5, 0.5, group="one-13"),
+         _r("our-oracle", 13, 5, 0.7, group="five-13")],
+        [_r("our-oracle", 13, 5, 0.5, group="one-13"),
+         _r("our-oracle", 13, 5, 0.52, group="five-13")],
+    ),
+    "oracle-vs-pred": (
+        [_r("our-oracle", 15, 5, 0.8), _r("our-pred", 15, 5, 0.7)],
+        [_r("our-oracle", 15, 5, 0.8), _r("our-pred", 15, 5, 0.9)],
+    ),
+}  # fmt: skip
+
+
+def test_each_claim_rule_reproduces_rejects_and_says_when_it_cannot_test():
+    from roughnav.claims import claim_ids
+    from roughnav.report.verdicts import verdicts
+
+    assert set(CLAIM_CASES) | {"relabel-50"} == set(claim_ids())
+    absent = _rows(_r("scripted", 9, 2, 1.0))  # nothing any rule needs
+    for claim, (good, bad) in CLAIM_CASES.items():
+        (yes,) = verdicts(_rows(*good), [claim])
+        (no,) = verdicts(_rows(*bad), [claim])
+        (untestable,) = verdicts(absent, [claim])
+        assert (yes.status, no.status) == ("reproduced", "not reproduced"), claim
+        assert untestable.status == "not testable here" and untestable.why, claim
+        assert yes.numbers, claim
+
+
+def test_the_interval_contains_the_mean_and_shrinks_with_more_tasks():
+    from roughnav.report.intervals import success_intervals
+
+    rng = np.random.default_rng(0)
+    widths = []
+    for tasks in (10, 200):
+        frame = pd.DataFrame(
+            {
+                "method": "m",
+                "distance": 1,
+                "train_seed": 0,
+                "maze": rng.integers(0, 5, tasks).astype(str),
+                "success": rng.random(tasks) < 0.6,
+            }
+        )
+        table = success_intervals(frame, ("method",))
+        assert table.basis.tolist() == ["mazes"]  # one seed, several mazes
+        mean = frame.groupby("maze").success.mean().mean()
+        assert table.lo[0] <= mean <= table.hi[0]
+        widths.append(table.hi[0] - table.lo[0])
+    assert widths[1] < widths[0]
+
+
+# -- the paper's layouts ------------------------------------------------------------------------
+def _noisy(kind: str, q: float, rate: float, distances=(1, 5, 15)) -> pd.DataFrame:
+    frame = _episodes("seen-15", 15, list(distances)).assign(
+        method="our-oracle", noise=q, noise_kind=kind
+    )
+    frame["success"] = np.arange(len(frame)) % 4 < 4 * rate
+    return frame
+
+
+def test_imprecise_map_gets_figure_5_per_flip_proportion_and_the_appendix_e_scenarios(tmp_path):
+    from roughnav.report.artefacts import paper_artefacts
+
+    results = pd.concat(
+        [
+            _noisy("flip", 0.1, 0.75),
+            _noisy("flip", 0.3, 0.25),
+            _noisy("wall-to-corridor", 0.1, 0.5),
+            _noisy("corridor-to-wall", 0.1, 1.0),
+            _noisy("mixed", 0.05, 0.25),
+        ],
+        ignore_index=True,
+    )
+    table = summarise(results, pd.DataFrame())
+    found = paper_artefacts(
+        table, results, ["imprecise-10", "imprecise-scenarios"], tmp_path, "imprecise"
+    )
+    figure5, appendix = found
+    assert figure5.key == "figure-5" and figure5.figure.stat().st_size > 10_000
+    assert figure5.table.flip.tolist() == ["10%", "30%"]  # a row per flip proportion
+    assert [c.split(" [")[0] for c in figure5.table["d=5"]] == ["75.0", "25.0"]
+    rows = appendix.table.set_index(["scenario", "proportion"])["success d<=15 (%)"]
+    assert rows[("corridor-to-wall", "10%")].startswith("100.0")
+    assert rows[("wall-to-corridor", "10%")].startswith("50.0")
+    assert rows[("mixed", "5%")].startswith("25.0")
+    assert "flip" not in set(appendix.table.scenario)
+
+
+def test_multi_maze_sets_five_training_mazes_against_one(tmp_path):
+    from roughnav.report.artefacts import paper_artefacts
+
+    one = _episodes("one-13", 13, [1, 10]).assign(method="our-oracle")
+    five = _episodes("five-13", 13, [1, 10]).assign(method="our-oracle", success=True)
+    results = pd.concat([one, five], ignore_index=True)
+    table = summarise(results, pd.DataFrame())
+    (found,) = paper_artefacts(
+        table, results, ["multi-maze"], tmp_path, "mm", {"one-13": 1, "five-13": 5}
+    )
+    rows = found.table.set_index("trained")
+    assert rows.loc["difference (5 - 1, points)", ["d=1", "d=10"]].tolist() == [50.0, 50.0]
+    assert rows.loc["5 mazes", "d=1"] == "100.0 [100.0, 100.0]"
+    assert rows.loc["1 maze", "d=1"].startswith("50.0 [")
+    assert "5 training mazes against 1" in found.title
+    assert paper_artefacts(table, results, ["multi-maze"], tmp_path, "mm", None) == []
+
+
+def test_continuous_reports_distance_one_beside_the_papers_her(tmp_path):
+    from roughnav.report.artefacts import paper_artefacts
+
+    results = pd.concat(
+        [
+            _episodes("seen-13", 13, [1, 2]).assign(method="her"),
+            _episodes("seen-13", 13, [1, 2]).assign(method="our-oracle", success=True),
+        ],
+        ignore_index=True,
+    )
+    table = summarise(results, pd.DataFrame())
+    (found,) = paper_artefacts(table, results, ["continuous-her"], tmp_path, "c")
+    rows = found.table.set_index("method")
+    assert rows.loc["her", "paper (%)"] == "about 40"
+    assert rows.loc["our-oracle", "success d=1 (%)"] == "100.0 [100.0, 100.0]"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -188,21 +189,13 @@ def report(
         return
     if name is None:
         raise RoughnavError("roughnav report: give a study NAME or --all")
-    title, claims, table_name = name, [], None
     try:
-        _, study, _ = _load(name, profile)
-        title = f"{study.title} ({study.paper.section})"
-        claims, table_name = list(study.claims), study.paper.table
+        described = _described(name, profile)
     except RoughnavError as error:  # the records are in MLflow; the file gives title and claims
         typer.echo(f"roughnav: note: {error}; the report is titled {name!r}", err=True)
+        described = {"title": name}
     result = build_report(
-        tracking_uri(ws.root),
-        name,
-        out or Path("reports") / name,
-        profile=profile,
-        title=title,
-        claims=claims,
-        table_name=table_name,
+        tracking_uri(ws.root), name, out or Path("reports") / name, profile=profile, **described
     )
     if as_json:
         payload = {
@@ -220,6 +213,17 @@ def report(
         typer.echo(f"{verdict.claim}: {verdict.status}")
 
 
+def _described(name: str, profile: str | None) -> dict[str, Any]:
+    """What the study file tells a report: title, claims, paper table, training mazes."""
+    _, study, _ = _load(name, profile)
+    return {
+        "title": f"{study.title} ({study.paper.section})",
+        "claims": list(study.claims),
+        "table_name": study.paper.table,
+        "training": study.training_mazes(),
+    }
+
+
 def _report_all(ws, out: Path, profile: str | None, as_json: bool) -> None:
     """Build every tracked study's report under out/NAME and an index at out/index.html."""
     from roughnav.report.html import render_index
@@ -229,23 +233,12 @@ def _report_all(ws, out: Path, profile: str | None, as_json: bool) -> None:
     uri = tracking_uri(ws.root)
     rows = []
     for study_name in study_names(uri):
-        title, claims, table_name = study_name, [], None
         try:
-            _, study, _ = _load(study_name, profile)
-            title = f"{study.title} ({study.paper.section})"
-            claims, table_name = list(study.claims), study.paper.table
-        except RoughnavError:
-            pass  # a study file no longer on disk: its records still report, untitled
+            described = _described(study_name, profile)
+        except RoughnavError:  # a study file no longer on disk: its records still report
+            described = {"title": study_name}
         try:
-            result = build_report(
-                uri,
-                study_name,
-                out / study_name,
-                profile=profile,
-                title=title,
-                claims=claims,
-                table_name=table_name,
-            )
+            result = build_report(uri, study_name, out / study_name, profile=profile, **described)
         except RoughnavError as error:
             typer.echo(f"roughnav: {study_name}: {error}", err=True)
             continue

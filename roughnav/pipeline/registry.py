@@ -237,6 +237,17 @@ def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
     return [generate_maze(size, s) for s in seeds] if read_files else []
 
 
+def count_mazes(refs: list[str]) -> int:
+    """How many mazes the references name, without building them."""
+    total = 0
+    for ref in refs:
+        if isinstance(ref, str) and ref.startswith("file:"):
+            total += len(maze_files(ref))
+        else:
+            total += len(parse_maze_spec(ref, "maze")[1])
+    return total
+
+
 def resolve_mazes(refs: list[str]) -> list[Maze]:
     """The mazes of several references, in order."""
     return [m for ref in refs for m in resolve_maze_ref(ref)]

@@ -159,6 +159,12 @@ class Study(Strict):
     execution: Execution = Execution()
     profile: str = DEFAULT_PROFILE
 
+    def training_mazes(self) -> dict[str, int]:
+        """The number of training mazes per group (0 for an untrained group)."""
+        from roughnav.pipeline.registry import count_mazes
+
+        return {g.name: count_mazes(g.train) for g in self.groups}
+
     @field_validator("claims")
     @classmethod
     def _claims(cls, ids: list[str]) -> list[str]:

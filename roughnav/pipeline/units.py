@@ -183,7 +183,12 @@ def expand(
                         precision=_precision("auto") if trained else None,
                     )
                     evaluations.append(unit.key)
-    report = {"study": study.name, "claims": list(study.claims), "table": study.paper.table}
+    report = {
+        "study": study.name,
+        "claims": list(study.claims),
+        "table": study.paper.table,
+        "training": study.training_mazes(),
+    }
     units.add("report", f"report/{study.name}", report, tuple(evaluations))
     ordered = sorted(units.by_key.values(), key=lambda u: pipeline.order.index(u.stage))
     unknown = {u.stage for u in ordered} - set(pipeline.order)

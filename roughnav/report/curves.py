@@ -15,6 +15,7 @@ import pandas as pd
 from roughnav.report.plotting import plt, save_figure
 
 METRICS = ("eval/one_step_success", "eval/one_step_success_true_goal")
+COLUMNS = ("unit", "p", "method", "group", "seed", "metric", "step", "value")
 
 
 def training_curves(uri: str, parent_run_id: str, experiment_id: str) -> pd.DataFrame:
@@ -23,27 +24,30 @@ def training_curves(uri: str, parent_run_id: str, experiment_id: str) -> pd.Data
 
     runs = unit_runs(uri, parent_run_id, experiment_id, "train")
     if runs.empty or "params.component" not in runs:
-        return pd.DataFrame(columns=["unit", "p", "group", "metric", "step", "value"])
+        return pd.DataFrame(columns=list(COLUMNS))
     runs = runs[runs["params.component"] == "controller"]
     client = _client(uri)
     rows = []
     for _, run in runs.iterrows():
         p = float(run.get("params.resolved.relabel_proportion", "nan"))
         unit = str(run.get("tags.unit", run.run_id))
-        group = unit.split("/")[3] if unit.count("/") >= 4 else ""
+        parts = unit.split("/")  # train/controller/METHOD/GROUP/seedN
+        method, group, seed = parts[2:5] if len(parts) >= 5 else ("", "", "")
         for metric in METRICS:
             for m in client.get_metric_history(run.run_id, metric):
                 rows.append(
                     {
                         "unit": unit,
                         "p": p,
+                        "method": method,
                         "group": group,
+                        "seed": seed,
                         "metric": metric,
                         "step": m.step,
                         "value": m.value,
                     }
                 )
-    return pd.DataFrame(rows, columns=["unit", "p", "group", "metric", "step", "value"])
+    return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
 def final_success(curves: pd.DataFrame) -> pd.Series:
@@ -59,12 +63,12 @@ def curves_figure(curves: pd.DataFrame, title: str, path: Path) -> Path:
     """One-step success against env steps, a line per unit (solid: generated goals)."""
     fig, ax = plt.subplots(figsize=(5.6, 3.8))
     colours = plt.get_cmap("tab10")
-    several_groups = curves.group.nunique() > 1
-    order = curves.sort_values(["p", "group", "unit"]).unit.unique()
+    # A line's label names what differs between lines: p, and method, group, seed if several.
+    varying = [c for c in ("method", "group", "seed") if c in curves and curves[c].nunique() > 1]
+    order = curves.sort_values(["p", *varying, "unit"]).unit.unique()
     for i, unit in enumerate(order):
         rows = curves[curves.unit == unit]
-        p = rows.p.iloc[0]
-        label = f"p = {p:g}" + (f", {rows.group.iloc[0]}" if several_groups else "")
+        label = ", ".join([f"p = {rows.p.iloc[0]:g}", *(str(rows[c].iloc[0]) for c in varying)])
         for metric, style in zip(METRICS, ("o-", "o:"), strict=True):
             line = rows[rows.metric == metric].sort_values("step")
             if len(line):

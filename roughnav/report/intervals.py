@@ -55,12 +55,15 @@ def format_interval(mean: float, lo: float, hi: float, scale: float = 100.0) -> 
     return f"{scale * mean:.1f} [{scale * lo:.1f}, {scale * hi:.1f}]"
 
 
-def short_distance_summary(results: pd.DataFrame, max_distance: int = 3) -> pd.DataFrame:
-    """Per method: success over every episode at distances <= max_distance, with its 95%
-    interval (the text's "success at distance <= 3" for unseen mazes, Section 5.2)."""
+def short_distance_summary(
+    results: pd.DataFrame, max_distance: int = 3, by: tuple[str, ...] = ("method",)
+) -> pd.DataFrame:
+    """Per ``by`` (default: method): success over every episode at distances <= max_distance,
+    with its 95% interval (the text's "success at distance <= 3" for unseen mazes, Section 5.2;
+    Appendix E's average over distances <= 15)."""
     near = results[results.distance <= max_distance].assign(distance=0)
     if near.empty:
-        return pd.DataFrame(columns=["method", "mean", "lo", "hi", "basis"])
-    means = near.groupby("method")["success"].mean().rename("mean").reset_index()
-    intervals = success_intervals(near, ("method",)).drop(columns="distance")
-    return means.merge(intervals, on="method")
+        return pd.DataFrame(columns=[*by, "mean", "lo", "hi", "basis"])
+    means = near.groupby(list(by))["success"].mean().rename("mean").reset_index()
+    intervals = success_intervals(near, by).drop(columns="distance")
+    return means.merge(intervals, on=list(by))

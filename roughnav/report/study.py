@@ -13,18 +13,17 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import read_table, success_by_distance
+from roughnav.report.artefacts import panels_figure, wide_cells
 from roughnav.report.html import render_report, table_html
 from roughnav.report.intervals import (
     format_interval,
     short_distance_summary,
     success_intervals,
 )
-from roughnav.report.plotting import plt, save_figure
 from roughnav.storage import atomic_write_text
 
 SERIES = ("method", "noise", "noise_kind", "group")
@@ -135,46 +134,7 @@ def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
 
 def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
     """Success vs distance: a panel per maze size, a line and 95% band per series."""
-    table = table.assign(missing=table.missing.astype(bool))
-    sizes = sorted(table.maze_size.unique()) or ["no results"]
-    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
-    colours = plt.get_cmap("tab10")
-    series = list(dict.fromkeys(table.series))
-    for ax, size in zip(axes[0], sizes, strict=True):
-        panel = table[(table.maze_size == size) & ~table.missing]
-        for i, name in enumerate(series):
-            rows = panel[panel.series == name].sort_values("distance")
-            if rows.empty:
-                continue
-            distance = rows.distance.to_numpy(dtype=float)
-            mean = rows["mean"].to_numpy(dtype=float) * 100
-            lo = rows["lo"].to_numpy(dtype=float) * 100
-            hi = rows["hi"].to_numpy(dtype=float) * 100
-            colour = colours(i % 10)
-            ax.plot(distance, mean, "o-", color=colour, label=name, lw=1.6, ms=4)
-            ax.fill_between(distance, lo, hi, color=colour, alpha=0.2)  # 95% bootstrap
-        ax.set_title(f"{size}x{size}" if size != "no results" else "no results")
-        ax.set_xlabel("start-goal distance (tiles)")
-        ax.set_ylim(-3, 103)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("success rate (%)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    for ax in axes[0][1:]:
-        h, lab = ax.get_legend_handles_labels()
-        for hh, ll in zip(h, lab, strict=True):
-            if ll not in labels:
-                handles.append(hh)
-                labels.append(ll)
-    fig.legend(
-        handles,
-        labels,
-        loc="lower center",
-        ncol=min(len(labels), 4),
-        frameon=False,
-        bbox_to_anchor=(0.5, -0.02 - 0.06 * int(np.ceil(len(labels) / 4))),
-    )
-    fig.suptitle(title, y=1.03)
-    return save_figure(fig, path)
+    return panels_figure(table, "maze_size", "series", title, path, lambda s: f"{s}x{s}")
 
 
 def markdown_table(table: pd.DataFrame) -> str:
@@ -212,19 +172,10 @@ def html_table(table: pd.DataFrame) -> str:
     """Series x distance cells 'mean [lo, hi]' (%) per maze size, as HTML."""
     if table.empty:
         return "<p>No results.</p>"
-    cells = table.assign(
-        cell=[
-            "missing" if bool(r.missing) else format_interval(r["mean"], r["lo"], r["hi"])
-            for _, r in table.iterrows()
-        ]
-    )
     blocks = []
-    for size in sorted(cells.maze_size.unique()):
-        wide = cells[cells.maze_size == size].pivot_table(
-            index="series", columns="distance", values="cell", aggfunc="first"
-        )
-        wide.columns = [f"d={d}" for d in wide.columns]
-        blocks.append(f"<h3>{size}x{size}</h3>" + table_html(wide.reset_index()))
+    for size in sorted(table.maze_size.unique()):
+        wide = wide_cells(table[table.maze_size == size], ["series"])
+        blocks.append(f"<h3>{size}x{size}</h3>" + table_html(wide))
     return "\n".join(blocks)
 
 
@@ -248,11 +199,14 @@ def build_report(
     title: str | None = None,
     claims: list[str] | None = None,
     table_name: str | None = None,
+    training: dict[str, int] | None = None,
 ) -> dict[str, Any]:
     """Write the figure and tables of a tracked study into out_dir and log them to MLflow.
 
-    ``claims``: the claim ids whose verdicts the report gives; ``table_name``
-    ``"table_larger_mazes"`` adds Appendix A's table beside the published one.
+    ``claims``: the claim ids whose verdicts the report gives, and whose paper artefacts it
+    regenerates (``report.artefacts``); ``table_name`` ``"table_larger_mazes"`` adds Appendix
+    A's table beside the published one; ``training``: the number of training mazes per group
+    (for the one-against-five comparison).
     """
     from roughnav.evaluation import write_table
     from roughnav.report.verdicts import verdict_markdown, verdicts
@@ -291,6 +245,10 @@ def build_report(
             )
             + "\n\nThe paper: ours about 90, HER 78.\n"
         )
+    from roughnav.report.artefacts import artefacts_markdown, paper_artefacts
+
+    artefacts = paper_artefacts(table, results, list(claims or []), out, study, training)
+    text += artefacts_markdown(artefacts)
     larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
@@ -329,9 +287,20 @@ def build_report(
             "run_ids": provenance["run_ids"],
             "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
             "short_html": short is not None and table_html(_percent(short)),
+            "artefacts": [
+                {
+                    "title": a.title,
+                    "paper": a.paper,
+                    "png": a.figure and base64.b64encode(a.figure.read_bytes()).decode(),
+                    "html": a.table is not None and table_html(a.table),
+                }
+                for a in artefacts
+            ],
         },
     )
-    log_artifacts(uri, parent, [p for p in (figure, csv, md, html, curve_png) if p], "report")
+    drawn = [a.figure for a in artefacts if a.figure is not None]
+    files = [p for p in (figure, csv, md, html, curve_png, *drawn) if p]
+    log_artifacts(uri, parent, files, "report")
     return {
         "figure": figure,
         "csv": csv,
@@ -344,6 +313,7 @@ def build_report(
         "html": html,
         "provenance": provenance,
         "curves": curve_png,
+        "artefacts": artefacts,
     }
 
 
@@ -361,6 +331,7 @@ def report_stage(
         tracking["parent_run_id"],
         claims=spec.get("claims"),
         table_name=spec.get("table"),
+        training=spec.get("training"),
     )
     names = {k: Path(report[k]).name for k in ("figure", "csv", "markdown")}
     table = report["table"]
