@@ -5,6 +5,11 @@ knows nothing of where it goes. In a study, the worker (a local process or a Das
 hands it a ``ProgressFile``: a small JSON record per unit under ``WORKSPACE/progress/``,
 rewritten atomically at most once a second, which the parent reads to draw its bars or print
 its lines. Files work for both executors, since a Dask cluster already shares the workspace.
+
+The record also carries the rows a training loop passes at its evaluations (``curve``: its
+periodic one-step success), which is how a tuner hears a trial's intermediate values; and a
+stop file beside it (``KEY.stop``) asks the unit to stop: the next progress call raises
+``StopRequested``, so a pruned trial's training ends without the loop knowing why.
 """
 
 from __future__ import annotations
@@ -21,6 +26,15 @@ from roughnav.storage import atomic_write_text
 Callback = Callable[[int, int, dict[str, float]], None]
 
 
+class StopRequested(Exception):
+    """Raised inside a unit whose stop file exists (a pruned tuning trial)."""
+
+
+def stop_path(progress: str | os.PathLike[str]) -> Path:
+    """The stop file beside a progress file."""
+    return Path(progress).with_suffix(".stop")
+
+
 class ProgressFile:
     """A progress callback writing ``{what, done, total, rate, eta_s, ...}`` to one file."""
 
@@ -30,13 +44,20 @@ class ProgressFile:
         self.min_interval = min_interval
         self.started = time.monotonic()
         self._last = -float("inf")
+        self.curve: list[dict[str, float]] = []
+        self.stop = stop_path(self.path)
 
     def __call__(
         self, done: int, total: int, row: dict[str, float] | None = None, what: str | None = None
     ) -> None:
-        """Record ``done`` of ``total`` ``what`` (throttled; the last call is always written)."""
+        """Record ``done`` of ``total`` ``what`` (throttled; the last call and every call with a
+        curve row are always written); raise ``StopRequested`` if the stop file exists."""
+        if self.stop.exists():
+            raise StopRequested(f"stop requested ({self.stop.name})")
+        if row:
+            self.curve.append({k: float(v) for k, v in row.items()})
         now = time.monotonic()
-        if now - self._last < self.min_interval and done < total:
+        if now - self._last < self.min_interval and done < total and not row:
             return
         self._last = now
         elapsed = now - self.started
@@ -49,6 +70,7 @@ class ProgressFile:
             "rate": round(rate, 3),
             "eta_s": round((total - done) / rate, 1) if rate > 0 and total else None,
             "time": time.time(),
+            "curve": self.curve,
         }
         try:
             atomic_write_text(self.path, json.dumps(record))

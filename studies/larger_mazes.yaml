@@ -3,9 +3,9 @@
 study:
   name: larger_mazes
   title: "Generalisation to larger mazes"
-  # The published numbers are claims.yaml's table_larger_mazes (a table, not a claim id).
+  # The published numbers are claims.yaml's table_larger_mazes; claim larger-mazes judges it.
   paper: {section: "Appendix A", table: "table_larger_mazes"}
-  claims: []
+  claims: [larger-mazes]
   env: discrete
   groups:
     - {name: test-17, train: ["15:0"], evaluate: ["17:0-4"]}

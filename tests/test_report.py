@@ -255,6 +255,10 @@ CLAIM_CASES = {
         [_r("our-oracle", 13, 5, 0.5, group="one-13"),
          _r("our-oracle", 13, 5, 0.52, group="five-13")],
     ),
+    "larger-mazes": (
+        [_r("our-oracle", s, d, 0.9 if d == 1 else 0.4) for s in (17, 19, 21) for d in (1, 15)],
+        [_r("our-oracle", s, d, 0.9 if d == 1 else 0.1) for s in (17, 19, 21) for d in (1, 15)],
+    ),
     "oracle-vs-pred": (
         [_r("our-oracle", 15, 5, 0.8), _r("our-pred", 15, 5, 0.7)],
         [_r("our-oracle", 15, 5, 0.8), _r("our-pred", 15, 5, 0.9)],

@@ -17,6 +17,7 @@ from roughnav.cli.maze import maze_app
 from roughnav.cli.navigate import evaluate, navigate
 from roughnav.cli.study import report, study_app
 from roughnav.cli.train import train_app
+from roughnav.cli.tune import tune
 from roughnav.errors import RoughnavError
 
 app = typer.Typer(
@@ -31,6 +32,7 @@ app.add_typer(bench_app, name="bench")
 app.add_typer(train_app, name="train")
 app.add_typer(study_app, name="study")
 app.command("report")(report)
+app.command("tune")(tune)
 app.command("demo")(demo)
 app.command("navigate")(navigate)
 app.command("evaluate")(evaluate)

@@ -76,6 +76,10 @@ class PlainLines:
     def _print(self, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
+    def message(self, text: str) -> None:
+        """A line of its own (a tuning trial's result)."""
+        self._print(text)
+
     def __call__(
         self, kind: str, unit: Any, finished: int, total: int, detail: dict[str, Any]
     ) -> None:
@@ -110,6 +114,10 @@ class Bars:
         self.title = title
         self._units = self.progress.add_task(title, total=None, what="units")
         self._tasks: dict[str, Any] = {}
+
+    def message(self, text: str) -> None:
+        """A line of its own above the bars (a tuning trial's result)."""
+        self.console.print(Text(text, style="bold"))
 
     def __enter__(self) -> Bars:
         self.progress.__enter__()

@@ -25,7 +25,7 @@ from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
 from roughnav.pipeline.units import Unit, expand
 from roughnav.pipeline.worker import execute, unit_payload
-from roughnav.progress import read_progress
+from roughnav.progress import read_progress, stop_path
 
 EXECUTORS = ("local", "dask")
 #: Files up to this size are re-attached to the MLflow run of a cached unit.
@@ -37,7 +37,7 @@ class RunSummary:
     """What one invocation did, unit by unit."""
 
     statuses: dict[str, str] = field(default_factory=dict)
-    """unit name -> computed | cached | failed | blocked."""
+    """unit name -> computed | cached | failed | blocked | stopped | skipped."""
     errors: dict[str, str] = field(default_factory=dict)
     """unit name -> the error of a failed unit."""
     parent_run_id: str | None = None
@@ -77,6 +77,15 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
     raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
 
 
+def shutdown(pool: cf.Executor, closer: Any) -> None:
+    """Close an executor from ``make_executor`` (waiting for its running units)."""
+    if closer is None:
+        pool.shutdown(wait=True, cancel_futures=True)
+    else:  # Dask's ClientExecutor has no cancel_futures
+        pool.shutdown(wait=True)
+        closer.close()
+
+
 def _threads(study: Study, workers: int) -> int:
     if study.execution.threads:
         return study.execution.threads
@@ -102,19 +111,31 @@ def run_study(
     track: bool = True,
     on_event: Callable[[str, Unit, int, int, dict[str, Any]], None] | None = None,
     poll_s: float = 0.5,
+    targets: tuple[str, ...] = (),
+    stop: Callable[[], bool] | None = None,
+    tracking: dict[str, Any] | None = None,
+    record: bool = True,
+    pool: tuple[cf.Executor, Any, int] | None = None,
 ) -> RunSummary:
     """Run every unit of a study that is not finished yet; return what happened.
 
     ``on_event(kind, unit, finished, total, detail)`` hears of every unit: kind is started,
     progress (detail: the unit's progress record, read from its worker's progress file every
-    ``poll_s`` seconds), computed or cached (detail: seconds and metrics), failed or blocked
-    (detail: the error).
+    ``poll_s`` seconds), computed or cached (detail: seconds and metrics), failed, blocked,
+    stopped or skipped (detail: the error). ``targets``: run only the units of these stages and
+    what they need. ``stop()``: once true, nothing new starts (the rest is skipped). A unit's
+    stop file (``roughnav.progress.stop_path``) stops it as "stopped". ``tracking``: log the
+    units under this parent run (a tuning trial's) instead of opening one; ``record``: write
+    the study's run record (``roughnav study status``); ``pool``: an executor from
+    ``make_executor`` kept open by the caller (a tuner reuses one across trials).
     """
     for stage in force:
         if stage not in pipeline.order:
             allowed = ", ".join(pipeline.order)
             raise RoughnavError(f"--force {stage!r}: unknown stage; use one of {allowed}")
     units = expand(study, pipeline)
+    if targets:
+        units = _needed(units, targets)
     by_key = {u.key: u for u in units}
     workspace.root.mkdir(parents=True, exist_ok=True)
     workspace.sweep()
@@ -123,8 +144,13 @@ def run_study(
         if unit.stage in forced:
             _discard(workspace, unit)
     provenance = invocation_provenance()
-    tracking = _start_tracking(study, workspace) if track else None
-    pool, closer, slots = make_executor(executor, workers, address)
+    own_tracking = tracking is None and track
+    if own_tracking:
+        tracking = _start_tracking(study, workspace)
+    elif not track:
+        tracking = None
+    own_pool = pool is None
+    pool, closer, slots = make_executor(executor, workers, address) if pool is None else pool
     summary = RunSummary(parent_run_id=tracking and tracking["parent_run_id"])
     start = time.perf_counter()
     done: set[str] = set()
@@ -150,7 +176,8 @@ def run_study(
         if manifest:
             detail.update(seconds=manifest.get("seconds"), metrics=manifest.get("metrics", {}))
         event(status, unit, detail)
-        _write_record(workspace, study, summary, units)
+        if record:
+            _write_record(workspace, study, summary, units)
 
     def poll_progress() -> None:
         for unit in running.values():
@@ -161,8 +188,12 @@ def run_study(
 
     try:
         while len(done) + len(dead) < total:
+            stopping = stop is not None and stop()
             for unit in units:
                 if unit.key in done or unit.key in dead or unit in running.values():
+                    continue
+                if stopping:
+                    finish(unit, "skipped", "the run was stopped")
                     continue
                 tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
                 if not tolerant and any(k in dead for k in unit.inputs):
@@ -191,6 +222,7 @@ def run_study(
                     "threads": _threads(study, workers),
                     "tracking": tracking,
                 }
+                stop_path(workspace.progress_path(unit)).unlink(missing_ok=True)
                 running[pool.submit(execute, job)] = unit
                 event("started", unit)
             if not running:
@@ -210,19 +242,29 @@ def run_study(
     finally:
         for future in running:
             future.cancel()
-        if closer is None:
-            pool.shutdown(wait=True, cancel_futures=True)
-        else:  # Dask's ClientExecutor has no cancel_futures
-            pool.shutdown(wait=True)
-        if closer is not None:
-            closer.close()
+        if own_pool:
+            shutdown(pool, closer)
         summary.seconds = time.perf_counter() - start
-        if tracking:
+        if tracking and own_tracking:
             from roughnav.tracking import end_run
 
             end_run(tracking["uri"], tracking["parent_run_id"], failed=bool(summary.failed))
-    _write_record(workspace, study, summary, units)
+    if record:
+        _write_record(workspace, study, summary, units)
     return summary
+
+
+def _needed(units: list[Unit], targets: tuple[str, ...]) -> list[Unit]:
+    """The units of the target stages and every unit they need, in order."""
+    by_key = {u.key: u for u in units}
+    keep: set[str] = set()
+    stack = [u.key for u in units if u.stage in targets]
+    while stack:
+        key = stack.pop()
+        if key not in keep:
+            keep.add(key)
+            stack.extend(by_key[key].inputs)
+    return [u for u in units if u.key in keep]
 
 
 def _start_tracking(study: Study, workspace: Workspace) -> dict[str, Any]:

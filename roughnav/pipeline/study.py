@@ -140,6 +140,125 @@ class Execution(Strict):
     """torch threads per unit (default: the machine's cores / workers)."""
 
 
+class SearchParam(Strict):
+    """One tuned field: a float or int range, or a list of choices."""
+
+    type: Literal["float", "int", "categorical"]
+    low: float | None = None
+    high: float | None = None
+    step: float | None = None
+    log: bool = False
+    choices: list[Any] | None = None
+
+    @model_validator(mode="after")
+    def _shape(self) -> SearchParam:
+        if self.type == "categorical":
+            if not self.choices:
+                raise ValueError("a categorical parameter needs a non-empty 'choices' list")
+            if self.low is not None or self.high is not None:
+                raise ValueError("a categorical parameter takes 'choices', not 'low'/'high'")
+            return self
+        if self.choices is not None:
+            raise ValueError(f"a {self.type} range takes 'low' and 'high', not 'choices'")
+        if self.low is None or self.high is None or not self.low < self.high:
+            raise ValueError(f"a {self.type} range needs 'low' < 'high'")
+        if self.log and self.low <= 0:
+            raise ValueError("a log range needs 'low' > 0")
+        return self
+
+    @property
+    def values(self) -> list[Any]:
+        """Every value a grid visits (categorical choices only)."""
+        return list(self.choices or [])
+
+
+class TuneObjective(Strict):
+    """What a trial scores: the paper's one-step success, or navigation success."""
+
+    kind: Literal["one_step_success", "navigation"] = "one_step_success"
+    """one_step_success: the final one-step success with generated goals of the controller's
+    training (its 50 sampled one-step tasks, Appendix D); navigation: mean success at
+    ``distances`` on ``mazes``."""
+    distances: list[Annotated[int, Field(gt=0)]] = [1, 5, 10]
+    mazes: list[str] = []
+    """Validation mazes for navigation (default: each group's evaluation mazes)."""
+
+    @field_validator("mazes")
+    @classmethod
+    def _mazes(cls, refs: list[str]) -> list[str]:
+        for ref in refs:
+            check_maze_ref(ref)
+        return refs
+
+
+class TuneSampler(Strict):
+    """Optuna's sampler: seeded TPE by default; a grid for a list of values; random."""
+
+    kind: Literal["tpe", "grid", "random"] = "tpe"
+    seed: int = 0
+
+
+class TunePruner(Strict):
+    """Optuna's pruner over the trial's intermediate one-step success."""
+
+    kind: Literal["median", "threshold", "none"] = "median"
+    n_startup_trials: Annotated[int, Field(ge=0)] = 2
+    n_warmup_steps: Annotated[int, Field(ge=0)] = 0
+    lower: float | None = None
+    """threshold: prune when an intermediate value is below this."""
+
+    @model_validator(mode="after")
+    def _lower(self) -> TunePruner:
+        if self.kind == "threshold" and self.lower is None:
+            raise ValueError("the threshold pruner needs 'lower'")
+        return self
+
+
+class Tune(Strict):
+    """The ``tune:`` section: an Optuna search over component fields of one method."""
+
+    method: str | None = None
+    """The study method whose components a trial changes (default: the first trained one)."""
+    space: dict[str, SearchParam]
+    """'component.field' -> its range or choices, e.g. controller.relabel_proportion."""
+    objective: TuneObjective = TuneObjective()
+    direction: Literal["maximize", "minimize"] = "maximize"
+    n_trials: Annotated[int, Field(gt=0)] = 8
+    seeds_per_trial: Annotated[int, Field(gt=0)] = 3
+    sampler: TuneSampler = TuneSampler()
+    pruner: TunePruner = TunePruner()
+    heartbeat_s: Annotated[float, Field(gt=0)] = 10.0
+    """How often a running trial says it is alive."""
+    grace_s: Annotated[float, Field(gt=0)] = 60.0
+    """A running trial silent this long (or whose process on this host is gone) is failed
+    and retried."""
+    max_retry: Annotated[int, Field(ge=0)] = 3
+
+    @model_validator(mode="after")
+    def _space(self) -> Tune:
+        if not self.space:
+            raise ValueError("space: give at least one 'component.field'")
+        for key, param in self.space.items():
+            component, _, name = key.partition(".")
+            if not name or component not in COMPONENT_CONFIGS:
+                allowed = ", ".join(f"{c}.FIELD" for c in COMPONENT_CONFIGS)
+                raise ValueError(f"space: {key!r} is not 'component.field' ({allowed})")
+            sample = param.values[0] if param.type == "categorical" else param.low
+            if param.type == "int":
+                sample = int(sample)
+            try:
+                check_component_changes(component, None, {name: sample})
+            except (RoughnavError, ValueError, TypeError) as error:
+                raise ValueError(f"space: {key!r}: {error}") from None
+        if self.sampler.kind == "grid":
+            ranges = [k for k, p in self.space.items() if p.type != "categorical"]
+            if ranges:
+                raise ValueError(
+                    f"sampler: grid needs 'choices' for every parameter; {ranges[0]!r} is a range"
+                )
+        return self
+
+
 class Study(Strict):
     """A resolved study (one profile applied)."""
 
@@ -157,6 +276,7 @@ class Study(Strict):
     seeds: list[int] = [0]
     evaluation: Evaluation = Evaluation()
     execution: Execution = Execution()
+    tune: Tune | None = None
     profile: str = DEFAULT_PROFILE
 
     def training_mazes(self) -> dict[str, int]:
@@ -201,7 +321,33 @@ class Study(Strict):
                     )
             if kind.components and any(not g.train for g in self.groups):
                 raise ValueError(f"method {method.name!r} is trained: every group needs 'train'")
+        if self.tune is not None:
+            self.tuned_method()  # raises with what is allowed
         return self
+
+    def tuned_method(self) -> MethodEntry:
+        """The method a tuning trial trains (``tune.method``, else the first trained one)."""
+        trained = [m for m in self.methods if method_kind(m.registry_name, m.entry).components]
+        wanted = self.tune.method if self.tune else None
+        if wanted is None:
+            if not trained:
+                raise ValueError("tune: the study has no trained method to tune")
+            method = trained[0]
+        else:
+            found = [m for m in trained if m.name == wanted]
+            if not found:
+                allowed = ", ".join(m.name for m in trained) or "none"
+                raise ValueError(f"tune.method {wanted!r}: use a trained method ({allowed})")
+            method = found[0]
+        components = method_kind(method.registry_name, method.entry).components
+        for key in self.tune.space if self.tune else {}:
+            component = key.partition(".")[0]
+            if component not in components or component == "cvae":
+                allowed = ", ".join(c for c in components if c != "cvae")
+                raise ValueError(
+                    f"tune.space: {key!r}: method {method.name!r} trains {allowed}, not {component}"
+                )
+        return method
 
 
 class StudyFile(Strict):
@@ -222,10 +368,11 @@ class StudyFile(Strict):
 
 
 def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
-    """Dicts merge recursively; lists, values and whole components (config + changes) replace."""
+    """Dicts merge recursively; lists, values, whole components (config + changes) and whole
+    search parameters (``type`` + range or choices) replace."""
     out = dict(base)
     for key, value in override.items():
-        component = isinstance(value, dict) and "config" in value
+        component = isinstance(value, dict) and ("config" in value or "type" in value)
         if isinstance(value, dict) and isinstance(out.get(key), dict) and not component:
             out[key] = deep_merge(out[key], value)
         else:

@@ -20,7 +20,7 @@ from roughnav.pipeline.cache import Workspace
 from roughnav.pipeline.registry import import_object
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
-from roughnav.progress import ProgressFile
+from roughnav.progress import ProgressFile, StopRequested
 
 
 def _unit(d: dict[str, Any]) -> Unit:
@@ -95,6 +95,9 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             "finished": time.time(),
         }
         folder = workspace.commit(unit, staging, manifest)
+    except StopRequested as error:  # asked to stop (a pruned trial): not a failure
+        shutil.rmtree(staging, ignore_errors=True)
+        return {"key": unit.key, "status": "stopped", "error": str(error)}
     except BaseException as error:  # noqa: BLE001 - a unit's failure must not stop the study
         shutil.rmtree(staging, ignore_errors=True)
         text = traceback.format_exc()

@@ -4,7 +4,8 @@ A study's claims say which artefacts it regenerates (``ARTEFACTS``): Figure 5 (a
 flip proportion), Appendix E (a panel per flipping scenario, a line per proportion, and the
 average over distances <= 15), the continuous variant's distance-1 numbers, and Appendix A's
 one maze against five. Figure 3 / 4 (a panel per maze size, every method) and the ablation's
-three variants are the report's main figure; the larger-mazes table is ``larger_mazes``.
+three variants are the report's main figure; Appendix A's table is ``larger_mazes`` and its
+figure, ours beside the published cells, is here.
 Every artefact is drawn from the study's summary table (rates in [0, 1] with 95% bootstrap
 intervals) or its episodes, both read back from MLflow.
 """
@@ -262,11 +263,49 @@ def one_against_five(
     )
 
 
+def larger_mazes_figure(
+    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str
+) -> Artefact | None:
+    """Appendix A drawn: a panel per size, ours (95% interval) and the published cells
+    (band: +- 1.96 published standard errors); the table itself is ``larger_mazes``."""
+    from roughnav.report.larger_mazes import published_table
+
+    paper = published_table()
+    ours = table[table.maze_size.isin(paper.maze_size) & (table.method == "our-oracle")]
+    if ours.empty:
+        return None
+    published = paper.assign(
+        line="paper (+- 1.96 s.e.)",
+        lo=(paper["mean"] - 1.96 * paper["stderr"]) / 100,
+        hi=(paper["mean"] + 1.96 * paper["stderr"]) / 100,
+        mean=paper["mean"] / 100,
+        missing=False,
+    )
+    drawn = pd.concat([ours.assign(line="ours (95% interval)"), published], ignore_index=True)
+    figure = panels_figure(
+        drawn[["maze_size", "distance", "mean", "lo", "hi", "missing", "line"]],
+        "maze_size",
+        "line",
+        "Appendix A: larger mazes, ours beside the published cells",
+        out / f"{name}-appendix-a.png",
+        lambda s: f"{s}x{s}",
+    )
+    return Artefact(
+        "larger-mazes",
+        "Appendix A drawn: ours beside the published table",
+        figure,
+        None,
+        "Trained in one 15x15 maze: about 95% at distance 1 in every larger size, "
+        "12-17% at distance 35 (the table below).",
+    )
+
+
 ARTEFACTS: dict[str, Callable[..., Artefact | None]] = {
     "imprecise-10": figure_5,
     "imprecise-scenarios": appendix_e,
     "continuous-her": continuous_d1,
     "multi-maze": one_against_five,
+    "larger-mazes": larger_mazes_figure,
 }
 
 

@@ -48,6 +48,13 @@ def render_report(path: Path, figure: Path, context: dict[str, Any]) -> Path:
     return atomic_write_text(path, html)
 
 
+def render_template(name: str, path: Path, context: dict[str, Any]) -> Path:
+    """Write one template's page (figures already inlined in the context)."""
+    from roughnav.storage import atomic_write_text
+
+    return atomic_write_text(path, _environment().get_template(name).render(**context))
+
+
 def render_index(path: Path, reports: list[dict[str, Any]]) -> Path:
     """Write the index of every tracked study's report."""
     from roughnav.storage import atomic_write_text

@@ -205,7 +205,8 @@ def imprecise_scenarios(table: pd.DataFrame) -> Verdict:
 
 def ablation(table: pd.DataFrame) -> Verdict:
     """our-dyna-map is at least our-2d-map at every distance >= 10 and above it on average
-    there, and our-no-map's success is at most 10% at every distance >= 5."""
+    there, "robust" meaning its own mean over distances >= 10 is at least 50%; and
+    our-no-map's success is at most 10% at every distance >= 5."""
     rule = ablation.__doc__ or ""
     methods = ("our-dyna-map", "our-2d-map", "our-no-map")
     if not set(methods) <= set(table.method):
@@ -219,6 +220,7 @@ def ablation(table: pd.DataFrame) -> Verdict:
     ok = bool(
         (dyna[shared] >= open_loop[shared]).all()
         and dyna[shared].mean() > open_loop[shared].mean()
+        and dyna.mean() >= 0.50
         and (none <= 0.10).all()
     )
     numbers = {
@@ -252,6 +254,31 @@ def multi_maze(table: pd.DataFrame) -> Verdict:
     return _verdict("multi-maze", bool(five >= one + 0.10), rule, numbers)
 
 
+def larger_mazes(table: pd.DataFrame) -> Verdict:
+    """Over the published Appendix A cells (sizes 17 / 19 / 21, d = 1..35) that the study ran,
+    our-oracle's success is within 10 points of the published cell on average (mean absolute
+    difference); every size must be present."""
+    from roughnav.report.larger_mazes import published_table
+
+    rule = larger_mazes.__doc__ or ""
+    paper = published_table()
+    ours = _present(table)
+    ours = ours[ours.method == "our-oracle"].groupby(["maze_size", "distance"])["mean"].mean()
+    cells = paper.set_index(["maze_size", "distance"])["mean"]
+    shared = cells.index.intersection(ours.index)
+    sizes = {s for s, _ in shared}
+    if not shared.size or sizes != set(paper.maze_size):
+        return _untestable("larger-mazes", rule, "needs our-oracle in 17x17, 19x19 and 21x21")
+    gap = (100 * ours[shared] - cells[shared]).abs()
+    numbers = {
+        "cells": int(len(shared)),
+        "mean |ours - paper| (points)": round(float(gap.mean()), 1),
+        "ours mean": _pct(ours[shared].mean()),
+        "paper mean": round(float(cells[shared].mean()), 1),
+    }
+    return _verdict("larger-mazes", bool(gap.mean() <= 10), rule, numbers)
+
+
 def relabel_50(table: pd.DataFrame, final: pd.Series | None = None) -> Verdict:
     """Of relabel proportions 0, 0.25, 0.5 and 1, 0.5 gives the best final one-step success
     with generated goals (the controllers' training curves; ties count for 0.5)."""
@@ -276,6 +303,7 @@ RULES: dict[str, Callable[[pd.DataFrame], Verdict]] = {
     "continuous-her": continuous_her,
     "relabel-50": relabel_50,
     "multi-maze": multi_maze,
+    "larger-mazes": larger_mazes,
     "oracle-vs-pred": oracle_vs_pred,
 }
 

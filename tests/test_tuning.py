@@ -1,0 +1,266 @@
+"""Optuna tuning: seeded trials, the grid, pruning, kill -9 and resume, two processes, errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+
+from roughnav.cli import main
+from roughnav.pipeline import Workspace, load_pipeline, resolve_study
+from roughnav.pipeline.tuning import tune_study
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
+P = "controller.relabel_proportion"
+
+# A few seconds a training unit: 5x5 maze, 120 env steps, a curve point every 40.
+TINY = {
+    "study": {
+        "name": "tiny_tune",
+        "title": "tiny tuning",
+        "paper": {"section": "Appendix D"},
+        "claims": ["relabel-50"],
+        "groups": [{"name": "g5", "train": ["5:0"], "evaluate": ["5:0"]}],
+        "methods": [{"name": "our-oracle"}],
+        "components": {
+            "cvae": {"config": "default", "changes": {"epochs": 1}},
+            "controller": {
+                "config": "quick",
+                "changes": {
+                    "total_steps": 120,
+                    "learning_starts": 40,
+                    "eval_every": 40,
+                    "eval_tasks": 10,
+                    "batch_size": 16,
+                    "pool_refresh": 120,
+                },
+            },
+        },
+        "cvae_data": {"views": 300, "mazes": ["5:0"], "held_out": ["5:1"]},
+        "evaluation": {"distances": [1], "n_tasks": 2, "budget": 10},
+        "execution": {"threads": 1},
+        "tune": {
+            "space": {P: {"type": "float", "low": 0.0, "high": 1.0}},
+            "n_trials": 3,
+            "seeds_per_trial": 2,
+            "sampler": {"kind": "tpe", "seed": 7},
+            "pruner": {"kind": "none"},
+        },
+    },
+    "default_profile": "smoke",
+    "profiles": {"smoke": {}},
+}
+
+
+def write(folder: Path, tune: dict | None = None, **study) -> Path:
+    doc = json.loads(json.dumps(TINY))
+    doc["study"].update(study)
+    if tune:
+        doc["study"]["tune"].update(tune)
+    path = folder / "tiny_tune.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _trials(result):
+    return [(t["number"], t["state"], t["params"], t["value"]) for t in result.trials]
+
+
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory):
+    """A workspace whose CVAE is trained (shared by the tests that do not count its units)."""
+    folder = tmp_path_factory.mktemp("warm")
+    path = write(folder, {"n_trials": 1, "seeds_per_trial": 1})
+    workspace = Workspace(folder / "ws")
+    warm = f"journal:{folder / 'warm.journal'}"  # the workspace's default journal stays unused
+    tune_study(resolve_study(path), PIPELINE, workspace, warm, track=False)
+    return folder, workspace
+
+
+def test_a_seeded_tuning_run_gives_the_same_trials_and_values_twice(tmp_path, warm):
+    _, workspace = warm
+    study = resolve_study(write(tmp_path))
+    first = tune_study(study, PIPELINE, workspace, f"journal:{tmp_path / 'a.journal'}")
+    statuses = []
+    again = tune_study(
+        study,
+        PIPELINE,
+        workspace,
+        f"journal:{tmp_path / 'b.journal'}",
+        on_event=lambda kind, unit, *_: statuses.append((kind, unit.stage)),
+    )
+    assert _trials(first) == _trials(again)
+    assert [t["state"] for t in first.trials] == ["COMPLETE"] * 3
+    assert len({t["params"][P] for t in first.trials}) == 3  # TPE explored
+    # A trial's value is its seeds' mean, and the per-seed values are kept on the trial.
+    for t in first.trials:
+        seeds = [float(v) for v in t["seed_values"].values()]
+        assert len(seeds) == 2 and t["value"] == pytest.approx(sum(seeds) / 2)
+    # Trials are cached units: the second search trained nothing.
+    assert ("cached", "train") in statuses and ("computed", "train") not in statuses
+    # And in a fresh workspace (everything recomputed, in other processes): the same values.
+    fresh = tune_study(study, PIPELINE, Workspace(tmp_path / "fresh"), track=False)
+    assert _trials(fresh) == _trials(first)
+
+
+def test_the_grid_sampler_visits_exactly_the_listed_proportions(tmp_path, warm):
+    _, workspace = warm
+    grid = {
+        "space": {P: {"type": "categorical", "choices": [0.0, 0.5, 1.0]}},
+        "sampler": {"kind": "grid"},
+        "seeds_per_trial": 1,
+        "n_trials": 10,
+    }
+    study = resolve_study(write(tmp_path, grid))
+    result = tune_study(study, PIPELINE, workspace, f"journal:{tmp_path / 'g.journal'}")
+    assert sorted(t["params"][P] for t in result.trials) == [0.0, 0.5, 1.0]
+    assert {t["state"] for t in result.trials} == {"COMPLETE"}
+
+
+def test_a_trial_below_the_pruners_floor_is_pruned_mid_training(tmp_path, warm):
+    from mlflow.tracking import MlflowClient
+
+    from roughnav.pipeline.tuning import trial_study
+    from roughnav.pipeline.units import expand
+    from roughnav.tracking import tracking_uri
+
+    _, workspace = warm
+    # No one-step success reaches 101%: the first intermediate value is below the floor.
+    changes = {"total_steps": 2000, "eval_every": 40}
+    controller = {**TINY["study"]["components"]["controller"]}
+    controller["changes"] = {**controller["changes"], **changes}
+    components = {**TINY["study"]["components"], "controller": controller}
+    tune = {"pruner": {"kind": "threshold", "lower": 1.01}, "n_trials": 1, "seeds_per_trial": 1}
+    study = resolve_study(write(tmp_path, tune, components=components))
+    start = time.perf_counter()
+    result = tune_study(study, PIPELINE, workspace, f"journal:{tmp_path / 'p.journal'}")
+    (trial,) = result.trials
+    assert trial["state"] == "PRUNED"
+    assert list(trial["intermediate"]) == [40]  # pruned at the first curve point
+    assert trial["value"] == trial["intermediate"][40]  # Optuna keeps the last report
+    # The training stopped: its unit never finished (2,000 steps would take far longer).
+    derived = trial_study(study, trial["params"])
+    (unit,) = [u for u in expand(derived, PIPELINE) if u.stage == "train"]
+    assert workspace.manifest(unit) is None and workspace.failure(unit) is None
+    assert time.perf_counter() - start < 120
+    client = MlflowClient(tracking_uri(workspace.root))
+    runs = client.search_runs(
+        [client.get_experiment_by_name("tiny_tune").experiment_id], "tags.role = 'trial'"
+    )
+    pruned = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == result.parent_run_id]
+    assert len(pruned) == 1 and pruned[0].data.tags["state"] == "PRUNED"
+
+
+def _cli(path: Path, workspace: Path, *extra: str) -> list[str]:
+    roughnav = str(Path(sys.executable).with_name("roughnav"))
+    return [roughnav, "tune", str(path), "--workspace", str(workspace), "--quiet", *extra]
+
+
+def _load(journal: Path) -> optuna.Study:
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    storage = JournalStorage(JournalFileBackend(str(journal)))
+    return optuna.load_study(study_name="tiny_tune-smoke", storage=storage)
+
+
+def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_interrupted(
+    tmp_path, warm
+):
+    folder, workspace = warm
+    controller = {**TINY["study"]["components"]["controller"]}
+    controller["changes"] = {**controller["changes"], "total_steps": 400, "eval_every": 100}
+    components = {**TINY["study"]["components"], "controller": controller}
+    grid = {
+        "space": {P: {"type": "categorical", "choices": [0.1, 0.2, 0.3]}},
+        "sampler": {"kind": "grid"},
+        "seeds_per_trial": 1,
+        "n_trials": 3,
+    }
+    path = write(tmp_path, grid, components=components)
+    journal = workspace.root / "tuning" / "tiny_tune-smoke.journal"
+    out = str(tmp_path / "report")
+    log = (tmp_path / "first.log").open("w")
+    proc = subprocess.Popen(
+        _cli(path, workspace.root, "--out", out),
+        stdout=log,
+        stderr=log,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline:  # one trial done, the next one training
+            if journal.exists():
+                states = [t.state.name for t in _load(journal).trials]
+                if states.count("COMPLETE") >= 1 and "RUNNING" in states:
+                    break
+            time.sleep(0.2)
+        else:
+            pytest.fail("never got to a second trial: " + (tmp_path / "first.log").read_text())
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    before = {t.number: (t.state.name, t.params, t.value) for t in _load(journal).trials}
+    interrupted = [n for n, (state, _, _) in before.items() if state == "RUNNING"]
+    assert len(interrupted) == 1
+    done = subprocess.run(_cli(path, workspace.root, "--out", out, "--json"), capture_output=True)
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    payload = json.loads(done.stdout)
+    assert payload["retried"] == interrupted
+    after = {t["number"]: t for t in payload["trials"]}
+    for number, (state, _params, value) in before.items():
+        if state == "COMPLETE":  # finished trials are kept as they were
+            assert after[number]["state"] == "COMPLETE" and after[number]["value"] == value
+    assert after[interrupted[0]]["state"] == "FAIL"
+    retries = [t for t in payload["trials"] if t["retry_of"] == interrupted[0]]
+    assert len(retries) == 1 and retries[0]["state"] == "COMPLETE"
+    assert retries[0]["params"] == before[interrupted[0]][1]
+    complete = [t for t in payload["trials"] if t["state"] == "COMPLETE"]
+    assert sorted(t["params"][P] for t in complete) == [0.1, 0.2, 0.3]
+
+
+def test_two_tuning_processes_on_one_journal_never_share_a_trial_number(tmp_path, warm):
+    _, workspace = warm
+    path = write(tmp_path, {"n_trials": 4, "seeds_per_trial": 1})
+    journal = tmp_path / "shared.journal"
+    # The MLflow store exists already (two processes creating it at once would race).
+    procs = [
+        subprocess.Popen(
+            _cli(path, workspace.root, "--storage", f"journal:{journal}", "--out", str(tmp_path)),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        for _ in range(2)
+    ]
+    for proc in procs:
+        _, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err.decode()[-2000:]
+    trials = _load(journal).trials
+    numbers = [t.number for t in trials]
+    assert len(numbers) == len(set(numbers)) == max(numbers) + 1
+    assert sum(t.state.name == "COMPLETE" for t in trials) >= 4
+
+
+@pytest.mark.parametrize(
+    ("tune", "expected"),
+    [
+        ({"space": {"controller.nope": {"type": "float", "low": 0, "high": 1}}}, "nope"),
+        ({"space": {P: {"type": "float", "low": 1, "high": 0}}}, "'low' < 'high'"),
+        ({"sampler": {"kind": "grid"}}, "sampler: grid needs 'choices'"),
+        ({"pruner": {"kind": "threshold"}}, "needs 'lower'"),
+        ({"seeds_per_trial": 0}, "seeds_per_trial"),
+        ({"space": {"cvae.epochs": {"type": "int", "low": 1, "high": 3}}}, "not cvae"),
+    ],
+)
+def test_a_bad_tune_section_exits_2_naming_the_key(tmp_path, capsys, tune, expected):
+    path = write(tmp_path, tune)
+    assert main(["tune", str(path), "--workspace", str(tmp_path / "ws")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tune" in err and expected in err, err
