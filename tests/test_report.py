@@ -374,3 +374,18 @@ def test_continuous_reports_distance_one_beside_the_papers_her(tmp_path):
     rows = found.table.set_index("method")
     assert rows.loc["her", "paper (%)"] == "about 40"
     assert rows.loc["our-oracle", "success d=1 (%)"] == "100.0 [100.0, 100.0]"
+
+
+def test_the_claims_the_studies_and_the_readme_agree():
+    from pathlib import Path
+
+    from roughnav.claims import paper_claims
+    from roughnav.pipeline import load_study_file
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    for claim in paper_claims()["claims"]:
+        path = root / "studies" / f"{claim['study']}.yaml"
+        assert path.is_file(), f"claim {claim['id']} names a study {claim['study']!r} with no file"
+        assert claim["id"] in load_study_file(path).study["claims"], claim["id"]
+        assert f"`{claim['id']}`" in readme or f" {claim['id']}" in readme, claim["id"]

@@ -122,6 +122,11 @@ def test_the_grid_sampler_visits_exactly_the_listed_proportions(tmp_path, warm):
     result = tune_study(study, PIPELINE, workspace, f"journal:{tmp_path / 'g.journal'}")
     assert sorted(t["params"][P] for t in result.trials) == [0.0, 0.5, 1.0]
     assert {t["state"] for t in result.trials} == {"COMPLETE"}
+    # The study itself (its controller's default p = 0.5, seed 0) reuses trial 0.5's unit.
+    from roughnav.pipeline import run_study
+
+    summary = run_study(study, PIPELINE, workspace, targets=("train",), track=False)
+    assert summary.statuses["train/controller/our-oracle/g5/seed0"] == "cached"
 
 
 def test_a_trial_below_the_pruners_floor_is_pruned_mid_training(tmp_path, warm):

@@ -75,6 +75,7 @@ def tune(
             "best": result.best,
             "trials": result.trials,
             "retried": result.retried,
+            "verdicts": [v.to_dict() for v in result.verdicts],
             "parent_run_id": result.parent_run_id,
             "files": {k: str(v) for k, v in files.items()},
         }
@@ -89,3 +90,5 @@ def tune(
         )
     for path in files.values():
         typer.echo(f"wrote {path}")
+    for verdict in result.verdicts:
+        typer.echo(f"{verdict.claim}: {verdict.status}")

@@ -63,13 +63,17 @@ def open_storage(url: str | None, workspace: Workspace, study: Study, tune: Tune
         path = journal_path(workspace, study) if url is None else Path(url.removeprefix("journal:"))
         path.parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(str(path)))
+    import warnings
+
     try:
-        return RDBStorage(
-            url,
-            heartbeat_interval=max(1, int(tune.heartbeat_s)),
-            grace_period=max(1, int(tune.grace_s)),
-            heartbeat_stale_trial_callback=retry_callback(tune),
-        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return RDBStorage(
+                url,
+                heartbeat_interval=max(1, int(tune.heartbeat_s)),
+                grace_period=max(1, int(tune.grace_s)),
+                heartbeat_stale_trial_callback=retry_callback(tune),
+            )
     except (optuna.exceptions.StorageInternalError, ValueError, ImportError) as error:
         raise RoughnavError(f"--storage {url!r}: cannot open it: {error}") from None
     except Exception as error:  # sqlalchemy's ArgumentError etc.: a malformed URL
@@ -307,6 +311,7 @@ class TuneResult:
     retried: list[int]
     optuna_study: Any = None
     tracking_uri: str | None = None
+    verdicts: list[Any] = field(default_factory=list)
 
 
 def trial_rows(optuna_study: Any) -> list[dict[str, Any]]:

@@ -94,7 +94,9 @@ class _Units:
             "libraries": library_versions(),
             "precision": precision,
         }
-        key = unit_key(stage, spec, inputs, deps)
+        # A stage with a resolved config is keyed by it, not by how its changes were written:
+        # a tuning trial's p = 0.5 and a study's default 0.5 are the same unit.
+        key = unit_key(stage, spec if config is None else {}, inputs, deps)
         if key not in self.by_key:
             self.by_key[key] = Unit(stage, name, spec, inputs, key, deps)
         return self.by_key[key]

@@ -17,7 +17,7 @@ import pandas as pd
 
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import read_table, success_by_distance
-from roughnav.report.artefacts import panels_figure, wide_cells
+from roughnav.report.artefacts import markdown_frame, panels_figure, wide_cells
 from roughnav.report.html import render_report, table_html
 from roughnav.report.intervals import (
     format_interval,
@@ -260,6 +260,16 @@ def build_report(
             + larger_mazes.markdown(larger, bands)
         )
         write_table(larger, out / f"{study}-larger-mazes.csv")
+    from roughnav.report.tuning import tracked_tuning
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tuning = tracked_tuning(uri, provenance["experiment_id"], Path(tmp))
+    if tuning is not None:
+        text += (
+            f"\n## Tuning (MLflow run {tuning['run_id'][:12]})\n\n"
+            f"Best: {tuning['best']} -> {tuning['best_value']}\n\n"
+            + (markdown_frame(tuning["table"]) if len(tuning["table"]) else "No trials.\n")
+        )
     if len(failures):
         text += "\n## Missing units\n\n" + "\n".join(
             f"- `{r.unit}`: {r.reason}" for r in failures.itertuples()
@@ -287,6 +297,11 @@ def build_report(
             "run_ids": provenance["run_ids"],
             "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
             "short_html": short is not None and table_html(_percent(short)),
+            "tuning": tuning
+            and {
+                **tuning,
+                "table_html": table_html(tuning["table"]) if len(tuning["table"]) else "",
+            },
             "artefacts": [
                 {
                     "title": a.title,

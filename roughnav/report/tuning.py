@@ -88,6 +88,21 @@ def tuning_figures(result: Any, study: Any, out: Path) -> dict[str, Path]:
     return files
 
 
+def tuning_verdicts(result: Any, study: Any) -> list[Any]:
+    """Claim relabel-50 judged from the trials: each proportion's value is the mean final
+    one-step success over its trials' seeds (needs the paper's four proportions)."""
+    from roughnav.report.verdicts import relabel_50
+
+    key = "controller.relabel_proportion"
+    if "relabel-50" not in study.claims or key not in study.tune.space:
+        return []
+    complete = [t for t in result.trials if t["state"] == "COMPLETE"]
+    final = pd.Series(
+        [t["value"] for t in complete], index=[float(t["params"][key]) for t in complete]
+    )
+    return [relabel_50(pd.DataFrame(), final.groupby(level=0).mean() if len(final) else None)]
+
+
 def write_tuning_report(result: Any, study: Any, out: Path) -> dict[str, Path]:
     """The trials CSV and Markdown, the plots and ``tuning.html`` under out."""
     from roughnav.evaluation import write_table
@@ -98,10 +113,15 @@ def write_tuning_report(result: Any, study: Any, out: Path) -> dict[str, Path]:
     figures = tuning_figures(result, study, out)
     files: dict[str, Path] = {"csv": write_table(table, out / f"{study.name}-tuning.csv")}
     best = result.best
+    found = tuning_verdicts(result, study)
     text = f"# Tuning {study.name} ({study.profile})\n\n"
     if best:
         text += f"Best: trial {best['number']}, {best['params']}, value {best['value']:.4f}.\n\n"
     text += markdown_frame(table) if len(table) else "No trials.\n"
+    if found:
+        from roughnav.report.verdicts import verdict_markdown
+
+        text += "\n## Claims\n\n" + verdict_markdown(found)
     text += "".join(f"\n![{k}]({p.name})\n" for k, p in figures.items())
     files["markdown"] = atomic_write_text(out / f"{study.name}-tuning.md", text)
     files["html"] = render_template(
@@ -116,11 +136,45 @@ def write_tuning_report(result: Any, study: Any, out: Path) -> dict[str, Path]:
             "parent_run_id": result.parent_run_id,
             "table_html": table_html(table) if len(table) else "<p>No trials.</p>",
             "figures": {k: base64.b64encode(p.read_bytes()).decode() for k, p in figures.items()},
+            "verdicts": found,
         },
     )
     files.update({f"figure {k}": p for k, p in figures.items()})
+    result.verdicts = found
     if result.parent_run_id and result.tracking_uri:
         from roughnav.tracking import log_artifacts
 
         log_artifacts(result.tracking_uri, result.parent_run_id, list(files.values()), "tuning")
     return files
+
+
+def tracked_tuning(uri: str, experiment_id: str, folder: Path) -> dict[str, Any] | None:
+    """The newest tuning invocation of an experiment, read back from MLflow: its best params
+    (tags ``best.*``), its trials table and its plots (the ``tuning/`` artifacts), or None."""
+    from roughnav.tracking import _client
+
+    client = _client(uri)
+    runs = client.search_runs(
+        [experiment_id], "tags.role = 'tune'", order_by=["attributes.start_time DESC"]
+    )
+    runs = [
+        r for r in runs if any(a.path == "tuning" for a in client.list_artifacts(r.info.run_id))
+    ]
+    if not runs:
+        return None
+    run = runs[0]
+    local = Path(client.download_artifacts(run.info.run_id, "tuning", str(folder)))
+    csv = next(local.glob("*-tuning.csv"), None)
+    table = pd.read_csv(csv) if csv is not None else pd.DataFrame()
+    figures = {
+        p.stem.split("-tuning-", 1)[-1]: base64.b64encode(p.read_bytes()).decode()
+        for p in sorted(local.glob("*-tuning-*.png"))
+    }
+    best = {k.removeprefix("best."): v for k, v in run.data.tags.items() if k.startswith("best.")}
+    return {
+        "run_id": run.info.run_id,
+        "best": best,
+        "best_value": run.data.metrics.get("best_value"),
+        "table": table,
+        "figures": figures,
+    }
