@@ -141,6 +141,13 @@ def _goal_env(maze: Maze, config: HERConfig) -> Any:
     return GoalMazeEnv(maze=maze, max_steps=config.episode_length)
 
 
+def quiet_logger() -> Any:
+    """An SB3 logger with no outputs: the values SB3 records, no folder, no stdout."""
+    from stable_baselines3.common.logger import Logger
+
+    return Logger(folder=None, output_formats=[])
+
+
 def _policy_kwargs(config: HERConfig, precision: str) -> dict[str, Any]:
     return {
         "features_extractor_class": PanoramaGoalExtractor,
@@ -184,6 +191,7 @@ def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) ->
         seed=config.seed,
         device="cpu",
     )
+    model.set_logger(quiet_logger())  # SB3 would make an empty /tmp/SB3-* folder per run
     _set_head_precision(model.policy, precision)
     return model
 

@@ -124,6 +124,7 @@ def sb3_stepper(size: int, precision: str) -> tuple[Callable, dict]:
     from stable_baselines3 import DQN, HerReplayBuffer
 
     from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
+    from roughnav.baselines.her import quiet_logger
     from roughnav.envs import GoalMazeEnv
 
     env = GoalMazeEnv(maze=generate_maze(size, 0), max_steps=10)
@@ -147,6 +148,7 @@ def sb3_stepper(size: int, precision: str) -> tuple[Callable, dict]:
         seed=0,
         device="cpu",
     )
+    model.set_logger(quiet_logger())
     if precision == "bfloat16":
         bf16_head_layers(model.policy)
     model.learn(total_timesteps=fill)
