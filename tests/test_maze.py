@@ -106,3 +106,44 @@ def test_cells_on_walls_are_rejected():
         maze.require_free((0, 0), "start")
     with pytest.raises(RoughnavError, match="outside"):
         maze.require_free((99, 0), "goal")
+
+
+# -- maze styles: the paper's corridor mazes -------------------------------------------------
+# Issue 15's measurements of the paper's style over 5 mazes a size: free fraction of the
+# interior 0.61-0.64, all-free 2x2 blocks 0.02-0.08 per free tile, dead ends 4-6% of free
+# tiles, and about 6 / 12 / 15 / 25 / 23 independent cycles at sizes 13 / 15 / 17 / 19 / 21.
+PAPER_CYCLES = {13: 6, 15: 12, 17: 15, 19: 25, 21: 23}
+
+
+@pytest.mark.parametrize("size", sorted(PAPER_CYCLES))
+def test_paper_style_mazes_have_the_papers_statistics(size):
+    from roughnav.maze import make_maze
+    from roughnav.maze.stats import maze_stats
+
+    stats = [maze_stats(make_maze(size, seed, "paper")) for seed in range(5)]
+    mean = {k: float(np.mean([s.to_dict()[k] for s in stats])) for k in stats[0].to_dict()}
+    assert 0.59 <= mean["free_fraction"] <= 0.66, mean
+    assert 0.01 <= mean["open_share"] <= 0.08, mean
+    assert 0.035 <= mean["dead_end_share"] <= 0.07, mean
+    assert 0.5 * PAPER_CYCLES[size] <= mean["cycles"] <= 1.5 * PAPER_CYCLES[size], mean
+    # labmaze's default style is another shape: rooms (many 2x2 blocks), no dead ends.
+    labmaze = [maze_stats(make_maze(size, seed)) for seed in range(5)]
+    assert np.mean([s.open_share for s in labmaze]) > 0.15
+    assert np.mean([s.dead_end_share for s in labmaze]) < 0.01
+
+
+def test_paper_style_mazes_are_deterministic_and_named_by_references():
+    from roughnav.maze import make_maze
+    from roughnav.pipeline.registry import count_mazes, maze_specs, resolve_maze_ref
+
+    a, b = make_maze(15, 3, "paper"), make_maze(15, 3, "paper")
+    assert (a.walls == b.walls).all() and a.name == "corridor-15-3"
+    assert not (a.walls == make_maze(15, 4, "paper").walls).all()
+    mazes = resolve_maze_ref("paper:15:3-4")
+    assert [m.name for m in mazes] == ["corridor-15-3", "corridor-15-4"]
+    assert resolve_maze_ref("labmaze:15:3")[0].name == resolve_maze_ref("15:3")[0].name
+    assert count_mazes(["paper:13:0-4", "13:0"]) == 6
+    assert maze_specs("paper:13:0,2") == [(13, 0, "paper"), (13, 2, "paper")]
+    assert maze_specs("13:1") == [(13, 1)]
+    with pytest.raises(RoughnavError, match="maze size 14"):
+        resolve_maze_ref("paper:14:0")

@@ -558,3 +558,20 @@ def test_the_html_report_and_the_index_of_every_study(finished, tmp_path, capsys
     assert (tmp_path / "all" / "tiny" / "index.html").is_file()
     assert main(["report", "--workspace", str(workspace.root)]) == 2
     assert "give a study NAME or --all" in capsys.readouterr().err
+
+
+def test_maze_style_paper_names_every_generated_maze_of_the_study_in_that_style(tmp_path):
+    doc = tiny_with(maze_style="paper")
+    doc["study"]["groups"] = [{"name": "g", "train": ["5:0"], "evaluate": ["5:1", "labmaze:5:2"]}]
+    study = resolve_study(write_study(tmp_path, doc))
+    (group,) = study.groups
+    assert group.train == ["paper:5:0"] and group.evaluate == ["paper:5:1", "labmaze:5:2"]
+    assert all(ref.startswith("paper:") for ref in study.cvae_data.mazes)
+    units = expand(study, PIPELINE)
+    evaluate = [u for u in units if u.stage == "evaluate"]
+    assert evaluate and all(u.spec["mazes"] == group.evaluate for u in evaluate)
+    labmaze = expand(resolve_study(write_study(tmp_path, tiny_with(), "plain.yaml")), PIPELINE)
+    assert not {u.key for u in units} & {u.key for u in labmaze if u.stage != "report"}
+    bad = write_study(tmp_path, tiny_with(maze_style="rooms"), "bad.yaml")
+    with pytest.raises(RoughnavError, match="maze_style"):
+        resolve_study(bad)

@@ -129,6 +129,28 @@ def test_the_grid_sampler_visits_exactly_the_listed_proportions(tmp_path, warm):
     assert summary.statuses["train/controller/our-oracle/g5/seed0"] == "cached"
 
 
+def test_a_navigation_objective_scores_trials_by_success_on_the_validation_mazes(tmp_path, warm):
+    from roughnav.pipeline.tuning import trial_study
+    from roughnav.pipeline.units import expand
+
+    _, workspace = warm
+    tune = {
+        "objective": {"kind": "navigation", "distances": [1, 2], "mazes": ["5:1"]},
+        "space": {P: {"type": "categorical", "choices": [0.5]}},
+        "sampler": {"kind": "grid"},
+        "seeds_per_trial": 1,
+        "n_trials": 1,
+    }
+    study = resolve_study(write(tmp_path, tune))
+    result = tune_study(study, PIPELINE, workspace, f"journal:{tmp_path / 'n.journal'}")
+    (trial,) = result.trials
+    derived = trial_study(study, trial["params"])
+    (unit,) = [u for u in expand(derived, PIPELINE) if u.stage == "evaluate"]
+    assert unit.spec["mazes"] == ["5:1"] and unit.spec["evaluation"]["distances"] == [1, 2]
+    metrics = workspace.manifest(unit)["metrics"]
+    assert trial["value"] == pytest.approx((metrics["success/d1"] + metrics["success/d2"]) / 2)
+
+
 def test_a_trial_below_the_pruners_floor_is_pruned_mid_training(tmp_path, warm):
     from mlflow.tracking import MlflowClient
 

@@ -9,21 +9,29 @@ import typer
 
 from roughnav.cli.parsing import parse_cell
 from roughnav.errors import RoughnavError
-from roughnav.maze import Maze, generate_maze, read_dmlab, write_dmlab
+from roughnav.maze import STYLES, Maze, make_maze, read_dmlab, write_dmlab
 from roughnav.roughmap import NoiseKind, RoughMap, add_noise, check_proportion, parse_noise_kind
 
 maze_app = typer.Typer(help="Mazes, rough maps and panoramas.", no_args_is_help=True)
 
 
-def load_maze(size: int | None, seed: int | None, file: Path | None) -> Maze:
-    """A maze from SIZE SEED or from a DeepMind Lab file."""
+def _style(style: str) -> str:
+    if style not in STYLES:
+        raise RoughnavError(f"--style {style!r}: use one of {', '.join(STYLES)}")
+    return style
+
+
+def load_maze(
+    size: int | None, seed: int | None, file: Path | None, style: str = "labmaze"
+) -> Maze:
+    """A maze from SIZE SEED (of a style) or from a DeepMind Lab file."""
     if file is not None:
         if size is not None or seed is not None:
             raise RoughnavError("give either SIZE SEED or --file, not both")
         return read_dmlab(file)
     if size is None or seed is None:
         raise RoughnavError("give SIZE and SEED (for example: 13 0), or --file MAZE.txt")
-    return generate_maze(size, seed)
+    return make_maze(size, seed, _style(style))
 
 
 def central_free_cell(maze: Maze) -> tuple[int, int]:
@@ -71,7 +79,7 @@ def show_maze(
 @maze_app.command("show")
 def show(
     size: int | None = typer.Argument(None, help="Odd maze size 5..21 (border included)."),
-    seed: int | None = typer.Argument(None, help="labmaze seed."),
+    seed: int | None = typer.Argument(None, help="Generator seed."),
     file: Path | None = typer.Option(None, "--file", help="A DeepMind Lab maze file instead."),
     cell: str | None = typer.Option(None, "--cell", help="ROW,COL of the panorama's cell."),
     noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q in [0, 1]."),
@@ -82,9 +90,10 @@ def show(
     ),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     out: Path | None = typer.Option(None, "--out", help="PNG path (default maze-SIZE-SEED.png)."),
+    style: str = typer.Option("labmaze", "--style", help="labmaze | paper (corridor mazes)."),
 ) -> None:
     """Print a maze and its rough map as text, and write a PNG with the panorama at a cell."""
-    maze = load_maze(size, seed, file)
+    maze = load_maze(size, seed, file, style)
     parsed = parse_cell(cell, "--cell") if cell is not None else None
     out = out or Path(f"{maze.name}.png")
     text, path = show_maze(maze, parsed, noise, noise_kind, noise_seed, out)
@@ -96,9 +105,10 @@ def show(
 @maze_app.command("export")
 def export(
     size: int = typer.Argument(..., help="Odd maze size 5..21."),
-    seed: int = typer.Argument(..., help="labmaze seed."),
+    seed: int = typer.Argument(..., help="Generator seed."),
     out: Path = typer.Option(..., "--out", help="Where to write the DeepMind Lab text file."),
+    style: str = typer.Option("labmaze", "--style", help="labmaze | paper (corridor mazes)."),
 ) -> None:
     """Write a generated maze as a DeepMind Lab text file ('*' wall, ' ' free)."""
-    path = write_dmlab(generate_maze(size, seed), out)
+    path = write_dmlab(make_maze(size, seed, _style(style)), out)
     typer.echo(f"wrote {path}")

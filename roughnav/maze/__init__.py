@@ -2,7 +2,7 @@
 
 from roughnav.maze.core import ACTION_NAMES, MOVES, UNREACHABLE, Cell, Maze
 from roughnav.maze.dmlab import parse_dmlab, read_dmlab, write_dmlab
-from roughnav.maze.generate import check_size, generate_maze
+from roughnav.maze.generate import STYLES, check_size, generate_maze, make_maze, maze_from_spec
 from roughnav.maze.suites import (
     CVAE_SEEDS,
     CVAE_SIZES,
@@ -19,6 +19,7 @@ __all__ = [
     "EVALUATION_SEEDS",
     "EVALUATION_SIZES",
     "MOVES",
+    "STYLES",
     "UNREACHABLE",
     "Cell",
     "Maze",
@@ -26,6 +27,8 @@ __all__ = [
     "cvae_suite",
     "evaluation_suite",
     "generate_maze",
+    "make_maze",
+    "maze_from_spec",
     "parse_dmlab",
     "read_dmlab",
     "write_dmlab",

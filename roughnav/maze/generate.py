@@ -10,6 +10,8 @@ from roughnav.maze.core import Maze
 
 MIN_SIZE = 5
 MAX_SIZE = 21
+#: Maze styles: labmaze's default rooms-and-corridors, or the paper's corridor mazes.
+STYLES = ("labmaze", "paper")
 
 
 def check_size(size: int) -> int:
@@ -46,3 +48,22 @@ def generate_maze(size: int, seed: int) -> Maze:
         texture_seed=size * 1_000_003 + seed,
         seed=int(seed),
     )
+
+
+def make_maze(size: int, seed: int, style: str = "labmaze") -> Maze:
+    """A generated maze of a style: ``labmaze`` (``generate_maze``) or ``paper``
+    (``roughnav.maze.corridors.corridor_maze``)."""
+    if style == "labmaze":
+        return generate_maze(size, seed)
+    if style == "paper":
+        from roughnav.maze.corridors import corridor_maze
+
+        if int(seed) < 0:
+            raise RoughnavError(f"maze seed {seed} is invalid: use a non-negative integer")
+        return corridor_maze(size, seed)
+    raise RoughnavError(f"maze style {style!r} is unknown: use one of {', '.join(STYLES)}")
+
+
+def maze_from_spec(spec: tuple) -> Maze:
+    """A maze from ``(size, seed)`` (labmaze) or ``(size, seed, style)``."""
+    return make_maze(int(spec[0]), int(spec[1]), str(spec[2]) if len(spec) > 2 else "labmaze")

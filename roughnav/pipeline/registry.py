@@ -24,7 +24,7 @@ from roughnav.errors import RoughnavError
 from roughnav.evaluation import METHODS, Method
 from roughnav.learned.controller import CONTROLLER_CONFIGS
 from roughnav.learned.cvae import CVAE_CONFIGS
-from roughnav.maze import Maze, generate_maze, read_dmlab
+from roughnav.maze import STYLES, Maze, make_maze, read_dmlab
 from roughnav.maze.specs import parse_maze_spec
 
 #: Named configs of every trainable component.
@@ -224,17 +224,36 @@ def maze_files(ref: str) -> list[Path]:
     return [Path(pattern)]
 
 
+def split_style(ref: str) -> tuple[str, str]:
+    """('paper', '13:0-4') for 'paper:13:0-4'; ('labmaze', '13:0') for '13:0' or
+    'labmaze:13:0'."""
+    head, sep, rest = ref.partition(":")
+    if sep and head in STYLES:
+        return head, rest
+    return "labmaze", ref
+
+
 def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
-    """The mazes of one reference."""
+    """The mazes of one reference: 'SIZE:SEEDS' (labmaze), 'STYLE:SIZE:SEEDS' (style
+    labmaze or paper) or 'file:PATH'."""
     if not isinstance(ref, str):
         raise RoughnavError(f"maze {ref!r} is not a string 'SIZE:SEEDS' or 'file:PATH'")
     if ref.startswith("file:"):
         return [read_dmlab(path) for path in maze_files(ref)] if read_files else []
     from roughnav.maze import check_size
 
-    size, seeds = parse_maze_spec(ref, "maze")
+    style, spec = split_style(ref)
+    size, seeds = parse_maze_spec(spec, "maze")
     check_size(size)
-    return [generate_maze(size, s) for s in seeds] if read_files else []
+    return [make_maze(size, s, style) for s in seeds] if read_files else []
+
+
+def maze_specs(ref: str) -> list[tuple]:
+    """A generated reference's mazes as ``(size, seed)`` (labmaze) or ``(size, seed, style)``
+    specs, as the CVAE's view datasets store them."""
+    style, spec = split_style(ref)
+    size, seeds = parse_maze_spec(spec, "maze")
+    return [(size, s) if style == "labmaze" else (size, s, style) for s in seeds]
 
 
 def count_mazes(refs: list[str]) -> int:
@@ -244,7 +263,7 @@ def count_mazes(refs: list[str]) -> int:
         if isinstance(ref, str) and ref.startswith("file:"):
             total += len(maze_files(ref))
         else:
-            total += len(parse_maze_spec(ref, "maze")[1])
+            total += len(parse_maze_spec(split_style(ref)[1], "maze")[1])
     return total
 
 

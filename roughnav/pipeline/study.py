@@ -277,7 +277,53 @@ class Study(Strict):
     evaluation: Evaluation = Evaluation()
     execution: Execution = Execution()
     tune: Tune | None = None
+    maze_style: Literal["labmaze", "paper"] = "labmaze"
+    """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
+    and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""
     profile: str = DEFAULT_PROFILE
+
+    @model_validator(mode="before")
+    @classmethod
+    def _styled(cls, data: Any) -> Any:
+        """Under ``maze_style: paper``, plain 'SIZE:SEEDS' references become 'paper:SIZE:SEEDS'
+        (in groups, cvae_data and tune.objective), so every unit names its mazes fully."""
+        if not isinstance(data, dict) or data.get("maze_style", "labmaze") == "labmaze":
+            return data
+        style = data["maze_style"]
+
+        def qualify(refs: Any) -> Any:
+            if not isinstance(refs, list):
+                return refs
+            return [
+                f"{style}:{r}"
+                if isinstance(r, str)
+                and not r.startswith("file:")
+                and r.partition(":")[0] not in ("labmaze", "paper")
+                else r
+                for r in refs
+            ]
+
+        data = dict(data)
+        if isinstance(data.get("groups"), list):
+            data["groups"] = [
+                {**g, **{k: qualify(g.get(k)) for k in ("train", "evaluate") if k in g}}
+                if isinstance(g, dict)
+                else g
+                for g in data["groups"]
+            ]
+        data["cvae_data"] = dict(data.get("cvae_data") or {})
+        for key in ("mazes", "held_out"):
+            data["cvae_data"][key] = qualify(
+                data["cvae_data"].get(key, CVAEData.model_fields[key].default)
+            )
+        tune = data.get("tune")
+        if isinstance(tune, dict) and isinstance(tune.get("objective"), dict):
+            objective = tune["objective"]
+            data["tune"] = {
+                **tune,
+                "objective": {**objective, "mazes": qualify(objective.get("mazes"))},
+            }
+        return data
 
     def training_mazes(self) -> dict[str, int]:
         """The number of training mazes per group (0 for an untrained group)."""

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roughnav.maze import Maze, generate_maze
+from roughnav.maze import Maze, maze_from_spec
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
 from roughnav.sim import default_cache
 from roughnav.storage import atomic_write_bytes
@@ -25,15 +25,16 @@ PAPER_VIEWS = 22_000
 
 @dataclass
 class ViewDataset:
-    """Samples of (maze, cell, direction) over a list of labmaze mazes."""
+    """Samples of (maze, cell, direction) over a list of generated mazes."""
 
-    maze_specs: tuple[tuple[int, int], ...]
+    maze_specs: tuple[tuple, ...]
+    """(size, seed) of labmaze mazes, or (size, seed, style)."""
     samples: np.ndarray
 
     @cached_property
     def mazes(self) -> list[Maze]:
-        """The mazes, regenerated from their (size, seed)."""
-        return [generate_maze(size, seed) for size, seed in self.maze_specs]
+        """The mazes, regenerated from their specs."""
+        return [maze_from_spec(spec) for spec in self.maze_specs]
 
     @cached_property
     def _offsets(self) -> np.ndarray:
@@ -87,7 +88,7 @@ class ViewDataset:
 
 
 def collect_views(
-    maze_specs: tuple[tuple[int, int], ...],
+    maze_specs: tuple[tuple, ...],
     n_views: int = PAPER_VIEWS,
     seed: int = 0,
     episode_length: int = 10,
@@ -100,7 +101,7 @@ def collect_views(
     maze covered a third of the cells and cost the reference generator 9 points of fidelity.)
     """
     rng = np.random.default_rng(seed)
-    mazes = [generate_maze(size, maze_seed) for size, maze_seed in maze_specs]
+    mazes = [maze_from_spec(spec) for spec in maze_specs]
     cells = np.array([len(m.free_cells) for m in mazes], dtype=np.float64)
     budget = np.ceil(n_views / N_DIRECTIONS * cells / cells.sum()).astype(int)
     rows = []
@@ -115,10 +116,10 @@ def collect_views(
     return ViewDataset(maze_specs=tuple(maze_specs), samples=samples)
 
 
-def all_cell_views(maze_specs: tuple[tuple[int, int], ...]) -> ViewDataset:
+def all_cell_views(maze_specs: tuple[tuple, ...]) -> ViewDataset:
     """Every cell and direction of the mazes once (for held-out evaluation)."""
     rows = []
-    for m, (size, seed) in enumerate(maze_specs):
-        n = len(generate_maze(size, seed).free_cells)
+    for m, spec in enumerate(maze_specs):
+        n = len(maze_from_spec(spec).free_cells)
         rows.extend((m, c, d) for c in range(n) for d in range(N_DIRECTIONS))
     return ViewDataset(maze_specs=tuple(maze_specs), samples=np.asarray(rows, dtype=np.int32))
