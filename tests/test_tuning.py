@@ -183,6 +183,12 @@ def test_a_trial_below_the_pruners_floor_is_pruned_mid_training(tmp_path, warm):
     )
     pruned = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == result.parent_run_id]
     assert len(pruned) == 1 and pruned[0].data.tags["state"] == "PRUNED"
+    # Only tuning runs are tracked here: the study report says where the tuning report is.
+    from roughnav.errors import RoughnavError
+    from roughnav.report.study import build_report
+
+    with pytest.raises(RoughnavError, match="tuning report"):
+        build_report(tracking_uri(workspace.root), "tiny_tune", tmp_path / "r")
 
 
 def _cli(path: Path, workspace: Path, *extra: str) -> list[str]:

@@ -42,9 +42,10 @@ def results_from_mlflow(
     if parent_run_id is None:
         parent = latest_parent_run(uri, study, profile)
         if parent is None:
-            raise RoughnavError(
-                f"no tracked runs of study {study!r} at {uri}: run `roughnav study run {study}`"
-            )
+            hint = f"run `roughnav study run {study}`"
+            if _has_tuning(uri, study):
+                hint += f"; its tuning report is `roughnav tune {study}`'s tuning.html"
+            raise RoughnavError(f"no tracked study runs of {study!r} at {uri}: {hint}")
         parent_run_id = parent.info.run_id
         experiment_id = parent.info.experiment_id
     else:
@@ -79,6 +80,17 @@ def results_from_mlflow(
         pd.DataFrame(failures, columns=["unit", "reason"]),
         _provenance(runs, experiment_id),
     )
+
+
+def _has_tuning(uri: str, study: str) -> bool:
+    """Whether the study's experiment holds a tuning invocation."""
+    from roughnav.tracking import _client
+
+    experiment = _client(uri).get_experiment_by_name(study)
+    if experiment is None:
+        return False
+    runs = _client(uri).search_runs([experiment.experiment_id], "tags.role = 'tune'", max_results=1)
+    return bool(runs)
 
 
 def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
