@@ -567,6 +567,11 @@ def test_maze_style_paper_names_every_generated_maze_of_the_study_in_that_style(
     (group,) = study.groups
     assert group.train == ["paper:5:0"] and group.evaluate == ["paper:5:1", "labmaze:5:2"]
     assert all(ref.startswith("paper:") for ref in study.cvae_data.mazes)
+    from roughnav.pipeline.stages import _specs
+
+    assert _specs(["paper:5:0", "7:1"]) == [(5, 0, "paper"), (7, 1)]  # the CVAE data's mazes
+    with pytest.raises(RoughnavError, match="generated mazes"):
+        _specs(["file:/nowhere.txt"])
     units = expand(study, PIPELINE)
     evaluate = [u for u in units if u.stage == "evaluate"]
     assert evaluate and all(u.spec["mazes"] == group.evaluate for u in evaluate)

@@ -16,7 +16,7 @@ from roughnav.errors import RoughnavError
 from roughnav.pipeline.registry import (
     build_method,
     component_config,
-    resolve_maze_ref,
+    maze_specs,
     resolve_mazes,
 )
 
@@ -33,11 +33,16 @@ class UnitInput:
         return self.folder / self.manifest["outputs"][name]
 
 
-def _specs(refs: list[str]) -> list[tuple[int, int]]:
-    out = []
+def _specs(refs: list[str]) -> list[tuple]:
+    """The CVAE data's mazes as (size, seed) or (size, seed, style): generated mazes only."""
+    out: list[tuple] = []
     for ref in refs:
-        for maze in resolve_maze_ref(ref):
-            out.append((maze.height, maze.seed))
+        if isinstance(ref, str) and ref.startswith("file:"):
+            raise RoughnavError(
+                f"cvae_data maze {ref!r}: the CVAE's data is drawn from generated mazes "
+                "(SIZE:SEEDS or STYLE:SIZE:SEEDS), not files"
+            )
+        out.extend(maze_specs(ref))
     return out
 
 
