@@ -67,7 +67,7 @@ def tune(
             on_event=display,
             on_trial=lambda row: display.message(trial_line(row)),
         )
-    files = write_tuning_report(result, study, out or Path("reports") / study.name)
+    files, verdicts = write_tuning_report(result, study, out or Path("reports") / study.name)
     if as_json:
         payload = {
             "study": result.study_name,
@@ -75,7 +75,7 @@ def tune(
             "best": result.best,
             "trials": result.trials,
             "retried": result.retried,
-            "verdicts": [v.to_dict() for v in result.verdicts],
+            "verdicts": [v.to_dict() for v in verdicts],
             "parent_run_id": result.parent_run_id,
             "files": {k: str(v) for k, v in files.items()},
         }
@@ -90,5 +90,5 @@ def tune(
         )
     for path in files.values():
         typer.echo(f"wrote {path}")
-    for verdict in result.verdicts:
+    for verdict in verdicts:
         typer.echo(f"{verdict.claim}: {verdict.status}")

@@ -17,10 +17,19 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from roughnav.claims import claim_ids
 from roughnav.errors import RoughnavError
+from roughnav.maze import STYLES
 from roughnav.pipeline.registry import (
     COMPONENT_CONFIGS,
     check_component_changes,
@@ -30,6 +39,16 @@ from roughnav.pipeline.registry import (
 from roughnav.roughmap import NoiseKind
 
 DEFAULT_PROFILE = "quick"
+
+
+def _checked_refs(refs: list[str]) -> list[str]:
+    for ref in refs:
+        check_maze_ref(ref)
+    return refs
+
+
+#: Maze references ('SIZE:SEEDS', 'STYLE:SIZE:SEEDS', 'file:PATH'), each checked.
+MazeRefs = Annotated[list[str], AfterValidator(_checked_refs)]
 
 
 class Strict(BaseModel):
@@ -89,15 +108,8 @@ class Group(Strict):
     """Training mazes and the mazes their results are measured on."""
 
     name: str
-    train: list[str] = []
-    evaluate: list[str]
-
-    @field_validator("train", "evaluate")
-    @classmethod
-    def _mazes(cls, refs: list[str]) -> list[str]:
-        for ref in refs:
-            check_maze_ref(ref)
-        return refs
+    train: MazeRefs = []
+    evaluate: MazeRefs
 
 
 class Noise(Strict):
@@ -112,16 +124,9 @@ class CVAEData(Strict):
     """The CVAE's random-policy data (Appendix B) and its held-out quality mazes."""
 
     views: Annotated[int, Field(gt=0)] = 22_000
-    mazes: list[str] = ["5:0-9", "7:0-9", "9:0-9", "11:0-9", "13:0-9"]
-    held_out: list[str] = ["13:10-12"]
+    mazes: MazeRefs = ["5:0-9", "7:0-9", "9:0-9", "11:0-9", "13:0-9"]
+    held_out: MazeRefs = ["13:10-12"]
     seed: int = 0
-
-    @field_validator("mazes", "held_out")
-    @classmethod
-    def _mazes(cls, refs: list[str]) -> list[str]:
-        for ref in refs:
-            check_maze_ref(ref)
-        return refs
 
 
 class Evaluation(Strict):
@@ -180,15 +185,8 @@ class TuneObjective(Strict):
     training (its 50 sampled one-step tasks, Appendix D); navigation: mean success at
     ``distances`` on ``mazes``."""
     distances: list[Annotated[int, Field(gt=0)]] = [1, 5, 10]
-    mazes: list[str] = []
+    mazes: MazeRefs = []
     """Validation mazes for navigation (default: each group's evaluation mazes)."""
-
-    @field_validator("mazes")
-    @classmethod
-    def _mazes(cls, refs: list[str]) -> list[str]:
-        for ref in refs:
-            check_maze_ref(ref)
-        return refs
 
 
 class TuneSampler(Strict):
@@ -298,7 +296,7 @@ class Study(Strict):
                 f"{style}:{r}"
                 if isinstance(r, str)
                 and not r.startswith("file:")
-                and r.partition(":")[0] not in ("labmaze", "paper")
+                and r.partition(":")[0] not in STYLES
                 else r
                 for r in refs
             ]

@@ -283,7 +283,7 @@ def seed_values(tune: Tune, workspace: Workspace, units: list[Unit]) -> dict[int
         manifest = workspace.manifest(unit)
         if manifest is None:
             continue
-        seed = int(unit.name.rsplit("seed", 1)[-1])
+        seed = int(unit.spec["changes"]["seed"] if unit.stage == "train" else unit.spec["seed"])
         metrics = manifest.get("metrics", {})
         if tune.objective.kind == "one_step_success" and unit.stage == "train":
             if ONE_STEP not in metrics:
@@ -311,7 +311,6 @@ class TuneResult:
     retried: list[int]
     optuna_study: Any = None
     tracking_uri: str | None = None
-    verdicts: list[Any] = field(default_factory=list)
 
 
 def trial_rows(optuna_study: Any) -> list[dict[str, Any]]:

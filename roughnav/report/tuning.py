@@ -103,8 +103,9 @@ def tuning_verdicts(result: Any, study: Any) -> list[Any]:
     return [relabel_50(pd.DataFrame(), final.groupby(level=0).mean() if len(final) else None)]
 
 
-def write_tuning_report(result: Any, study: Any, out: Path) -> dict[str, Path]:
-    """The trials CSV and Markdown, the plots and ``tuning.html`` under out."""
+def write_tuning_report(result: Any, study: Any, out: Path) -> tuple[dict[str, Path], list[Any]]:
+    """The trials CSV and Markdown, the plots and ``tuning.html`` under out; the files and
+    the claim verdicts the trials give."""
     from roughnav.evaluation import write_table
     from roughnav.report.html import render_template, table_html
 
@@ -140,12 +141,11 @@ def write_tuning_report(result: Any, study: Any, out: Path) -> dict[str, Path]:
         },
     )
     files.update({f"figure {k}": p for k, p in figures.items()})
-    result.verdicts = found
     if result.parent_run_id and result.tracking_uri:
         from roughnav.tracking import log_artifacts
 
         log_artifacts(result.tracking_uri, result.parent_run_id, list(files.values()), "tuning")
-    return files
+    return files, found
 
 
 def tracked_tuning(uri: str, experiment_id: str, folder: Path) -> dict[str, Any] | None:
