@@ -13,6 +13,7 @@ except ImportError:  # pragma: no cover - older typer uses click itself
 
 from roughnav.cli.bench import bench_app
 from roughnav.cli.demo import demo
+from roughnav.cli.diagnose import diagnose
 from roughnav.cli.maze import maze_app
 from roughnav.cli.navigate import evaluate, navigate
 from roughnav.cli.study import report, study_app
@@ -36,6 +37,7 @@ app.command("tune")(tune)
 app.command("demo")(demo)
 app.command("navigate")(navigate)
 app.command("evaluate")(evaluate)
+app.command("diagnose")(diagnose)
 
 
 def main(argv: list[str] | None = None) -> int:

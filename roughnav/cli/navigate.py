@@ -148,8 +148,14 @@ def evaluate(
         None, "--train-out", help="Folder for the trained checkpoint (default runs/METHOD)."
     ),
     epsilon: float = typer.Option(0.0, "--epsilon", help="her: epsilon-greedy evaluation."),
+    navigator: str | None = typer.Option(
+        None, "--navigator", help="scripted | our-*: a named navigator, paper | authors."
+    ),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
+    diagnose_out: Path | None = typer.Option(
+        None, "--diagnose", help="Write the failure diagnosis (tables, figures) into this folder."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate a method on the paper's task sets; print success per distance."""
@@ -213,14 +219,26 @@ def evaluate(
         noise_kind=parse_noise_kind(noise_kind),
         env=env,
     )
-    built = build_method(method, None, method, options, env, checkpoints)
+    if navigator is not None and method not in ("scripted", "our-oracle", "our-pred"):
+        raise RoughnavError("--navigator applies to --method scripted, our-oracle or our-pred")
+    built = build_method(method, None, method, options, env, checkpoints, navigator=navigator)
     result = run_evaluation(built, maze_list, config, seeds)
+    if diagnose_out is not None:
+        from roughnav.evaluation.diagnosis import diagnose
+        from roughnav.report.diagnosis import write_diagnosis
+
+        found = diagnose(result.results, result.edges)
+        title = f"{method} on {', '.join(mazes)}"
+        written_diagnosis = [str(p) for p in write_diagnosis(found, diagnose_out, title)]
+    else:
+        written_diagnosis = []
     pooled = success_by_distance(result.results, result.missing, by=("method",))
     written = []
     if out is not None:
         written.append(str(write_table(result.results, out)))
     if figures is not None:
         written.extend(_block_figures(result, figures))
+    written.extend(written_diagnosis)
     missing = sorted(
         {(m, int(d)) for m, d in zip(result.missing.maze, result.missing.distance, strict=True)}
     )

@@ -51,25 +51,74 @@ def as_checkpoints(value: Any) -> Checkpoints:
     return str(value)
 
 
-def navigator_for(env: str, options: dict[str, Any], planner: str = "dynamic") -> NavigatorConfig:
+NAVIGATOR_KEYS = (
+    "navigator",
+    "planner",
+    "reach_signal",
+    "steps_per_landmark",
+    "max_failures",
+    "persist_deletions",
+    "landmark_z",
+    "retry_epsilon",
+    "budget",
+)
+"""The method options that set the navigator."""
+
+
+def navigator_for(
+    env: str, options: dict[str, Any], planner: str = "dynamic", profile: str | None = None
+) -> NavigatorConfig:
     """The navigator settings of a method in an env, taking its keys out of ``options``.
 
-    The one place for the env's defaults: one step per landmark and deletion after more than
-    10 failures for tiles; about 20 steps per landmark and more than 3 failures for continuous
-    control (the authors' code, NOTES 1).
+    ``options["navigator"]`` (else ``profile``) names a navigator of ``NAVIGATOR_PROFILES``
+    (paper, authors) whose settings the other keys override. With none named, the env's
+    defaults: one step per landmark and deletion after more than 10 failures for tiles; about
+    20 steps per landmark and more than 3 failures for continuous control (the authors' code,
+    NOTES 1), deletions kept in a block, z as the CVAE's config has it.
     """
     from roughnav.planning import parse_choice
+    from roughnav.planning.navigator import NAVIGATOR_PROFILES, LandmarkZ
 
     continuous = env == "continuous"
+    kind = "continuous" if continuous else "discrete"
+    name = options.pop("navigator", None) or profile
+    named: dict[str, Any] = {}
+    if name is not None:
+        if name not in NAVIGATOR_PROFILES:
+            allowed = ", ".join(NAVIGATOR_PROFILES)
+            raise RoughnavError(f"unknown navigator {name!r}: use one of {allowed}")
+        named = dict(NAVIGATOR_PROFILES[name])
+        named["max_failures"] = named["max_failures"][kind]
+    own = {k for k in ("max_failures", "persist_deletions", "landmark_z", "retry_epsilon")}
+    custom = bool(own & set(options))
+    epsilon = float(options.pop("retry_epsilon", named.get("retry_epsilon", 0.0)))
+    if not 0.0 <= epsilon <= 1.0:
+        raise RoughnavError(f"retry_epsilon {epsilon} must be in [0, 1]")
+    max_failures = int(
+        options.pop("max_failures", named.get("max_failures", 3 if continuous else 10))
+    )
+    if max_failures < 0:
+        raise RoughnavError(
+            f"max_failures {max_failures} must be >= 0 (0: delete at the first failure)"
+        )
     return NavigatorConfig(
         planner=parse_choice(Planner, options.pop("planner", planner), "planner"),
         reach_signal=parse_choice(
             ReachSignal, options.pop("reach_signal", "oracle"), "reach signal"
         ),
         steps_per_landmark=int(options.pop("steps_per_landmark", 20 if continuous else 1)),
-        max_failures=int(options.pop("max_failures", 3 if continuous else 10)),
-        persist_deletions=bool(options.pop("persist_deletions", True)),
+        max_failures=max_failures,
+        persist_deletions=bool(
+            options.pop("persist_deletions", named.get("persist_deletions", True))
+        ),
         budget=int(options.pop("budget", 100)),
+        landmark_z=parse_choice(
+            LandmarkZ,
+            str(options.pop("landmark_z", named.get("landmark_z", LandmarkZ.CHECKPOINT))),
+            "landmark_z",
+        ),
+        retry_epsilon=epsilon,
+        profile=f"{name}+changes" if name and custom else (name or "custom"),
     )
 
 
@@ -154,6 +203,8 @@ class LearnedMethod:
         controller, generator = _load_parts(path, self.cvae)
         if generator is None and self.navigator.planner is not Planner.NONE:
             raise RoughnavError(f"method {self.name!r} needs a CVAE checkpoint (--cvae)")
+        if generator is not None and hasattr(generator, "with_z"):
+            generator = generator.with_z(self.navigator.landmark_z.value)
         return MethodSetup(controller, generator, self.navigator)
 
 

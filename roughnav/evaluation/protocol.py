@@ -1,9 +1,15 @@
 """The evaluation protocol (paper Section 5): every method on the same tasks and budget.
 
 Episodes are grouped in blocks, one per (maze, training seed, distance). A block runs its
-tasks in order on one topological map (deletions persist across them by default, as in the
-authors' code), so blocks, not episodes, run in lockstep: batched and one-at-a-time evaluation
-give identical results.
+tasks in order on one topological map (deletions persist across them under the ``authors``
+navigator; the ``paper`` one builds the map fresh for each task), so blocks, not episodes,
+run in lockstep; each episode draws from its own seeded generator, so batched and
+one-at-a-time evaluation give identical results.
+
+Besides the per-episode results (with ``outcome``: goal, budget, no-path), the evaluation
+returns an edge table: per episode and directed edge tried, the attempts, successes, whether
+the episode deleted it, whether it is truly traversable (both cells free in the true maze),
+and whether the landmark's patch on the rough map differs from the true one (map noise).
 """
 
 from __future__ import annotations
@@ -74,13 +80,72 @@ class BlockOutcome:
     roughmap: RoughMap | None = None
 
 
+EDGE_COLUMNS = (
+    "method",
+    "maze_size",
+    "maze",
+    "train_seed",
+    "distance",
+    "task",
+    "src",
+    "dst",
+    "attempts",
+    "successes",
+    "deleted",
+    "traversable",
+    "patch_wrong",
+)
+
+
 @dataclass
 class EvaluationResult:
-    """The results table, the distances mazes lacked, and every block for figures."""
+    """The results table, the distances mazes lacked, every block for figures, and the
+    per-episode edge table for the diagnosis."""
 
     results: pd.DataFrame
     missing: pd.DataFrame
     blocks: list[BlockOutcome]
+    edges: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(EDGE_COLUMNS)))
+
+
+def episode_rng(maze: Maze, train_seed: int, distance: int, task: int) -> np.random.Generator:
+    """The seeded generator of one episode (sampled landmarks, retry exploration)."""
+    return np.random.default_rng([int(maze.digest[:8], 16), train_seed, distance, task, 15])
+
+
+def edge_rows(
+    maze: Maze,
+    roughmap: RoughMap,
+    record: EpisodeRecord,
+    base: dict[str, Any],
+    exact: RoughMap | None = None,
+) -> list[dict[str, Any]]:
+    """One row per directed edge an episode tried or deleted: attempts, successes, deleted,
+    truly traversable, and whether the target's rough patch is wrong."""
+    exact = exact if exact is not None else RoughMap.from_maze(maze)
+    tally: dict[tuple, list[int]] = {}
+    for a, b, reached in record.attempts:
+        counts = tally.setdefault((a, b), [0, 0])
+        counts[0] += 1
+        counts[1] += int(reached)
+    deleted = set(record.deleted)
+    for edge in deleted:
+        tally.setdefault(edge, [0, 0])
+    rows = []
+    for (a, b), (attempts, successes) in sorted(tally.items()):
+        rows.append(
+            {
+                **base,
+                "src": f"{a[0]},{a[1]}",
+                "dst": f"{b[0]},{b[1]}",
+                "attempts": attempts,
+                "successes": successes,
+                "deleted": (a, b) in deleted,
+                "traversable": bool(maze.is_free(a) and maze.is_free(b)),
+                "patch_wrong": bool(np.any(roughmap.patch(b) != exact.patch(b))),
+            }
+        )
+    return rows
 
 
 def rough_map_for(maze: Maze, config: EvaluationConfig) -> RoughMap:
@@ -116,7 +181,10 @@ def _block(
     for task in outcome.tasks:
         if not nav.persist_deletions:
             topomap = TopologicalMap(roughmap, max_failures)
-        record = yield from navigate(env, topomap, setup.generator, nav, task.start, task.goal)
+        rng = episode_rng(outcome.maze, outcome.train_seed, outcome.distance, task.index)
+        record = yield from navigate(
+            env, topomap, setup.generator, nav, task.start, task.goal, rng=rng
+        )
         outcome.records.append(record)
         if on_episode is not None:
             on_episode()
@@ -179,10 +247,21 @@ def evaluate(
         else:
             for key, gen in enumerate(gens):
                 blocks.extend(run_lockstep([gen], controller, keys=[key]))
-    rows = []
+    rows, edges = [], []
+    exact_maps: dict[str, RoughMap] = {}
     for block in blocks:
         maze = block.maze
+        exact = exact_maps.setdefault(maze.digest, RoughMap.from_maze(maze))
         for task, record in zip(block.tasks, block.records, strict=True):
+            base = {
+                "method": method.name,
+                "maze_size": maze.height,
+                "maze": maze.name,
+                "train_seed": block.train_seed,
+                "distance": block.distance,
+                "task": task.index,
+            }
+            edges.extend(edge_rows(maze, block.roughmap, record, base, exact))
             rows.append(
                 {
                     "method": method.name,
@@ -203,4 +282,5 @@ def evaluate(
     missing = pd.DataFrame(
         missing_rows, columns=["method", "maze_size", "maze", "train_seed", "distance"]
     )
-    return EvaluationResult(results=results, missing=missing, blocks=blocks)
+    edge_table = pd.DataFrame(edges, columns=list(EDGE_COLUMNS))
+    return EvaluationResult(results=results, missing=missing, blocks=blocks, edges=edge_table)

@@ -119,22 +119,25 @@ def build_method(
     options: dict[str, Any],
     env: str = "discrete",
     checkpoints: dict[str, Any] | None = None,
+    navigator: str | None = None,
 ) -> Method:
     """The evaluation method of a method spec in an env: the one builder of the CLI and the
     pipeline. ``checkpoints`` maps a trained component (controller, cvae, her, map-planner) to
     its checkpoint, or to {training seed: checkpoint}; navigator settings in ``options``
-    (planner, reach_signal, steps_per_landmark, max_failures, persist_deletions) get the env's
-    defaults (``roughnav.evaluation.methods.navigator_for``)."""
+    (navigator, planner, reach_signal, steps_per_landmark, max_failures, persist_deletions,
+    landmark_z, retry_epsilon) get the named ``navigator`` (the study's; a method's own
+    ``navigator`` option wins) or the env's defaults
+    (``roughnav.evaluation.methods.navigator_for``)."""
     from roughnav.evaluation.methods import navigator_for
 
     options = dict(options)
     checkpoints = checkpoints or {}
     if entry is None and name in ("our-oracle", "our-pred"):
-        options["navigator"] = navigator_for(env, options)
+        options["navigator"] = navigator_for(env, options, profile=navigator)
         options["controller"] = checkpoints.get("controller", options.get("controller"))
         options["cvae"] = checkpoints.get("cvae", options.get("cvae"))
-    elif entry is None and name == "scripted" and "navigator" not in options:
-        options["navigator"] = navigator_for(env, options)
+    elif entry is None and name == "scripted" and not hasattr(options.get("navigator"), "planner"):
+        options["navigator"] = navigator_for(env, options, profile=navigator)
     elif entry is None and name in ("her", "map-planner") and name in checkpoints:
         options["checkpoint"] = checkpoints[name]
     if entry is not None:

@@ -134,7 +134,13 @@ def evaluate(
     name = entry["method"] or entry["name"]
     checkpoints = {c: str(inputs[k].output("checkpoint")) for c, k in spec["trained"].items()}
     method = build_method(
-        name, entry.get("entry"), entry["name"], entry["options"], spec["env"], checkpoints
+        name,
+        entry.get("entry"),
+        entry["name"],
+        entry["options"],
+        spec["env"],
+        checkpoints,
+        navigator=spec.get("navigator"),
     )
     ev = spec["evaluation"]
     noise = spec["noise"]
@@ -166,6 +172,7 @@ def evaluate(
     missing = result.missing.assign(**extra)
     write_table(results, out / "results.parquet")
     write_table(missing, out / "missing.parquet")
+    write_table(result.edges.assign(**extra), out / "edges.parquet")
     summary = success_by_distance(results, missing, by=("method",))
     metrics = {
         f"success/d{int(r.distance)}": float(r["mean"])
@@ -176,7 +183,11 @@ def evaluate(
     from roughnav.learned.precision import resolve_precision, runtime_info
 
     return {
-        "outputs": {"results": "results.parquet", "missing": "missing.parquet"},
+        "outputs": {
+            "results": "results.parquet",
+            "missing": "missing.parquet",
+            "edges": "edges.parquet",
+        },
         "metrics": metrics,
         # Checkpoints run at their config's precision (auto) resolved on this CPU.
         "runtime": runtime_info(resolve_precision("auto")) if checkpoints else {},

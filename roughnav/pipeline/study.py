@@ -275,6 +275,11 @@ class Study(Strict):
     evaluation: Evaluation = Evaluation()
     execution: Execution = Execution()
     tune: Tune | None = None
+    navigator: Literal["paper", "authors"] | None = None
+    """The named navigator of every planning method (a method's own ``navigator`` option
+    wins): paper (delete at the first failure, a fresh map per task, z sampled per view) or
+    authors (the authors' code); none: the env's defaults (the authors' counts, z as the CVAE
+    config has it)."""
     maze_style: Literal["labmaze", "paper"] = "labmaze"
     """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
     and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""

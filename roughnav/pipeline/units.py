@@ -171,6 +171,7 @@ def expand(
                         "evaluation": study.evaluation.model_dump(),
                         "env": study.env,
                         "trained": trained,
+                        "navigator": study.navigator,
                     }
                     tag = f"q{noise.proportion:g}-{noise.kind.value}"
                     name = f"evaluate/{method.name}/{group.name}/{tag}/seed{seed}"

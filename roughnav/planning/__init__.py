@@ -15,8 +15,10 @@ from roughnav.planning.interfaces import (
     StateController,
 )
 from roughnav.planning.navigator import (
+    NAVIGATOR_PROFILES,
     ActRequest,
     EpisodeRecord,
+    LandmarkZ,
     NavigatorConfig,
     Planner,
     ReachRequest,
@@ -38,6 +40,8 @@ __all__ = [
     "TILE_MAX_FAILURES",
     "ActRequest",
     "EpisodeRecord",
+    "LandmarkZ",
+    "NAVIGATOR_PROFILES",
     "GroundTruthGenerator",
     "LandmarkGenerator",
     "LocalController",

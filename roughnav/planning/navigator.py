@@ -15,6 +15,19 @@ Planners:
 - ``none`` (our-no-map): the controller is given the final goal's true panorama directly.
 
 Every env step counts against the budget, the way back after a failure included.
+
+Named navigators (``NAVIGATOR_PROFILES``, issue 15):
+- ``paper``: as the text says (Section 4.3, Algorithm 1): an edge is deleted at its first
+  failure, the map is built fresh from the rough map for each task, and every landmark
+  request samples a fresh z for each generated view.
+- ``authors``: the authors' code (NOTES 1): deleted after more than 10 failures (3 in the
+  continuous env), failures and deletions kept across the tasks of a block, a fresh z per
+  view.
+Each setting is also a method option; ``landmark_z: checkpoint`` keeps the CVAE config's own
+choice (roughnav's ``default`` CVAE decodes at z = 0).
+
+Each episode records why it ended (``outcome``: goal, budget, no-path) and every landmark
+attempt (edge, reached or not) and deletion, for ``roughnav diagnose``.
 """
 
 from __future__ import annotations
@@ -29,7 +42,11 @@ import numpy as np
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Cell
 from roughnav.planning.interfaces import LandmarkGenerator, LocalController, StateController
-from roughnav.planning.topomap import TILE_MAX_FAILURES, TopologicalMap
+from roughnav.planning.topomap import (
+    CONTINUOUS_MAX_FAILURES,
+    TILE_MAX_FAILURES,
+    TopologicalMap,
+)
 from roughnav.sim.renderer import cell_centre
 
 
@@ -57,6 +74,29 @@ def parse_choice(enum: type[StrEnum], value: str, what: str) -> Any:
         raise RoughnavError(f"unknown {what} {value!r}: use one of {allowed}") from None
 
 
+class LandmarkZ(StrEnum):
+    """How a landmark's panorama is generated: the CVAE config's choice, z = 0, or z ~ N(0, I)."""
+
+    CHECKPOINT = "checkpoint"
+    ZERO = "zero"
+    SAMPLE = "sample"
+
+
+#: Named navigators: the settings each fixes (max_failures per env kind).
+NAVIGATOR_PROFILES: dict[str, dict[str, Any]] = {
+    "paper": {
+        "max_failures": {"discrete": 0, "continuous": 0},
+        "persist_deletions": False,
+        "landmark_z": LandmarkZ.SAMPLE,
+    },
+    "authors": {
+        "max_failures": {"discrete": TILE_MAX_FAILURES, "continuous": CONTINUOUS_MAX_FAILURES},
+        "persist_deletions": True,
+        "landmark_z": LandmarkZ.SAMPLE,
+    },
+}
+
+
 @dataclass(frozen=True)
 class NavigatorConfig:
     """Settings of the navigator (defaults: the authors' tile variant, NOTES 1)."""
@@ -75,6 +115,13 @@ class NavigatorConfig:
     """Env steps per episode."""
     reach_threshold: float = 0.5
     """pred: a landmark counts as reached when the head's probability exceeds this."""
+    landmark_z: LandmarkZ = LandmarkZ.CHECKPOINT
+    """checkpoint (the CVAE config's choice), zero (z = 0) or sample (a fresh z per view)."""
+    retry_epsilon: float = 0.0
+    """On a retry of an edge that has failed before, each action is random with this
+    probability (a greedy controller otherwise repeats its failure exactly)."""
+    profile: str = "custom"
+    """The named navigator these settings came from (paper, authors), or custom."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +162,10 @@ class EpisodeRecord:
     initial_plan: list[Cell] | None = None
     plans: list[list[Cell]] = field(default_factory=list)
     failed_landmarks: list[Cell] = field(default_factory=list)
+    attempts: list[tuple[Cell, Cell, bool]] = field(default_factory=list)
+    """Every landmark attempt: (believed cell, landmark, reached)."""
+    deleted: list[tuple[Cell, Cell]] = field(default_factory=list)
+    """The directed edges this episode deleted."""
 
 
 Episode = Generator[ActRequest | ReachRequest, Any, EpisodeRecord]
@@ -179,12 +230,24 @@ def _reached(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: Navigator
     return probability > config.reach_threshold
 
 
-def _go_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: NavigatorConfig) -> Any:
-    """Up to steps_per_landmark actions towards goal_view; True once the landmark is reached."""
+def _go_to(
+    robot: _Robot,
+    goal_view: np.ndarray,
+    cell: Cell,
+    config: NavigatorConfig,
+    rng: np.random.Generator | None = None,
+    epsilon: float = 0.0,
+) -> Any:
+    """Up to steps_per_landmark actions towards goal_view; True once the landmark is reached.
+
+    With ``epsilon`` > 0 (a retry), each action is random with that probability."""
     for _ in range(config.steps_per_landmark):
         if robot.done or robot.out_of_budget:
             return False
-        action = yield robot.request(goal_view)
+        if epsilon > 0 and rng is not None and rng.random() < epsilon:
+            action = int(rng.integers(robot.env.action_space.n))
+        else:
+            action = yield robot.request(goal_view)
         robot.step(action)
         if robot.done:
             return robot.record.success
@@ -200,6 +263,15 @@ def _return_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: Navigat
     return (yield from _go_to(robot, goal_view, cell, config))
 
 
+def _landmark(
+    generator: LandmarkGenerator, topomap: TopologicalMap, cell: Cell, rng: np.random.Generator
+) -> np.ndarray:
+    """The generated panorama of a landmark; a sampling generator draws its z from rng."""
+    if getattr(generator, "samples_z", False):
+        return generator.landmark(topomap.roughmap, cell, rng=rng)  # type: ignore[call-arg]
+    return generator.landmark(topomap.roughmap, cell)
+
+
 def navigate(
     env: Any,
     topomap: TopologicalMap,
@@ -207,8 +279,13 @@ def navigate(
     config: NavigatorConfig,
     start: Cell,
     goal: Cell,
+    rng: np.random.Generator | None = None,
 ) -> Episode:
-    """One episode of Algorithm 1 (or an ablation) as a request-yielding generator."""
+    """One episode of Algorithm 1 (or an ablation) as a request-yielding generator.
+
+    ``rng`` (the episode's own, so batched and one-at-a-time runs agree) draws sampled
+    landmarks' z and the retry exploration."""
+    rng = rng if rng is not None else np.random.default_rng([start[0], start[1], *goal])
     robot = _Robot(env, start, goal, config.budget)
     record = robot.record
     if config.planner is Planner.NONE:
@@ -235,6 +312,7 @@ def navigate(
         if believed == goal:
             # The plan says the goal is reached but the environment disagrees.
             topomap.delete_edge(previous, goal)
+            record.deleted.append((previous, goal))
             record.failed_landmarks.append(goal)
             believed = previous
             yield from _return_to(robot, memory[believed], believed, config)
@@ -246,8 +324,12 @@ def navigate(
                 break
         else:
             landmark = plan[position]
-        goal_view = generator.landmark(topomap.roughmap, landmark)
-        if (yield from _go_to(robot, goal_view, landmark, config)):
+        goal_view = _landmark(generator, topomap, landmark, rng)
+        retry = config.planner is Planner.DYNAMIC and topomap.failures(believed, landmark) > 0
+        epsilon = config.retry_epsilon if retry else 0.0
+        reached = yield from _go_to(robot, goal_view, landmark, config, rng, epsilon)
+        record.attempts.append((believed, landmark, bool(reached)))
+        if reached:
             previous, believed = believed, landmark
             memory[landmark] = robot.obs
             position += 1
@@ -256,7 +338,8 @@ def navigate(
             break
         record.failed_landmarks.append(landmark)
         if config.planner is Planner.DYNAMIC:
-            topomap.record_failure(believed, landmark)
+            if topomap.record_failure(believed, landmark):
+                record.deleted.append((believed, landmark))
             yield from _return_to(robot, memory[believed], believed, config)
             new_plan = topomap.shortest_path(believed, goal)
             record.replans += 1

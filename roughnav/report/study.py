@@ -37,6 +37,22 @@ def results_from_mlflow(
     ``failures`` lists the evaluate units without results (a FAILED run, or results that
     cannot be read) with the reason; they are left out of the tables, not fatal.
     """
+    runs, parent_run_id, experiment_id = evaluate_runs(uri, study, parent_run_id, profile)
+    tables, failures = unit_tables(uri, runs, ("results", "missing"))
+    return (
+        tables["results"],
+        tables["missing"],
+        parent_run_id,
+        failures,
+        _provenance(runs, experiment_id),
+    )
+
+
+def evaluate_runs(
+    uri: str, study: str, parent_run_id: str | None = None, profile: str | None = None
+) -> tuple[pd.DataFrame, str, str]:
+    """(evaluate unit runs, parent run id, experiment id) of a study's newest invocation (or
+    of the given parent run); a one-line error when there is none."""
     from roughnav.tracking import _client, latest_parent_run, unit_runs
 
     if parent_run_id is None:
@@ -53,10 +69,19 @@ def results_from_mlflow(
     runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
     if runs.empty:
         raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
-    frames, missing, failures = [], [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        from roughnav.tracking import download_artifact
+    return runs, parent_run_id, experiment_id
 
+
+def unit_tables(
+    uri: str, runs: pd.DataFrame, names: tuple[str, ...]
+) -> tuple[dict[str, pd.DataFrame], pd.DataFrame]:
+    """The named parquet artifacts (``NAME.parquet``) of evaluate unit runs, concatenated,
+    and the units left out with the reason (a FAILED run, or a table that cannot be read)."""
+    from roughnav.tracking import download_artifact
+
+    frames: dict[str, list[pd.DataFrame]] = {name: [] for name in names}
+    failures = []
+    with tempfile.TemporaryDirectory() as tmp:
         for _, run in runs.iterrows():
             unit = run.get("tags.unit", run.run_id)
             if run.status != "FINISHED":
@@ -66,20 +91,20 @@ def results_from_mlflow(
             folder = Path(tmp) / run.run_id
             folder.mkdir()
             try:
-                results = read_table(download_artifact(uri, run.run_id, "results.parquet", folder))
-                absent = read_table(download_artifact(uri, run.run_id, "missing.parquet", folder))
+                got = {
+                    name: read_table(download_artifact(uri, run.run_id, f"{name}.parquet", folder))
+                    for name in names
+                }
             except Exception as error:  # noqa: BLE001 - one unreadable run must not sink the report
                 failures.append({"unit": unit, "reason": f"results unreadable: {error}"})
                 continue
-            frames.append(results)
-            missing.append(absent)
-    return (
-        pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(),
-        pd.concat(missing, ignore_index=True) if missing else pd.DataFrame(),
-        parent_run_id,
-        pd.DataFrame(failures, columns=["unit", "reason"]),
-        _provenance(runs, experiment_id),
-    )
+            for name, frame in got.items():
+                frames[name].append(frame)
+    tables = {
+        name: pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+        for name, parts in frames.items()
+    }
+    return tables, pd.DataFrame(failures, columns=["unit", "reason"])
 
 
 def _has_tuning(uri: str, study: str) -> bool:

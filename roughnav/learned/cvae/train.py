@@ -108,11 +108,31 @@ class CVAEGenerator:
 
     name = "cvae"
 
-    def __init__(self, model: CVAE, config: CVAEConfig, seed: int = 0) -> None:
+    def __init__(
+        self, model: CVAE, config: CVAEConfig, seed: int = 0, z: str = "checkpoint"
+    ) -> None:
+        if z not in ("checkpoint", "zero", "sample"):
+            raise ValueError(f"unknown landmark z {z!r}: use checkpoint, zero or sample")
         self.model = model.eval()
         self.config = config
+        self.z = z
+        self._seed = seed
         self._generator = torch.Generator().manual_seed(seed)
         self._memo: dict[bytes, np.ndarray] = {}
+
+    def with_z(self, z: str) -> CVAEGenerator:
+        """The same decoder generating landmarks at z = 0 (zero), at fresh z ~ N(0, I) per
+        view (sample), or as the CVAE's config says (checkpoint)."""
+        if z == self.z:
+            return self
+        return CVAEGenerator(self.model, self.config, self._seed, z)
+
+    @property
+    def samples_z(self) -> bool:
+        """Whether each landmark request draws fresh z (the paper: z ~ N(0, I) per view)."""
+        if self.z == "checkpoint":
+            return not self.config.decode_at_zero
+        return self.z == "sample"
 
     @torch.no_grad()
     def views(
@@ -129,7 +149,7 @@ class CVAEGenerator:
         latent = self.model.arch.latent
         if z is not None:
             zt = torch.as_tensor(z, dtype=torch.float32)
-        elif self.config.decode_at_zero:
+        elif not self.samples_z:
             zt = torch.zeros(len(patch), latent)
         else:
             zt = torch.randn(len(patch), latent, generator=generator or self._generator)
@@ -139,7 +159,7 @@ class CVAEGenerator:
     @property
     def deterministic(self) -> bool:
         """Whether a patch always gives the same panorama (decoding at z = 0)."""
-        return self.config.decode_at_zero
+        return not self.samples_z
 
     def view(self, patch: np.ndarray, direction: int) -> np.ndarray:
         """One view."""
@@ -157,11 +177,18 @@ class CVAEGenerator:
         views = self.views(flat, np.tile(np.arange(N_DIRECTIONS), b))
         return views.reshape(b, N_DIRECTIONS, *views.shape[1:])
 
-    def landmark(self, roughmap: RoughMap, cell: tuple[int, int]) -> np.ndarray:
-        """The panorama of the landmark's patch (memoised when decoding at z = 0)."""
+    def landmark(
+        self, roughmap: RoughMap, cell: tuple[int, int], rng: np.random.Generator | None = None
+    ) -> np.ndarray:
+        """The panorama of the landmark's patch: a fresh z for every view (drawn from ``rng``
+        when given, as the paper does), or memoised when decoding at z = 0."""
         patch = roughmap.patch(cell)
-        if not self.config.decode_at_zero:
-            return self.panorama(patch)  # a fresh z for every view, as in the paper
+        if self.samples_z:
+            patches = np.repeat(np.asarray(patch).reshape(1, 9), N_DIRECTIONS, axis=0)
+            z = None
+            if rng is not None:
+                z = rng.standard_normal((N_DIRECTIONS, self.model.arch.latent))
+            return self.views(patches, np.arange(N_DIRECTIONS), z=z)
         key = patch.tobytes()
         if key not in self._memo:
             self._memo[key] = self.panorama(patch)

@@ -1,0 +1,146 @@
+"""Why navigation fails: outcomes per distance, per-edge success, false deletions (issue 15).
+
+Read from an evaluation's two tables: the per-episode results (``outcome``: goal, budget,
+no-path) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COLUMNS``).
+
+- outcomes: the share of episodes ending each way, per method and distance;
+- edges: the controller's per-edge success with generated goals (successes / attempts over
+  truly traversable edges), split by whether the landmark's rough patch was wrong;
+- deletions: how many deletions hit a truly traversable edge (a false deletion: the
+  controller failed an edge that exists) and how many removed a fake corridor;
+- histogram: directed edges pooled over a unit's episodes, binned by their success rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+OUTCOMES = ("goal", "budget", "no-path")
+HISTOGRAM_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
+
+
+@dataclass
+class Diagnosis:
+    """The tables of a diagnosis."""
+
+    outcomes: pd.DataFrame
+    """method, distance, episodes and the share of each outcome."""
+    edges: pd.DataFrame
+    """method, patch (exact | wrong | all), attempts, successes, per-edge success."""
+    deletions: pd.DataFrame
+    """method, deletions, false deletions (traversable), their rate, fake corridors cut."""
+    histogram: pd.DataFrame
+    """method, bin, directed edges whose pooled success rate falls in it."""
+    per_edge: pd.DataFrame
+    """method, maze, train_seed, src, dst: pooled attempts, successes, rate, traversable."""
+
+    def summary(self) -> dict[str, float]:
+        """Headline numbers per method: per-edge success and false-deletion rate."""
+        out: dict[str, float] = {}
+        for _, row in self.edges[self.edges.patch == "all"].iterrows():
+            out[f"{row.method}/edge_success"] = float(row.success)
+        for _, row in self.deletions.iterrows():
+            out[f"{row.method}/false_deletion_rate"] = float(row.false_rate)
+        return out
+
+
+def outcome_table(results: pd.DataFrame) -> pd.DataFrame:
+    """The share of episodes ending each way, per method and distance."""
+    rows = []
+    for (method, distance), frame in results.groupby(["method", "distance"], sort=True):
+        row = {"method": method, "distance": int(distance), "episodes": len(frame)}
+        counts = frame.outcome.value_counts()
+        for outcome in OUTCOMES:
+            row[outcome] = float(counts.get(outcome, 0)) / len(frame)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["method", "distance", "episodes", *OUTCOMES])
+
+
+def edge_success_table(edges: pd.DataFrame) -> pd.DataFrame:
+    """Per-edge success over truly traversable edges, split by a wrong landmark patch."""
+    rows = []
+    for method, frame in edges.groupby("method", sort=True):
+        real = frame[frame.traversable.astype(bool)]
+        for patch, part in (
+            ("exact", real[~real.patch_wrong.astype(bool)]),
+            ("wrong", real[real.patch_wrong.astype(bool)]),
+            ("all", real),
+        ):
+            attempts = int(part.attempts.sum())
+            successes = int(part.successes.sum())
+            rows.append(
+                {
+                    "method": method,
+                    "patch": patch,
+                    "attempts": attempts,
+                    "successes": successes,
+                    "success": successes / attempts if attempts else float("nan"),
+                }
+            )
+    return pd.DataFrame(rows, columns=["method", "patch", "attempts", "successes", "success"])
+
+
+def deletion_table(edges: pd.DataFrame) -> pd.DataFrame:
+    """Deletions, false deletions (of truly traversable edges) and fake corridors cut."""
+    rows = []
+    for method, frame in edges.groupby("method", sort=True):
+        deleted = frame[frame.deleted.astype(bool)]
+        false = int(deleted.traversable.astype(bool).sum())
+        rows.append(
+            {
+                "method": method,
+                "deletions": len(deleted),
+                "false_deletions": false,
+                "false_rate": false / len(deleted) if len(deleted) else float("nan"),
+                "fake_corridors_cut": len(deleted) - false,
+            }
+        )
+    columns = ["method", "deletions", "false_deletions", "false_rate", "fake_corridors_cut"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def pooled_edges(edges: pd.DataFrame) -> pd.DataFrame:
+    """Each directed edge's attempts and successes pooled over a unit's episodes."""
+    keys = ["method", "maze", "train_seed", "src", "dst"]
+    if edges.empty:
+        return pd.DataFrame(columns=[*keys, "attempts", "successes", "rate", "traversable"])
+    pooled = (
+        edges.groupby(keys, sort=True)
+        .agg(
+            attempts=("attempts", "sum"),
+            successes=("successes", "sum"),
+            traversable=("traversable", "first"),
+        )
+        .reset_index()
+    )
+    pooled = pooled[pooled.attempts > 0].copy()
+    pooled["rate"] = pooled.successes / pooled.attempts
+    return pooled
+
+
+def histogram_table(per_edge: pd.DataFrame) -> pd.DataFrame:
+    """Traversable directed edges per bin of pooled success rate, per method."""
+    rows = []
+    edges = np.array(HISTOGRAM_BINS)
+    labels = [f"{lo:.1f}-{hi:.1f}" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    for method, frame in per_edge.groupby("method", sort=True):
+        real = frame[frame.traversable.astype(bool)]
+        counts, _ = np.histogram(real.rate.to_numpy(dtype=float), bins=edges)
+        for label, count in zip(labels, counts, strict=True):
+            rows.append({"method": method, "bin": label, "edges": int(count)})
+    return pd.DataFrame(rows, columns=["method", "bin", "edges"])
+
+
+def diagnose(results: pd.DataFrame, edges: pd.DataFrame) -> Diagnosis:
+    """Every table of the diagnosis from an evaluation's results and edge tables."""
+    per_edge = pooled_edges(edges)
+    return Diagnosis(
+        outcomes=outcome_table(results),
+        edges=edge_success_table(edges),
+        deletions=deletion_table(edges),
+        histogram=histogram_table(per_edge),
+        per_edge=per_edge,
+    )

@@ -1,0 +1,91 @@
+"""The diagnosis as figures and Markdown: ``roughnav diagnose`` (issue 15)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from roughnav.evaluation.diagnosis import Diagnosis
+from roughnav.report.plotting import plt, save_figure
+
+
+def histogram_figure(diagnosis: Diagnosis, path: str | os.PathLike[str]) -> Path:
+    """The per-edge success histogram, a panel per method."""
+    methods = sorted(diagnosis.histogram.method.unique()) or ["(none)"]
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.2), squeeze=False)
+    for ax, method in zip(axes[0], methods, strict=True):
+        part = diagnosis.histogram[diagnosis.histogram.method == method]
+        ax.bar(part.bin, part.edges, color="tab:blue")
+        ax.set_title(f"{method}: per-edge success")
+        ax.set_xlabel("success rate of a traversable directed edge")
+        ax.set_ylabel("directed edges")
+        ax.tick_params(axis="x", labelrotation=30)
+    return save_figure(fig, path)
+
+
+def outcome_figure(diagnosis: Diagnosis, path: str | os.PathLike[str]) -> Path:
+    """How episodes end (goal / budget / no path) against distance, a panel per method."""
+    frame = diagnosis.outcomes
+    methods = sorted(frame.method.unique()) or ["(none)"]
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.2), squeeze=False)
+    colours = {"goal": "tab:green", "budget": "tab:orange", "no-path": "tab:red"}
+    for ax, method in zip(axes[0], methods, strict=True):
+        part = frame[frame.method == method].sort_values("distance")
+        x = np.arange(len(part))
+        bottom = np.zeros(len(part))
+        for outcome, colour in colours.items():
+            ax.bar(x, part[outcome], bottom=bottom, color=colour, label=outcome)
+            bottom += part[outcome].to_numpy()
+        ax.set_xticks(x, [str(d) for d in part.distance])
+        ax.set_title(f"{method}: how episodes end")
+        ax.set_xlabel("distance (tiles)")
+        ax.set_ylabel("share of episodes")
+        ax.legend(fontsize=7)
+    return save_figure(fig, path)
+
+
+def _fmt(frame: pd.DataFrame) -> str:
+    frame = frame.copy()
+    for column in frame.columns:
+        if frame[column].dtype.kind == "f":
+            frame[column] = frame[column].map(lambda v: "-" if pd.isna(v) else f"{v:.3f}")
+    header = "| " + " | ".join(map(str, frame.columns)) + " |"
+    rule = "| " + " | ".join("---" for _ in frame.columns) + " |"
+    rows = ["| " + " | ".join(str(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([header, rule, *rows])
+
+
+def diagnosis_markdown(diagnosis: Diagnosis, title: str) -> str:
+    """The diagnosis's tables as Markdown."""
+    parts = [
+        f"# Diagnosis: {title}",
+        "## How episodes end (share per distance)",
+        _fmt(diagnosis.outcomes),
+        "## Per-edge success with generated goals (truly traversable edges)",
+        "patch: exact = the landmark's rough patch is the true one; wrong = map noise changed it.",
+        _fmt(diagnosis.edges),
+        "## Deletions",
+        "A false deletion removed a truly traversable edge (the controller failed an edge that "
+        "exists); a fake corridor cut removed an edge the rough map invented.",
+        _fmt(diagnosis.deletions),
+        "## Directed edges by pooled success rate",
+        _fmt(diagnosis.histogram),
+    ]
+    return "\n\n".join(parts) + "\n"
+
+
+def write_diagnosis(diagnosis: Diagnosis, folder: str | os.PathLike[str], title: str) -> list[Path]:
+    """diagnosis.md, the per-edge CSV and the two figures, written atomically into folder."""
+    from roughnav.storage import atomic_write_text
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    return [
+        atomic_write_text(folder / "diagnosis.md", diagnosis_markdown(diagnosis, title)),
+        atomic_write_text(folder / "edges.csv", diagnosis.per_edge.to_csv(index=False)),
+        histogram_figure(diagnosis, folder / "edge_success.png"),
+        outcome_figure(diagnosis, folder / "outcomes.png"),
+    ]

@@ -1,0 +1,171 @@
+"""The named navigators (paper, authors), sampled landmarks, and the failure diagnosis."""
+
+import numpy as np
+import pytest
+import torch
+
+from roughnav.envs import DiscreteMazeEnv
+from roughnav.errors import RoughnavError
+from roughnav.evaluation.diagnosis import diagnose
+from roughnav.evaluation.methods import MethodSetup, navigator_for
+from roughnav.evaluation.protocol import BlockOutcome, EvaluationConfig, _block, edge_rows
+from roughnav.evaluation.tasks import Task
+from roughnav.learned.cvae.model import CVAE
+from roughnav.learned.cvae.train import CVAE_CONFIGS, CVAEGenerator
+from roughnav.maze import parse_dmlab
+from roughnav.planning import GroundTruthGenerator, ScriptedController, run_lockstep
+from roughnav.roughmap import RoughMap
+
+# A ring: two routes between (1,1) and (1,5); a dead end hangs below (3,3).
+RING = parse_dmlab("*******\n*     *\n* *** *\n*     *\n*** ***\n*** ***\n*******\n", "ring.txt")
+FAILING = frozenset({((1, 2), (1, 3))})
+
+
+def run_block(navigator: dict, tasks, failing=FAILING, roughmap=None):
+    """The protocol's own block loop on RING with a scripted controller failing on FAILING."""
+    env = DiscreteMazeEnv(maze=RING)
+    nav = navigator_for("discrete", dict(navigator))
+    controller = ScriptedController(RING, env.panoramas, failing)
+    setup = MethodSetup(controller, GroundTruthGenerator(RING, env.panoramas), nav)
+    outcome = BlockOutcome(maze=RING, train_seed=0, distance=4, tasks=tuple(tasks))
+    roughmap = roughmap or RoughMap.from_maze(RING)
+    block = _block(outcome, setup, roughmap, env.panoramas, EvaluationConfig())
+    return run_lockstep([block], controller)[0]
+
+
+def tries(record, edge):
+    return [reached for a, b, reached in record.attempts if (a, b) == edge]
+
+
+TWICE = [Task(4, i, (1, 1), (1, 5)) for i in range(2)]
+
+
+def test_the_paper_navigator_deletes_at_the_first_failure_and_rebuilds_per_task():
+    nav = navigator_for("discrete", {"navigator": "paper"})
+    assert (nav.max_failures, nav.persist_deletions, nav.landmark_z.value) == (0, False, "sample")
+    first, second = run_block({"navigator": "paper"}, TWICE).records
+    edge = ((1, 2), (1, 3))
+    for record in (first, second):  # a fresh map each task: the edge is tried again, once
+        assert record.success and tries(record, edge) == [False]
+        assert record.deleted == [edge] and record.deleted_edges == 1
+    assert first.steps == second.steps == 1 + 1 + 9  # one step, one bump, the way round
+
+
+def test_the_authors_navigator_keeps_counting_across_a_block():
+    nav = navigator_for("discrete", {"navigator": "authors"})
+    assert (nav.max_failures, nav.persist_deletions) == (10, True)
+    first, second = run_block({"navigator": "authors"}, TWICE).records
+    edge = ((1, 2), (1, 3))
+    assert tries(first, edge) == [False] * 11 and first.deleted == [edge]
+    assert tries(second, edge) == [] and second.deleted == []  # the deletion persisted
+    assert first.steps == 1 + 11 + 9 and second.steps == 8
+    # A method option overrides its navigator's setting; the label says so.
+    changed = navigator_for("discrete", {"navigator": "authors", "max_failures": 2})
+    assert changed.max_failures == 2 and changed.profile == "authors+changes"
+    assert navigator_for("continuous", {"navigator": "authors"}).max_failures == 3
+
+
+def test_retry_exploration_breaks_an_identical_repeat():
+    edge = ((1, 2), (1, 3))
+    greedy = run_block({"navigator": "authors"}, TWICE[:1]).records[0]
+    explore = run_block({"navigator": "authors", "retry_epsilon": 1.0}, TWICE[:1]).records[0]
+    assert not any(tries(greedy, edge))
+    outcomes = tries(explore, edge)
+    assert not outcomes[0] and any(outcomes[1:])  # a random retry got through the bad edge
+    again = run_block({"navigator": "authors", "retry_epsilon": 1.0}, TWICE[:1]).records[0]
+    assert again.attempts == explore.attempts  # seeded per episode
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"navigator": "fast"}, "unknown navigator 'fast': use one of paper, authors"),
+        ({"max_failures": -1}, "max_failures -1 must be >= 0"),
+        ({"retry_epsilon": 2.0}, "retry_epsilon 2.0 must be in [0, 1]"),
+        ({"landmark_z": "mean"}, "unknown landmark_z 'mean': use one of checkpoint, zero, sample"),
+    ],
+)
+def test_bad_navigator_options_are_one_line_errors(options, message):
+    with pytest.raises(RoughnavError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        navigator_for("discrete", dict(options))
+
+
+def test_sampled_landmarks_differ_between_requests_and_z_zero_ones_do_not():
+    torch.manual_seed(0)
+    generator = CVAEGenerator(CVAE(CVAE_CONFIGS["default"].arch), CVAE_CONFIGS["default"])
+    roughmap = RoughMap.from_maze(RING)
+    assert not generator.samples_z  # the default CVAE decodes at z = 0 ...
+    sampled = generator.with_z("sample")  # ... unless the navigator asks for z ~ N(0, I)
+    rng = np.random.default_rng(0)
+    a = sampled.landmark(roughmap, (1, 1), rng=rng)
+    b = sampled.landmark(roughmap, (1, 1), rng=rng)
+    assert a.shape == (8, 32, 32, 3) and not np.array_equal(a, b)
+    # The same episode seed gives the same draws.
+    again = sampled.landmark(roughmap, (1, 1), rng=np.random.default_rng(0))
+    assert np.array_equal(a, again)
+    zero = generator.with_z("zero")
+    assert np.array_equal(zero.landmark(roughmap, (1, 1)), zero.landmark(roughmap, (1, 1)))
+
+
+def test_the_failure_record_names_the_failing_edge_and_the_outcome():
+    block = run_block({"navigator": "paper"}, TWICE[:1])
+    record = block.records[0]
+    assert record.outcome == "goal"
+    rows = edge_rows(RING, RoughMap.from_maze(RING), record, {"method": "scripted"})
+    bad = [r for r in rows if (r["src"], r["dst"]) == ("1,2", "1,3")]
+    assert bad == [
+        {
+            "method": "scripted",
+            "src": "1,2",
+            "dst": "1,3",
+            "attempts": 1,
+            "successes": 0,
+            "deleted": True,
+            "traversable": True,
+            "patch_wrong": False,
+        }
+    ]
+    assert all(r["successes"] == r["attempts"] for r in rows if r is not bad[0])
+    # No other way out of a dead end: the episode ends with no path, naming the edge.
+    stuck = run_block(
+        {"navigator": "paper"}, [Task(4, 0, (1, 3), (5, 3))], failing={((3, 3), (4, 3))}
+    ).records[0]
+    assert stuck.outcome == "no-path" and stuck.deleted == [((3, 3), (4, 3))]
+
+
+def test_a_fake_corridor_is_a_true_deletion_and_a_wrong_patch():
+    occupancy = RING.walls.astype(np.uint8)
+    occupancy[2, 2:5] = 0  # the rough map shows a corridor through the ring's middle
+    roughmap = RoughMap(occupancy)
+    block = run_block({"navigator": "paper"}, [Task(2, 0, (1, 3), (3, 3))], (), roughmap)
+    record = block.records[0]
+    assert record.success
+    rows = edge_rows(RING, roughmap, record, {"method": "scripted"})
+    fake = [r for r in rows if r["dst"] == "2,3"]
+    assert fake and all(r["deleted"] and not r["traversable"] and r["patch_wrong"] for r in fake)
+
+
+def test_the_diagnosis_counts_outcomes_edges_and_false_deletions():
+    import pandas as pd
+
+    block = run_block({"navigator": "paper"}, TWICE)
+    base = {"method": "m", "maze_size": 7, "maze": "ring", "train_seed": 0, "distance": 4}
+    edges = pd.DataFrame(
+        [
+            row
+            for i, record in enumerate(block.records)
+            for row in edge_rows(RING, RoughMap.from_maze(RING), record, {**base, "task": i})
+        ]
+    )
+    results = pd.DataFrame(
+        [{**base, "task": i, "outcome": r.outcome} for i, r in enumerate(block.records)]
+    )
+    found = diagnose(results, edges)
+    assert found.outcomes.loc[0, ["goal", "budget", "no-path"]].tolist() == [1.0, 0.0, 0.0]
+    every = found.edges[found.edges.patch == "all"].iloc[0]
+    attempts = sum(len(r.attempts) for r in block.records)
+    assert every.attempts == attempts and every.successes == attempts - 2
+    deletions = found.deletions.iloc[0]
+    assert (deletions.deletions, deletions.false_deletions, deletions.false_rate) == (2, 2, 1.0)
+    assert found.histogram.edges.sum() == len(found.per_edge[found.per_edge.traversable])
+    assert found.histogram.set_index("bin").loc["0.0-0.2", "edges"] == 1  # the failing edge
