@@ -12,6 +12,7 @@ from roughnav.roughmap.noise import (
     NoiseKind,
     add_noise,
     check_proportion,
+    noisy_patches,
     parse_noise_kind,
 )
 from roughnav.roughmap.roughmap import FREE, OCCUPIED, RoughMap
@@ -27,6 +28,7 @@ __all__ = [
     "RoughMap",
     "add_noise",
     "check_proportion",
+    "noisy_patches",
     "direction_index",
     "direction_one_hot",
     "parse_noise_kind",

@@ -98,6 +98,18 @@ NOISE_FUNCTIONS: dict[str, NoiseFn] = {
 }
 
 
+def noisy_patches(patches: np.ndarray, p: float, rng: np.random.Generator) -> np.ndarray:
+    """Flattened 3x3 patches with each entry flipped with probability p (map-noise
+    augmentation, issue 15): the flip kind at proportion q gets a patch entry wrong with
+    probability q / 2, so p = 0.05 mirrors flip 0.1."""
+    p = check_proportion(p)
+    patches = np.asarray(patches)
+    if p == 0:
+        return patches
+    flips = rng.random(patches.shape) < p
+    return np.where(flips, 1 - patches, patches).astype(patches.dtype)
+
+
 def add_noise(
     roughmap: RoughMap, q: float, kind: str = NoiseKind.FLIP, seed: int | np.random.Generator = 0
 ) -> RoughMap:

@@ -46,6 +46,12 @@ class ControllerConfig:
     """Goals are drawn at true distance 1..goal_distance from the start."""
     relabel_proportion: float = 0.5
     """Proportion p of sampled goals replaced by a generated panorama of the goal's patch."""
+    pool_noise: float = 0.0
+    """Relabel pool from noisy patches (issue 15, beyond the paper): each patch entry is
+    flipped with this probability before the CVAE generates the pool (0 = exact patches)."""
+    hindsight: float = 0.0
+    """Hindsight relabelling (issue 15, beyond the paper; discrete env): this proportion of
+    sampled transitions gets the cell the move reached as its goal (0 = the paper)."""
     pool_size: int = 4
     """Generated panoramas kept per cell for relabelling."""
     pool_refresh: int = 10_000

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -25,11 +25,11 @@ from roughnav.envs import ContinuousMazeEnv, DiscreteMazeEnv
 from roughnav.learned.controller.batches import KeyBatch, Learner, PanoramaSource, relabel_slots
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
-from roughnav.learned.controller.replay import IndexReplay, PixelReplay
+from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelReplay
 from roughnav.learned.precision import resolve_precision
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
-from roughnav.roughmap import RoughMap
+from roughnav.roughmap import RoughMap, noisy_patches
 from roughnav.sim import default_cache
 
 Progress = Callable[[int, int, dict[str, float]], None]
@@ -37,20 +37,25 @@ Progress = Callable[[int, int, dict[str, float]], None]
 ENVS = ("discrete", "continuous")
 
 
-def generate_pool(generator: Any, maze: Maze, pool_size: int, seed: int) -> np.ndarray:
-    """(n_cells, k, 8, H, W, 3) generated panoramas of every cell's exact patch.
+def generate_pool(
+    generator: Any, maze: Maze, pool_size: int, seed: int, patch_noise: float = 0.0
+) -> np.ndarray:
+    """(n_cells, k, 8, H, W, 3) generated panoramas of every cell's patch.
 
     k is ``pool_size`` for a generator that samples z (the paper), and 1 for a deterministic
-    one (``generator.deterministic``, e.g. decoding at z = 0): k copies of one image would
-    only pretend to be k goals.
+    one (``generator.deterministic``, e.g. decoding at z = 0) on exact patches: k copies of one
+    image would only pretend to be k goals. With ``patch_noise`` each draw's patches have
+    their entries flipped with that probability (a noisy relabel pool).
     """
-    if getattr(generator, "deterministic", False):
+    if getattr(generator, "deterministic", False) and patch_noise == 0:
         pool_size = 1
     rough = RoughMap.from_maze(maze)
     cells = maze.free_cells
-    patches = rough.patches[cells[:, 0], cells[:, 1]].reshape(len(cells), 9)
+    exact = rough.patches[cells[:, 0], cells[:, 1]].reshape(len(cells), 9)
+    noise_rng = np.random.default_rng([seed, 0x9015E])
     draws = []
     for k in range(pool_size):
+        patches = noisy_patches(exact, patch_noise, noise_rng)
         if hasattr(generator, "panoramas"):
             g = torch.Generator().manual_seed(seed * 1_000 + k)
             draws.append(_panoramas_with(generator, patches, g))
@@ -174,9 +179,23 @@ class CellMemory:
         self.replay.add(maze, self.cell, action, nxt, goal)
         self.cell = nxt
 
-    def sample(self, n: int, rng: np.random.Generator, p: float, pool: int) -> KeyBatch:
-        batch = self.replay.sample(n, rng)
+    def sample(
+        self, n: int, rng: np.random.Generator, p: float, pool: int, hindsight: float = 0.0
+    ) -> KeyBatch:
+        batch = hindsight_goals(self.replay.sample(n, rng), hindsight, rng)
         return KeyBatch.from_index(batch, relabel_slots(n, p, pool, rng))
+
+
+def hindsight_goals(batch: IndexBatch, proportion: float, rng: np.random.Generator) -> IndexBatch:
+    """A proportion of a batch's moving transitions relabelled with the cell they reached as
+    the goal (reward 0, done); a move into a wall is left alone."""
+    if proportion <= 0:
+        return batch
+    pick = (rng.random(len(batch.cell)) < proportion) & (batch.next_cell != batch.cell)
+    goal = np.where(pick, batch.next_cell, batch.goal_cell)
+    done = batch.next_cell == goal
+    reward = np.where(done, 0.0, -1.0).astype(np.float32)
+    return replace(batch, goal_cell=goal, done=done, reward=reward)
 
 
 class FrameMemory:
@@ -192,7 +211,9 @@ class FrameMemory:
     def add(self, maze: int, action: int, obs: np.ndarray, info: dict, goal: int, done: bool):
         self.replay.add(action, obs, maze, goal, done)
 
-    def sample(self, n: int, rng: np.random.Generator, p: float, pool: int) -> KeyBatch:
+    def sample(
+        self, n: int, rng: np.random.Generator, p: float, pool: int, hindsight: float = 0.0
+    ) -> KeyBatch:
         batch = self.replay.sample(n, rng)
         return KeyBatch.from_pixels(batch, relabel_slots(n, p, pool, rng))
 
@@ -224,6 +245,8 @@ def train_controller(
         raise ValueError(f"unknown env {env!r}: use one of {', '.join(ENVS)}")
     if config.relabel_proportion > 0 and generator is None:
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
+    if config.hindsight > 0 and env == "continuous":
+        raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
     with deterministic_torch():
         return _train(mazes, config, generator, progress, env)
 
@@ -262,7 +285,9 @@ def _train(
 
     def refresh_pools(round_: int) -> None:
         for i, maze in enumerate(mazes):
-            pools[i] = generate_pool(generator, maze, config.pool_size, config.seed + round_)
+            pools[i] = generate_pool(
+                generator, maze, config.pool_size, config.seed + round_, config.pool_noise
+            )
             if eval_views[i] is None:  # the curve keeps its first generated goals
                 eval_views[i] = pools[i][eval_sets[i][1], 0]
         learner.target_q.invalidate()
@@ -325,7 +350,9 @@ def _train(
         # Learn: a batch with relabelled goals, one double-DQN update, the target's update.
         if step >= config.learning_starts and step % config.update_every == 0:
             pool = pools[maze_i].shape[1] if pools[maze_i] is not None else 1
-            batch = memory.sample(config.batch_size, rng, config.relabel_proportion, pool)
+            batch = memory.sample(
+                config.batch_size, rng, config.relabel_proportion, pool, config.hindsight
+            )
             loss, accuracy = learner.update(batch)
             losses.append(loss)
             if accuracy is not None:

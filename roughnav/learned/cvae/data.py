@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from roughnav.maze import Maze, maze_from_spec
-from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
+from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot, noisy_patches
 from roughnav.sim import default_cache
 from roughnav.storage import atomic_write_bytes
 
@@ -61,12 +61,20 @@ class ViewDataset:
         s = self.samples if idx is None else self.samples[idx]
         return self._offsets[s[:, 0]] + s[:, 1]
 
-    def batch(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """uint8 views (B, H, W, 3), patches (B, 9) and direction one-hots (B, 8)."""
+    def batch(
+        self, idx: np.ndarray, patch_noise: float = 0.0, rng: np.random.Generator | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """uint8 views (B, H, W, 3), patches (B, 9) and direction one-hots (B, 8).
+
+        With ``patch_noise`` > 0 each patch entry is flipped with that probability (map-noise
+        augmentation): a noisy patch paired with the true view."""
         cells = self.flat_cells(idx)
         directions = self.samples[idx, 2]
         views = self.all_views[cells, directions]
-        return views, self.all_patches[cells], direction_one_hot(directions)
+        patches = self.all_patches[cells]
+        if patch_noise > 0:
+            patches = noisy_patches(patches, patch_noise, rng or np.random.default_rng(0))
+        return views, patches, direction_one_hot(directions)
 
     def __len__(self) -> int:
         return len(self.samples)

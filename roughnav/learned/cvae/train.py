@@ -55,6 +55,10 @@ class CVAEConfig:
     mean_weight: float = 0.0
     """Weight of a regression term: the decoder at z = 0 fits the view (BCE), which makes
     decode(0, c) the conditional mean of the views given c (NOTES 3's lead; 0 = the paper)."""
+    patch_noise: float = 0.0
+    """Map-noise augmentation (issue 15, beyond the paper): each entry of a training pair's
+    patch is flipped with this probability, so the CVAE learns the true view from a noisy
+    patch (0.05 mirrors the flip noise at 0.1; 0 = the paper)."""
     max_updates: int | None = None
     """Stop after this many updates (quick and smoke runs)."""
     seed: int = 0
@@ -264,7 +268,8 @@ def _train_cvae(
             if config.max_updates is not None and updates >= config.max_updates:
                 break
             idx = order[b * config.batch_size : (b + 1) * config.batch_size]
-            views, patches, dirs = dataset.batch(idx)
+            # Map-noise augmentation (patch_noise > 0): a noisy patch in, the true view out.
+            views, patches, dirs = dataset.batch(idx, config.patch_noise, rng)
             x = views_to_tensor(views)
             c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs))
             recon, mu, logvar = model(x, c, generator=sample_gen)
