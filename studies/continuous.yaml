@@ -6,6 +6,8 @@ study:
   paper: {section: "5.5", figure: "Figure 7"}
   claims: [continuous-her]
   env: continuous
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
   methods:
@@ -33,6 +35,7 @@ profiles:
     evaluation: {distances: [1], n_tasks: 2, budget: 20}
   quick: {}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     components:
       cvae: {config: paper}
       controller: {config: continuous, changes: {total_steps: 1000000}}

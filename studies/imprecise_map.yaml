@@ -7,6 +7,11 @@ study:
   paper: {section: "5.3", figure: "Figure 5"}
   claims: [imprecise-10, imprecise-scenarios]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
+  # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  navigator: authors
   groups:
     - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
   noise:
@@ -35,6 +40,7 @@ profiles:
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
   quick: {}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups: [{name: seen-15, train: ["15:0"], evaluate: ["15:0"]}]
     noise:
       - {proportion: 0.1, kind: flip}
@@ -53,3 +59,17 @@ profiles:
       controller: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}
+  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
+  # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
+  # 6,000 steps; the navigator explores on retries.
+  improved:
+    seeds: [0, 1, 2]
+    title: "Imprecise rough maps (improved: beyond the paper)"
+    groups:
+      - {name: seen-15, train: ["15:0", "15:10-13"], evaluate: ["15:0"]}
+    components:
+      cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
+      controller:
+        config: quick
+        changes: {total_steps: 6000, goal_distance: 3, hindsight: 0.5, pool_noise: 0.05}

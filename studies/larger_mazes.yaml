@@ -7,6 +7,11 @@ study:
   paper: {section: "Appendix A", table: "table_larger_mazes"}
   claims: [larger-mazes]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
+  # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  navigator: authors
   groups:
     - {name: test-17, train: ["15:0"], evaluate: ["17:0-4"]}
     - {name: test-19, train: ["15:0"], evaluate: ["19:0-4"]}
@@ -29,7 +34,24 @@ profiles:
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
   quick: {}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     components:
       cvae: {config: paper}
       controller: {config: paper}
     seeds: [0, 1, 2, 3, 4]
+  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
+  # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
+  # 6,000 steps; the navigator explores on retries.
+  improved:
+    seeds: [0, 1, 2]
+    title: "Generalisation to larger mazes (improved: beyond the paper)"
+    groups:
+      - {name: test-17, train: ["15:0-4"], evaluate: ["17:0-4"]}
+      - {name: test-19, train: ["15:0-4"], evaluate: ["19:0-4"]}
+      - {name: test-21, train: ["15:0-4"], evaluate: ["21:0-4"]}
+    components:
+      cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
+      controller:
+        config: quick
+        changes: {total_steps: 6000, goal_distance: 3, hindsight: 0.5, pool_noise: 0.05}

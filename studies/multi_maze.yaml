@@ -6,6 +6,8 @@ study:
   paper: {section: "Appendix A", figure: "multi-maze training"}
   claims: [multi-maze]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
   groups:
     - {name: one-13, train: ["13:0"], evaluate: ["13:10-14"]}
     - {name: five-13, train: ["13:0-4"], evaluate: ["13:10-14"]}
@@ -31,6 +33,7 @@ profiles:
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
   quick: {}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups:
       - {name: one-13, train: ["13:0"], evaluate: ["13:5-19"]}
       - {name: five-13, train: ["13:0-4"], evaluate: ["13:5-19"]}

@@ -7,6 +7,8 @@ study:
   paper: {section: "Appendix D", figure: "relabel proportion"}
   claims: [relabel-50]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
   methods:
@@ -30,6 +32,7 @@ profiles:
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
   quick: {}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     components:
       cvae: {config: paper}
       controller: {config: paper}

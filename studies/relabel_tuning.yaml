@@ -12,6 +12,8 @@ study:
   paper: {section: "Appendix D", figure: "relabel proportion"}
   claims: [relabel-50]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
   methods:
@@ -51,6 +53,7 @@ profiles:
       sampler: {kind: tpe, seed: 0}
       pruner: {kind: median, n_startup_trials: 3, n_warmup_steps: 1000}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     components:
       cvae: {config: paper}
       controller: {config: paper}

@@ -6,6 +6,11 @@ study:
   paper: {section: "5.2", figure: "Figure 4"}
   claims: [unseen-short, unseen-mapplanner]
   env: discrete
+  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  maze_style: paper
+  # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  navigator: authors
   groups:
     - {name: unseen-13, train: ["13:0"], evaluate: ["13:1-9"]}
   methods:
@@ -31,8 +36,9 @@ profiles:
       map-planner: {config: smoke}
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
-  quick: {}
+  quick: {seeds: [0, 1, 2]}
   paper:
+    navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups:
       - {name: unseen-13, train: ["13:0"], evaluate: ["13:1-19"]}
       - {name: unseen-15, train: ["15:0"], evaluate: ["15:1-19"]}
@@ -46,3 +52,19 @@ profiles:
       map-planner: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 2, 3, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}
+  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
+  # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
+  # 6,000 steps; the navigator explores on retries.
+  improved:
+    title: "Unseen mazes (improved: beyond the paper)"
+    seeds: [0, 1, 2]
+    groups:
+      - {name: unseen-13, train: ["13:0", "13:10-13"], evaluate: ["13:1-9"]}
+    components:
+      cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
+      controller:
+        config: quick
+        changes: {total_steps: 6000, goal_distance: 3, hindsight: 0.5, pool_noise: 0.05}
+      her: {config: quick}
+      map-planner: {config: quick}

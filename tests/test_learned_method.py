@@ -19,7 +19,12 @@ def checkpoints(tmp_path_factory):
     out = tmp_path_factory.mktemp("learned")
     cvae_cfg = replace(CVAE_CONFIGS["default"], epochs=1, max_updates=20)
     cvae = run_cvae_training(
-        cvae_cfg, out, n_views=400, data_mazes=((5, 0), (7, 0)), held_out=((7, 1),)
+        # Paper-style specs carry their style: (size, seed, "paper").
+        cvae_cfg,
+        out,
+        n_views=400,
+        data_mazes=((5, 0), (7, 0, "paper")),
+        held_out=((7, 1, "paper"),),
     )
     ctrl_cfg = with_changes(
         CONTROLLER_CONFIGS["quick"],
@@ -65,3 +70,22 @@ def test_missing_checkpoints_are_reported(tmp_path):
     method = make_method("our-oracle", controller=str(tmp_path / "none.pt"))
     with pytest.raises(RoughnavError, match="does not exist"):
         evaluate(method, [generate_maze(7, 0)], EvaluationConfig(distances=(1,), n_tasks=1))
+
+
+def test_sampled_landmarks_are_seeded_per_episode(checkpoints):
+    """The paper navigator samples z per view; batched and one-at-a-time runs still agree."""
+    from roughnav.evaluation.methods import navigator_for
+
+    cvae, ctrl = checkpoints
+    nav = navigator_for("discrete", {"navigator": "paper"})
+    method = make_method(
+        "our-oracle", controller=ctrl["checkpoint"], cvae=cvae["checkpoint"], navigator=nav
+    )
+    mazes = [generate_maze(7, 0)]
+    runs = [
+        evaluate(method, mazes, EvaluationConfig(distances=(1, 3), n_tasks=4, batched=batched))
+        for batched in (True, False)
+    ]
+    assert runs[0].results.equals(runs[1].results)
+    assert runs[0].edges.equals(runs[1].edges)
+    assert method.setup(mazes[0], None, None, 0).generator.samples_z

@@ -580,3 +580,55 @@ def test_maze_style_paper_names_every_generated_maze_of_the_study_in_that_style(
     bad = write_study(tmp_path, tiny_with(maze_style="rooms"), "bad.yaml")
     with pytest.raises(RoughnavError, match="maze_style"):
         resolve_study(bad)
+    # A tune objective without its own mazes keeps its default (each group's evaluation).
+    tuned = tiny_with(maze_style="paper")
+    tuned["study"]["tune"] = {
+        "space": {"map-planner.total_steps": {"type": "int", "low": 100, "high": 300}},
+        "objective": {"kind": "navigation"},
+    }
+    assert resolve_study(write_study(tmp_path, tuned, "tuned.yaml")).tune.objective.mazes == []
+
+
+def test_the_papers_studies_use_its_maze_style_and_its_navigator_in_paper():
+    for name in ("seen", "unseen", "ablation", "imprecise_map", "larger_mazes", "continuous"):
+        path = ROOT / "studies" / f"{name}.yaml"
+        quick, paper = resolve_study(path, "quick"), resolve_study(path, "paper")
+        assert quick.maze_style == paper.maze_style == "paper", name
+        assert paper.navigator == "paper" and quick.navigator in ("paper", "authors"), name
+        assert all(r.startswith("paper:") for g in paper.groups for r in g.evaluate), name
+
+
+def test_the_studys_navigator_and_its_options_reach_the_planning_methods(tmp_path):
+    from roughnav.pipeline.stages import unit_method
+
+    doc = tiny_with(navigator="paper", navigator_options={"retry_epsilon": 0.25})
+    doc["study"]["methods"] = [
+        {"name": "scripted"},
+        {"name": "scripted-authors", "method": "scripted", "options": {"navigator": "authors"}},
+        {"name": "random"},
+    ]
+    units = expand(resolve_study(write_study(tmp_path, doc)), PIPELINE)
+    built = {
+        u.spec["method"]["name"]: unit_method(u.spec, {}) for u in units if u.stage == "evaluate"
+    }
+    paper, authors = built["scripted"].navigator, built["scripted-authors"].navigator
+    assert (paper.max_failures, paper.persist_deletions, paper.retry_epsilon) == (0, False, 0.25)
+    assert (authors.max_failures, authors.persist_deletions) == (10, True)
+    assert authors.retry_epsilon == 0.25  # the study's option, under the method's navigator
+    bad = tiny_with(navigator_options={"epsilon": 0.1})
+    with pytest.raises(RoughnavError, match="navigator_options: unknown key 'epsilon'"):
+        resolve_study(write_study(tmp_path, bad, "bad.yaml"))
+    bad = tiny_with(navigator="fast")
+    with pytest.raises(RoughnavError, match="study.navigator: .*'paper' or 'authors'"):
+        resolve_study(write_study(tmp_path, bad, "bad2.yaml"))
+
+
+def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
+    path = write_study(tmp_path, TINY)
+    args = ["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "--json"]
+    assert main([*args, "--method", "random"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["units"]["computed"] == 3  # two seeds' random evaluations and the report
+    assert main([*args, "--method", "her"]) == 2
+    err = capsys.readouterr().err
+    assert "--method 'her' is not a method of tiny (use random, scripted, map-planner)" in err

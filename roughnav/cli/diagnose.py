@@ -49,6 +49,10 @@ def diagnose(
     from roughnav.report.study import evaluate_runs, unit_tables
     from roughnav.tracking import tracking_uri
 
+    if name.endswith((".yaml", ".yml")) and Path(name).is_file():  # a study file: its name
+        from roughnav.pipeline.study import load_study_file
+
+        name = str(load_study_file(name).study.get("name", Path(name).stem))
     uri = tracking_uri(_workspace(workspace).root)
     runs, parent, _ = evaluate_runs(uri, name, profile=profile)
     tables, failures = unit_tables(uri, runs, ("results", "edges"))

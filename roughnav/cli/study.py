@@ -103,12 +103,17 @@ def run(
     quiet: bool = typer.Option(
         False, "--quiet", "-q", help="Plain lines, one per finished unit, no bars."
     ),
+    method: list[str] | None = typer.Option(
+        None, "--method", help="Run only these of the study's methods (repeatable)."
+    ),
 ) -> None:
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
     from roughnav.cli.display import make_display
     from roughnav.pipeline import run_study
 
     path, study, pipeline = _load(name, profile)
+    if method:
+        study = only_methods(study, method)
     ws = _workspace(workspace)
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
         summary = run_study(
@@ -140,6 +145,17 @@ def run(
             typer.echo(f"{summary.statuses[unit]}: {unit}: {last}")
     if summary.failed or counts["blocked"]:
         raise typer.Exit(1)
+
+
+def only_methods(study: Any, names: list[str]) -> Any:
+    """The study restricted to the named methods (a one-line error for an unknown name)."""
+    known = [m.name for m in study.methods]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise RoughnavError(
+            f"--method {unknown[0]!r} is not a method of {study.name} (use {', '.join(known)})"
+        )
+    return study.model_copy(update={"methods": [m for m in study.methods if m.name in names]})
 
 
 @study_app.command("status")

@@ -33,7 +33,7 @@ from roughnav.learned.cvae import (
     train_cvae,
 )
 from roughnav.learned.precision import runtime_info
-from roughnav.maze import CVAE_SEEDS, CVAE_SIZES, generate_maze
+from roughnav.maze import CVAE_SEEDS, CVAE_SIZES, maze_from_spec
 from roughnav.maze.specs import as_mazes
 
 #: CVAE training mazes (Appendix B: sizes <= 13, 10 mazes a size).
@@ -49,8 +49,8 @@ def run_cvae_training(
     out_dir: str | os.PathLike[str],
     n_views: int = 22_000,
     data_seed: int = 0,
-    data_mazes: Sequence[tuple[int, int]] = CVAE_DATA_MAZES,
-    held_out: Sequence[tuple[int, int]] = HELD_OUT_MAZES,
+    data_mazes: Sequence[tuple] = CVAE_DATA_MAZES,
+    held_out: Sequence[tuple] = HELD_OUT_MAZES,
     progress: Callable[[int, int], None] | None = None,
     dataset_path: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
@@ -62,7 +62,7 @@ def run_cvae_training(
     else:
         dataset = collect_views(tuple(data_mazes), n_views, seed=data_seed)
         data_path = dataset.save(out / "cvae-data.npz")
-    held_mazes = [generate_maze(size, seed) for size, seed in held_out]
+    held_mazes = [maze_from_spec(spec) for spec in held_out]
     held_views = all_cell_views(tuple(held_out))
 
     def evaluate(model: Any, epoch: int) -> dict[str, float]:

@@ -122,6 +122,25 @@ def train(
     return _trained(summary)
 
 
+def unit_method(spec: dict[str, Any], checkpoints: dict[str, str]) -> Any:
+    """An evaluate unit's method: its entry's options over the study's navigator options
+    (planning methods only), under the study's named navigator."""
+    entry = spec["method"]
+    name = entry["method"] or entry["name"]
+    options = dict(entry["options"])
+    if entry.get("entry") is None and name in ("our-oracle", "our-pred", "scripted"):
+        options = {**spec.get("navigator_options", {}), **options}
+    return build_method(
+        name,
+        entry.get("entry"),
+        entry["name"],
+        options,
+        spec["env"],
+        checkpoints,
+        navigator=spec.get("navigator"),
+    )
+
+
 def evaluate(
     spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
 ) -> dict[str, Any]:
@@ -130,18 +149,8 @@ def evaluate(
     from roughnav.evaluation import evaluate as run_evaluation
     from roughnav.roughmap import NoiseKind
 
-    entry = spec["method"]
-    name = entry["method"] or entry["name"]
     checkpoints = {c: str(inputs[k].output("checkpoint")) for c, k in spec["trained"].items()}
-    method = build_method(
-        name,
-        entry.get("entry"),
-        entry["name"],
-        entry["options"],
-        spec["env"],
-        checkpoints,
-        navigator=spec.get("navigator"),
-    )
+    method = unit_method(spec, checkpoints)
     ev = spec["evaluation"]
     noise = spec["noise"]
     config = EvaluationConfig(

@@ -280,6 +280,9 @@ class Study(Strict):
     wins): paper (delete at the first failure, a fresh map per task, z sampled per view) or
     authors (the authors' code); none: the env's defaults (the authors' counts, z as the CVAE
     config has it)."""
+    navigator_options: dict[str, Any] = {}
+    """Navigator settings for every planning method over the named navigator's
+    (max_failures, persist_deletions, landmark_z, retry_epsilon); a method's options win."""
     maze_style: Literal["labmaze", "paper"] = "labmaze"
     """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
     and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""
@@ -320,7 +323,11 @@ class Study(Strict):
                 data["cvae_data"].get(key, CVAEData.model_fields[key].default)
             )
         tune = data.get("tune")
-        if isinstance(tune, dict) and isinstance(tune.get("objective"), dict):
+        if (
+            isinstance(tune, dict)
+            and isinstance(tune.get("objective"), dict)
+            and "mazes" in tune["objective"]
+        ):
             objective = tune["objective"]
             data["tune"] = {
                 **tune,
@@ -352,6 +359,21 @@ class Study(Strict):
                 raise ValueError(f"unknown component {name!r}: use one of {allowed}")
             check_component_changes(name, component.config, component.changes)
         return components
+
+    @field_validator("navigator_options")
+    @classmethod
+    def _navigator_options(cls, options: dict[str, Any]) -> dict[str, Any]:
+        from roughnav.evaluation.methods import navigator_for
+
+        allowed = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon"}
+        unknown = sorted(set(options) - allowed)
+        if unknown:
+            raise ValueError(f"unknown key {unknown[0]!r}: use {', '.join(sorted(allowed))}")
+        try:
+            navigator_for("discrete", dict(options))
+        except RoughnavError as error:
+            raise ValueError(str(error)) from None
+        return options
 
     @model_validator(mode="after")
     def _consistent(self) -> Study:

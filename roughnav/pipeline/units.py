@@ -172,6 +172,7 @@ def expand(
                         "env": study.env,
                         "trained": trained,
                         "navigator": study.navigator,
+                        "navigator_options": study.navigator_options,
                     }
                     tag = f"q{noise.proportion:g}-{noise.kind.value}"
                     name = f"evaluate/{method.name}/{group.name}/{tag}/seed{seed}"

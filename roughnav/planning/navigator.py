@@ -47,6 +47,7 @@ from roughnav.planning.topomap import (
     TILE_MAX_FAILURES,
     TopologicalMap,
 )
+from roughnav.roughmap import N_DIRECTIONS
 from roughnav.sim.renderer import cell_centre
 
 
@@ -168,7 +169,18 @@ class EpisodeRecord:
     """The directed edges this episode deleted."""
 
 
-Episode = Generator[ActRequest | ReachRequest, Any, EpisodeRecord]
+@dataclass(frozen=True)
+class LandmarkRequest:
+    """The episode asks a z-sampling generator for a landmark's panorama: the patch and the
+    episode's own draws of z (one per view), so many episodes' requests decode in one batch."""
+
+    generator: Any
+    patch: np.ndarray
+    z: np.ndarray
+
+
+Request = ActRequest | ReachRequest | LandmarkRequest
+Episode = Generator[Request, Any, EpisodeRecord]
 
 
 class _Robot:
@@ -265,10 +277,13 @@ def _return_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: Navigat
 
 def _landmark(
     generator: LandmarkGenerator, topomap: TopologicalMap, cell: Cell, rng: np.random.Generator
-) -> np.ndarray:
-    """The generated panorama of a landmark; a sampling generator draws its z from rng."""
+) -> Any:
+    """The generated panorama of a landmark. A z-sampling generator's z is drawn from the
+    episode's rng and the decoding is requested, so that lockstep batches it."""
     if getattr(generator, "samples_z", False):
-        return generator.landmark(topomap.roughmap, cell, rng=rng)  # type: ignore[call-arg]
+        latent = generator.model.arch.latent  # type: ignore[attr-defined]
+        z = rng.standard_normal((N_DIRECTIONS, latent)).astype(np.float32)
+        return (yield LandmarkRequest(generator, topomap.roughmap.patch(cell), z))
     return generator.landmark(topomap.roughmap, cell)
 
 
@@ -324,7 +339,7 @@ def navigate(
                 break
         else:
             landmark = plan[position]
-        goal_view = _landmark(generator, topomap, landmark, rng)
+        goal_view = yield from _landmark(generator, topomap, landmark, rng)
         retry = config.planner is Planner.DYNAMIC and topomap.failures(believed, landmark) > 0
         epsilon = config.retry_epsilon if retry else 0.0
         reached = yield from _go_to(robot, goal_view, landmark, config, rng, epsilon)
@@ -350,14 +365,14 @@ def navigate(
 
 
 def run_lockstep(
-    episodes: Sequence[Generator[ActRequest | ReachRequest, Any, Any]],
+    episodes: Sequence[Generator[Request, Any, Any]],
     controller: LocalController,
     keys: Sequence[int] | None = None,
 ) -> list[Any]:
     """Drive episode generators together, batching their requests; returns their results."""
     keys = list(range(len(episodes))) if keys is None else list(keys)
     results: list[Any] = [None] * len(episodes)
-    pending: dict[int, ActRequest | ReachRequest] = {}
+    pending: dict[int, Request] = {}
 
     def advance(i: int, answer: Any) -> None:
         try:
@@ -372,7 +387,21 @@ def run_lockstep(
         ids = sorted(pending)
         acts = [i for i in ids if isinstance(pending[i], ActRequest)]
         reaches = [i for i in ids if isinstance(pending[i], ReachRequest)]
+        landmarks = [i for i in ids if isinstance(pending[i], LandmarkRequest)]
         answers: dict[int, Any] = {}
+        by_generator: dict[int, list[int]] = {}
+        for i in landmarks:
+            by_generator.setdefault(id(pending[i].generator), []).append(i)
+        for rows in by_generator.values():
+            generator = pending[rows[0]].generator
+            patches = np.stack([pending[i].patch.reshape(9) for i in rows])
+            views = generator.views(
+                np.repeat(patches, N_DIRECTIONS, axis=0),
+                np.tile(np.arange(N_DIRECTIONS), len(rows)),
+                z=np.concatenate([pending[i].z for i in rows]),
+            )
+            panoramas = views.reshape(len(rows), N_DIRECTIONS, *views.shape[1:])
+            answers.update(zip(rows, panoramas, strict=True))
         if acts and isinstance(controller, StateController):
             states = np.array([pending[i].state for i in acts], dtype=np.float32)
             goal_states = np.array([pending[i].goal_state for i in acts], dtype=np.float32)
