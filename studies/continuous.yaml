@@ -8,6 +8,9 @@ study:
   env: continuous
   # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
   maze_style: paper
+  # quick: the authors' navigator (more than 3 failures in the continuous env, kept in a
+  # block, z sampled per view); paper: the paper's.
+  navigator: authors
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
   methods:

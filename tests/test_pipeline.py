@@ -594,8 +594,16 @@ def test_the_papers_studies_use_its_maze_style_and_its_navigator_in_paper():
         path = ROOT / "studies" / f"{name}.yaml"
         quick, paper = resolve_study(path, "quick"), resolve_study(path, "paper")
         assert quick.maze_style == paper.maze_style == "paper", name
-        assert paper.navigator == "paper" and quick.navigator in ("paper", "authors"), name
+        assert paper.navigator == "paper" and quick.navigator == "authors", name
         assert all(r.startswith("paper:") for g in paper.groups for r in g.evaluate), name
+        if name != "continuous":  # improved: labelled beyond the paper, run on 3 seeds
+            improved = resolve_study(path, "improved")
+            assert "beyond the paper" in improved.title and len(improved.seeds) >= 3, name
+            assert "BEYOND THE PAPER" in path.read_text(), name
+    from roughnav.report.study import beyond_paper_note
+
+    assert "Beyond the paper: the improved profile" in beyond_paper_note("improved, quick")
+    assert beyond_paper_note("quick") is None and beyond_paper_note("-") is None
 
 
 def test_the_studys_navigator_and_its_options_reach_the_planning_methods(tmp_path):
@@ -632,3 +640,23 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert main([*args, "--method", "her"]) == 2
     err = capsys.readouterr().err
     assert "--method 'her' is not a method of tiny (use random, scripted, map-planner)" in err
+
+
+def test_diagnose_reads_the_edge_tables_of_a_tracked_study(finished, tmp_path, capsys):
+    path, workspace, _ = finished
+    args = ["diagnose", str(path), "--workspace", str(workspace.root), "--out", str(tmp_path)]
+    assert main([*args, "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["study"] == "tiny"
+    assert payload["scripted/edge_success"] == 1.0  # the instruments never fail an edge
+    assert payload["scripted/false_deletion_rate"] != payload["scripted/false_deletion_rate"]
+    assert {Path(p).name for p in payload["files"]} == {
+        "diagnosis.md",
+        "edges.csv",
+        "edge_success.png",
+        "outcomes.png",
+    }
+    text = (tmp_path / "diagnosis.md").read_text()
+    assert "| random | 1 | 16 |" in text  # 2 seeds x 2 mazes x 4 tasks at distance 1
+    assert main([*args, "--method", "her"]) == 2
+    assert "--method her: not in the study's runs" in capsys.readouterr().err

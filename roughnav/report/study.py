@@ -27,6 +27,13 @@ from roughnav.report.intervals import (
 from roughnav.storage import atomic_write_text
 
 SERIES = ("method", "noise", "noise_kind", "group")
+#: Profiles whose methods go beyond the paper (issue 15): their reports say so at the top.
+BEYOND_PAPER = {"improved"}
+BEYOND_PAPER_NOTE = (
+    "Beyond the paper: the {profile} profile adds roughnav's levers (map-noise augmented "
+    "CVAE, noisy relabel pool, goals 1..3 tiles away with hindsight, five training mazes, a "
+    "longer schedule); its numbers are not the paper's method."
+)
 
 
 def results_from_mlflow(
@@ -149,6 +156,12 @@ def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
     }
 
 
+def beyond_paper_note(profiles: str) -> str | None:
+    """The report's warning when the runs' profiles (comma-separated) go beyond the paper."""
+    beyond = sorted(set(profiles.split(", ")) & BEYOND_PAPER)
+    return BEYOND_PAPER_NOTE.format(profile=", ".join(beyond)) if beyond else None
+
+
 def _label(row: pd.Series, varying: list[str]) -> str:
     parts = [str(row["method"])]
     if "noise" in varying or "noise_kind" in varying:
@@ -261,7 +274,9 @@ def build_report(
     out = Path(out_dir)
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
-    text = f"# {title or study}\n\n" + markdown_table(table)
+    note = beyond_paper_note(provenance["table"]["profile"])
+    text = f"# {title or study}\n\n" + (f"**{note}**\n\n" if note else "")
+    text += markdown_table(table)
     from roughnav.report.curves import curves_figure, final_success, training_curves
 
     curves = training_curves(uri, parent, provenance["experiment_id"])
@@ -321,6 +336,7 @@ def build_report(
             "title": title or study,
             "study": study,
             "profile": profile,
+            "beyond_paper": note,
             "tracking": uri,
             "experiment_id": provenance["experiment_id"],
             "parent_run_id": parent,
