@@ -640,6 +640,10 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert main([*args, "--method", "her"]) == 2
     err = capsys.readouterr().err
     assert "--method 'her' is not a method of tiny (use random, scripted, map-planner)" in err
+    assert main([*args, "--method", "random", "--seed", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["units"]["cached"] == 1  # seed 1's evaluation
+    assert main([*args, "--seed", "7"]) == 2
+    assert "--seed 7 is not a seed of tiny (use 0, 1)" in capsys.readouterr().err
 
 
 def test_diagnose_reads_the_edge_tables_of_a_tracked_study(finished, tmp_path, capsys):

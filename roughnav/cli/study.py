@@ -106,6 +106,9 @@ def run(
     method: list[str] | None = typer.Option(
         None, "--method", help="Run only these of the study's methods (repeatable)."
     ),
+    seed: list[int] | None = typer.Option(
+        None, "--seed", help="Run only these of the study's training seeds (repeatable)."
+    ),
 ) -> None:
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
     from roughnav.cli.display import make_display
@@ -114,6 +117,8 @@ def run(
     path, study, pipeline = _load(name, profile)
     if method:
         study = only_methods(study, method)
+    if seed:
+        study = only_seeds(study, seed)
     ws = _workspace(workspace)
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
         summary = run_study(
@@ -156,6 +161,15 @@ def only_methods(study: Any, names: list[str]) -> Any:
             f"--method {unknown[0]!r} is not a method of {study.name} (use {', '.join(known)})"
         )
     return study.model_copy(update={"methods": [m for m in study.methods if m.name in names]})
+
+
+def only_seeds(study: Any, seeds: list[int]) -> Any:
+    """The study restricted to some of its training seeds (a one-line error otherwise)."""
+    unknown = [s for s in seeds if s not in study.seeds]
+    if unknown:
+        allowed = ", ".join(map(str, study.seeds))
+        raise RoughnavError(f"--seed {unknown[0]} is not a seed of {study.name} (use {allowed})")
+    return study.model_copy(update={"seeds": [s for s in study.seeds if s in seeds]})
 
 
 @study_app.command("status")
