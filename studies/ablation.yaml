@@ -43,7 +43,7 @@ profiles:
   # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
-  # 6,000 steps; the navigator explores on retries.
+  # 6,000 steps, three seeds; the navigator is quick's (authors).
   improved:
     seeds: [0, 1, 2]
     title: "Ablations of the topological map (improved: beyond the paper)"
