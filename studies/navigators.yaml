@@ -33,3 +33,10 @@ profiles:
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
   quick: {}
+  paper:
+    groups: [{name: unseen-13, train: ["13:0"], evaluate: ["13:1-19"]}]
+    components:
+      cvae: {config: paper}
+      controller: {config: paper}
+    seeds: [0, 1, 2, 3, 4]
+    evaluation: {distances: [1, 2, 3, 5, 10, 15, 20, 25, 30]}
