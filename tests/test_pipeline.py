@@ -646,8 +646,11 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert "--seed 7 is not a seed of tiny (use 0, 1)" in capsys.readouterr().err
 
 
-def test_diagnose_reads_the_edge_tables_of_a_tracked_study(finished, tmp_path, capsys):
-    path, workspace, _ = finished
+def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys):
+    doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}])
+    path = write_study(tmp_path, doc)
+    workspace = Workspace(tmp_path / "ws")
+    run_study(resolve_study(path), PIPELINE, workspace)
     args = ["diagnose", str(path), "--workspace", str(workspace.root), "--out", str(tmp_path)]
     assert main([*args, "--json"]) == 0
     payload = json.loads(capsys.readouterr().out)
