@@ -169,3 +169,13 @@ def test_the_diagnosis_counts_outcomes_edges_and_false_deletions():
     assert (deletions.deletions, deletions.false_deletions, deletions.false_rate) == (2, 2, 1.0)
     assert found.histogram.edges.sum() == len(found.per_edge[found.per_edge.traversable])
     assert found.histogram.set_index("bin").loc["0.0-0.2", "edges"] == 1  # the failing edge
+
+
+def test_cli_evaluate_takes_paper_style_mazes(capsys):
+    import json
+
+    from roughnav.cli import main
+
+    args = ["evaluate", "--method", "scripted", "--mazes", "paper:9:0", "--distances", "1,3"]
+    assert main([*args, "--tasks", "3", "--navigator", "paper", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mazes"] == ["corridor-9-0"]

@@ -278,14 +278,20 @@ def evaluate(
 
 
 def _labmaze_ref(spec: str) -> str:
-    """The spec itself, checked with the --mazes wording of its errors."""
-    parse_maze_spec(spec)
+    """The spec itself, checked with the --mazes wording of its errors ('SIZE:SEEDS', or
+    'STYLE:SIZE:SEEDS' for a maze style such as paper:13:0-4)."""
+    from roughnav.pipeline.registry import split_style
+
+    parse_maze_spec(split_style(spec)[1])
     return spec
 
 
 def _first_labmaze(ref: str) -> str:
-    size, seeds = parse_maze_spec(ref)
-    return f"{size}:{seeds[0]}"
+    from roughnav.pipeline.registry import split_style
+
+    style, spec = split_style(ref)
+    size, seeds = parse_maze_spec(spec)
+    return f"{size}:{seeds[0]}" if style == "labmaze" else f"{style}:{size}:{seeds[0]}"
 
 
 def _per_seed(paths: list[Path] | None, seeds: tuple[int, ...], flag: str, method: str):
