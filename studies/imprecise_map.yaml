@@ -38,7 +38,7 @@ profiles:
       controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
-  quick: {}
+  quick: {seeds: [0, 1, 2]}  # three training seeds (issue 15: a unit costs minutes)
   paper:
     navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups: [{name: seen-15, train: ["15:0"], evaluate: ["15:0"]}]

@@ -120,6 +120,8 @@ def test_the_failure_record_names_the_failing_edge_and_the_outcome():
             "dst": "1,3",
             "attempts": 1,
             "successes": 0,
+            "lost_attempts": 0,
+            "lost_successes": 0,
             "deleted": True,
             "traversable": True,
             "patch_wrong": False,
@@ -179,3 +181,40 @@ def test_cli_evaluate_takes_paper_style_mazes(capsys):
     args = ["evaluate", "--method", "scripted", "--mazes", "paper:9:0", "--distances", "1,3"]
     assert main([*args, "--tasks", "3", "--navigator", "paper", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["mazes"] == ["corridor-9-0"]
+
+
+def test_an_attempt_after_a_failed_way_back_is_recorded_as_lost():
+    room = parse_dmlab("*******\n*     *\n*     *\n*     *\n*******\n", "room.txt")
+    env = DiscreteMazeEnv(maze=room)
+    # (2,2) -> (2,3) fails with a move off to another free neighbour (no wall to bump), and
+    # the way back from there fails too: the robot's next attempt starts off its belief.
+    failing = {((2, 2), (2, 3))}
+    controller = ScriptedController(room, env.panoramas, failing)
+    wrong = room.step((2, 2), controller._failure_action((2, 2), _move((2, 2), (2, 3))))
+    assert wrong not in ((2, 2), (2, 3))
+    controller = ScriptedController(room, env.panoramas, failing | {(wrong, (2, 2))})
+    nav = navigator_for("discrete", {"navigator": "authors"})
+    setup = MethodSetup(controller, GroundTruthGenerator(room, env.panoramas), nav)
+    tasks = (Task(2, 0, (2, 2), (2, 4)),)
+    outcome = BlockOutcome(maze=room, train_seed=0, distance=2, tasks=tasks)
+    block = _block(outcome, setup, RoughMap.from_maze(room), env.panoramas, EvaluationConfig())
+    record = run_lockstep([block], controller)[0].records[0]
+    assert record.attempts[0] == ((2, 2), (2, 3), False) and record.lost[0] is False
+    assert record.lost[1] is True and record.attempts[1][0] == (2, 2)
+    assert len(record.lost) == len(record.attempts)
+    rows = edge_rows(room, RoughMap.from_maze(room), record, {"method": "scripted"})
+    assert sum(r["lost_attempts"] for r in rows) == sum(record.lost)
+    assert all(r["lost_successes"] <= r["lost_attempts"] <= r["attempts"] for r in rows)
+    base = {"maze_size": 7, "maze": "room", "train_seed": 0, "distance": 2, "task": 0}
+    import pandas as pd
+
+    edges = pd.DataFrame([{**row, **base} for row in rows])
+    results = pd.DataFrame([{**base, "method": "scripted", "outcome": record.outcome}])
+    belief = diagnose(results, edges).belief.iloc[0]
+    assert belief.lost == sum(record.lost) and belief.lost_share == belief.lost / len(record.lost)
+
+
+def _move(a, b):
+    from roughnav.maze import MOVES
+
+    return MOVES.index((b[0] - a[0], b[1] - a[1]))

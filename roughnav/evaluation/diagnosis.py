@@ -8,6 +8,8 @@ no-path) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COL
   truly traversable edges), split by whether the landmark's rough patch was wrong;
 - deletions: how many deletions hit a truly traversable edge (a false deletion: the
   controller failed an edge that exists) and how many removed a fake corridor;
+- belief: the share of attempts begun off the believed cell (lost: a failed way back left
+  the belief wrong) and the success of attempts begun on it and off it;
 - histogram: directed edges pooled over a unit's episodes, binned by their success rate.
 """
 
@@ -34,6 +36,8 @@ class Diagnosis:
     """method, deletions, false deletions (traversable), their rate, fake corridors cut."""
     histogram: pd.DataFrame
     """method, bin, directed edges whose pooled success rate falls in it."""
+    belief: pd.DataFrame
+    """method, attempts, lost (begun off the believed cell), their share, success on / off."""
     per_edge: pd.DataFrame
     """method, maze, train_seed, src, dst: pooled attempts, successes, rate, traversable."""
 
@@ -44,6 +48,8 @@ class Diagnosis:
             out[f"{row.method}/edge_success"] = float(row.success)
         for _, row in self.deletions.iterrows():
             out[f"{row.method}/false_deletion_rate"] = float(row.false_rate)
+        for _, row in self.belief.iterrows():
+            out[f"{row.method}/lost_share"] = float(row.lost_share)
         return out
 
 
@@ -102,6 +108,31 @@ def deletion_table(edges: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=columns)
 
 
+def belief_table(edges: pd.DataFrame) -> pd.DataFrame:
+    """Attempts begun off the believed cell (lost) and the success on and off it, per method.
+
+    Edge tables written before these columns existed count no attempt as lost."""
+    columns = ["method", "attempts", "lost", "lost_share", "success_on", "success_lost"]
+    rows = []
+    for method, frame in edges.groupby("method", sort=True):
+        attempts = int(frame.attempts.sum())
+        successes = int(frame.successes.sum())
+        lost = int(frame.get("lost_attempts", pd.Series(0, index=frame.index)).sum())
+        lost_ok = int(frame.get("lost_successes", pd.Series(0, index=frame.index)).sum())
+        on = attempts - lost
+        rows.append(
+            {
+                "method": method,
+                "attempts": attempts,
+                "lost": lost,
+                "lost_share": lost / attempts if attempts else float("nan"),
+                "success_on": (successes - lost_ok) / on if on else float("nan"),
+                "success_lost": lost_ok / lost if lost else float("nan"),
+            }
+        )
+    return pd.DataFrame(rows, columns=columns)
+
+
 def pooled_edges(edges: pd.DataFrame) -> pd.DataFrame:
     """Each directed edge's attempts and successes pooled over a unit's episodes."""
     keys = ["method", "maze", "train_seed", "src", "dst"]
@@ -143,4 +174,5 @@ def diagnose(results: pd.DataFrame, edges: pd.DataFrame) -> Diagnosis:
         deletions=deletion_table(edges),
         histogram=histogram_table(per_edge),
         per_edge=per_edge,
+        belief=belief_table(edges),
     )

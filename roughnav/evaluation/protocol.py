@@ -91,6 +91,8 @@ EDGE_COLUMNS = (
     "dst",
     "attempts",
     "successes",
+    "lost_attempts",
+    "lost_successes",
     "deleted",
     "traversable",
     "patch_wrong",
@@ -120,19 +122,23 @@ def edge_rows(
     base: dict[str, Any],
     exact: RoughMap | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per directed edge an episode tried or deleted: attempts, successes, deleted,
-    truly traversable, and whether the target's rough patch is wrong."""
+    """One row per directed edge an episode tried or deleted: attempts, successes, those begun
+    off the believed cell (lost), deleted, truly traversable, and whether the target's rough
+    patch is wrong."""
     exact = exact if exact is not None else RoughMap.from_maze(maze)
     tally: dict[tuple, list[int]] = {}
-    for a, b, reached in record.attempts:
-        counts = tally.setdefault((a, b), [0, 0])
+    lost_flags = record.lost or [False] * len(record.attempts)
+    for (a, b, reached), lost in zip(record.attempts, lost_flags, strict=True):
+        counts = tally.setdefault((a, b), [0, 0, 0, 0])
         counts[0] += 1
         counts[1] += int(reached)
+        counts[2] += int(lost)
+        counts[3] += int(lost and reached)
     deleted = set(record.deleted)
     for edge in deleted:
-        tally.setdefault(edge, [0, 0])
+        tally.setdefault(edge, [0, 0, 0, 0])
     rows = []
-    for (a, b), (attempts, successes) in sorted(tally.items()):
+    for (a, b), (attempts, successes, lost, lost_successes) in sorted(tally.items()):
         rows.append(
             {
                 **base,
@@ -140,6 +146,8 @@ def edge_rows(
                 "dst": f"{b[0]},{b[1]}",
                 "attempts": attempts,
                 "successes": successes,
+                "lost_attempts": lost,
+                "lost_successes": lost_successes,
                 "deleted": (a, b) in deleted,
                 "traversable": bool(maze.is_free(a) and maze.is_free(b)),
                 "patch_wrong": bool(np.any(roughmap.patch(b) != exact.patch(b))),

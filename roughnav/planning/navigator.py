@@ -165,6 +165,9 @@ class EpisodeRecord:
     failed_landmarks: list[Cell] = field(default_factory=list)
     attempts: list[tuple[Cell, Cell, bool]] = field(default_factory=list)
     """Every landmark attempt: (believed cell, landmark, reached)."""
+    lost: list[bool] = field(default_factory=list)
+    """Per attempt: the robot did not stand on the believed cell when it began (a failed way
+    back leaves the belief wrong, and the next failure is charged to an edge not tried)."""
     deleted: list[tuple[Cell, Cell]] = field(default_factory=list)
     """The directed edges this episode deleted."""
 
@@ -342,8 +345,10 @@ def navigate(
         goal_view = yield from _landmark(generator, topomap, landmark, rng)
         retry = config.planner is Planner.DYNAMIC and topomap.failures(believed, landmark) > 0
         epsilon = config.retry_epsilon if retry else 0.0
+        lost = robot.info["cell"] != believed
         reached = yield from _go_to(robot, goal_view, landmark, config, rng, epsilon)
         record.attempts.append((believed, landmark, bool(reached)))
+        record.lost.append(bool(lost))
         if reached:
             previous, believed = believed, landmark
             memory[landmark] = robot.obs

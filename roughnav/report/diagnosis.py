@@ -71,6 +71,10 @@ def diagnosis_markdown(diagnosis: Diagnosis, title: str) -> str:
         "A false deletion removed a truly traversable edge (the controller failed an edge that "
         "exists); a fake corridor cut removed an edge the rough map invented.",
         _fmt(diagnosis.deletions),
+        "## Lost: attempts begun off the believed cell",
+        "A failed way back to the previous landmark leaves the robot elsewhere than the map "
+        "believes; its next attempt is charged to an edge it did not start from.",
+        _fmt(diagnosis.belief),
         "## Directed edges by pooled success rate",
         _fmt(diagnosis.histogram),
     ]
