@@ -89,3 +89,26 @@ def test_sampled_landmarks_are_seeded_per_episode(checkpoints):
     assert runs[0].results.equals(runs[1].results)
     assert runs[0].edges.equals(runs[1].edges)
     assert method.setup(mazes[0], None, None, 0).generator.samples_z
+
+
+def test_true_landmarks_instrument_hands_the_navigator_the_real_views(checkpoints, capsys):
+    from roughnav.envs import DiscreteMazeEnv
+    from roughnav.planning import GroundTruthGenerator
+    from roughnav.roughmap import RoughMap
+
+    cvae, ctrl = checkpoints
+    maze = generate_maze(7, 0)
+    panoramas = DiscreteMazeEnv(maze=maze).panoramas
+    truth = make_method("our-oracle", controller=ctrl["checkpoint"], landmarks="truth")
+    setup = truth.setup(maze, RoughMap.from_maze(maze), panoramas, 0)
+    assert isinstance(setup.generator, GroundTruthGenerator)
+    cell = tuple(int(v) for v in maze.free_cells[3])
+    view = setup.generator.landmark(RoughMap.from_maze(maze), cell)
+    assert (view == panoramas[maze.cell_index[cell]]).all()
+    learned = make_method("our-oracle", controller=ctrl["checkpoint"], cvae=cvae["checkpoint"])
+    assert not isinstance(learned.setup(maze, None, panoramas, 0).generator, GroundTruthGenerator)
+    with pytest.raises(RoughnavError, match="unknown landmarks 'dream': use one of cvae, truth"):
+        make_method("our-oracle", controller=ctrl["checkpoint"], landmarks="dream")
+    args = ["evaluate", "--method", "random", "--mazes", "7:0", "--landmarks", "truth"]
+    assert main(args) != 0
+    assert "--landmarks applies to --method our-oracle" in capsys.readouterr().err

@@ -151,6 +151,11 @@ def evaluate(
     navigator: str | None = typer.Option(
         None, "--navigator", help="scripted | our-*: a named navigator, paper | authors."
     ),
+    landmarks: str | None = typer.Option(
+        None,
+        "--landmarks",
+        help="our-*: cvae (the method) | truth (true landmark views, an instrument).",
+    ),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
     diagnose_out: Path | None = typer.Option(
@@ -179,6 +184,8 @@ def evaluate(
             raise RoughnavError("--fail-edges applies to --method scripted only")
         options.update(planner=planner or "dynamic", reach_signal=reach_signal)
         checkpoints["controller"] = _per_seed(controller, seeds, "--controller", method)
+        if landmarks is not None:
+            options["landmarks"] = landmarks
         if cvae is not None:
             checkpoints["cvae"] = str(cvae)
     elif method == "random":
@@ -208,6 +215,8 @@ def evaluate(
         checkpoints[method] = _per_seed(checkpoint, seeds, "--checkpoint", method)
         if method == "her":
             options["epsilon"] = check_proportion(epsilon)
+    if landmarks is not None and method not in ("our-oracle", "our-pred"):
+        raise RoughnavError("--landmarks applies to --method our-oracle or our-pred")
     if method != "her" and epsilon:
         raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(

@@ -194,12 +194,18 @@ class LearnedMethod:
     controller: Checkpoints
     cvae: str | None = None
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    landmarks: str = "cvae"
+    """cvae (the method) or truth: the maze's true panorama at each landmark, an instrument
+    (``GroundTruthGenerator``) that measures the controller with perfect imagined goals."""
 
     def setup(
         self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
     ) -> MethodSetup:
         """The seed's controller and the generator; the reach signal follows the method's name."""
         path = per_seed(self.controller, train_seed, self.name)
+        if self.landmarks == "truth":
+            controller, _ = _load_parts(path, None)
+            return MethodSetup(controller, GroundTruthGenerator(maze, panoramas), self.navigator)
         controller, generator = _load_parts(path, self.cvae)
         if generator is None and self.navigator.planner is not Planner.NONE:
             raise RoughnavError(f"method {self.name!r} needs a CVAE checkpoint (--cvae)")
@@ -229,18 +235,30 @@ def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
     return _PARTS[key]
 
 
+LANDMARK_SOURCES = ("cvae", "truth")
+"""Where our-* methods' landmark panoramas come from: the CVAE, or the true views (instrument)."""
+
+
 def _learned(reach: ReachSignal) -> Callable[..., Method]:
     def build(
         controller: Any = None,
         cvae: str | None = None,
         navigator: NavigatorConfig | None = None,
         name: str | None = None,
+        landmarks: str = "cvae",
     ) -> Method:
         if controller is None:
             raise RoughnavError(f"method our-{reach.value} needs a controller checkpoint")
+        if landmarks not in LANDMARK_SOURCES:
+            allowed = ", ".join(LANDMARK_SOURCES)
+            raise RoughnavError(f"unknown landmarks {landmarks!r}: use one of {allowed}")
         nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
         return LearnedMethod(
-            name or f"our-{reach.value}", as_checkpoints(controller), cvae and str(cvae), nav
+            name or f"our-{reach.value}",
+            as_checkpoints(controller),
+            cvae and str(cvae),
+            nav,
+            landmarks,
         )
 
     return build
