@@ -62,12 +62,17 @@ profiles:
   # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
-  # 6,000 steps, three seeds; the navigator is quick's (authors).
+  # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
+  # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
+  # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
+  # measured bottleneck: README, "Closing the gap").
   improved:
     seeds: [0, 1, 2]
     title: "Imprecise rough maps (improved: beyond the paper)"
     groups:
-      - {name: seen-15, train: ["15:0", "15:10-13"], evaluate: ["15:0"]}
+      - {name: seen-15, train: ["15:0-4"], evaluate: ["15:0"]}
+    methods:
+      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
     components:
       cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
       controller:

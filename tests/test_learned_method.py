@@ -107,8 +107,36 @@ def test_true_landmarks_instrument_hands_the_navigator_the_real_views(checkpoint
     assert (view == panoramas[maze.cell_index[cell]]).all()
     learned = make_method("our-oracle", controller=ctrl["checkpoint"], cvae=cvae["checkpoint"])
     assert not isinstance(learned.setup(maze, None, panoramas, 0).generator, GroundTruthGenerator)
-    with pytest.raises(RoughnavError, match="unknown landmarks 'dream': use one of cvae, truth"):
+    with pytest.raises(RoughnavError, match="unknown landmarks 'dream': use one of cvae, retrieval, truth"):
         make_method("our-oracle", controller=ctrl["checkpoint"], landmarks="dream")
     args = ["evaluate", "--method", "random", "--mazes", "7:0", "--landmarks", "truth"]
     assert main(args) != 0
     assert "--landmarks applies to --method our-oracle" in capsys.readouterr().err
+
+
+def test_retrieved_landmarks_leave_the_navigated_maze_out(checkpoints):
+    from roughnav.envs import DiscreteMazeEnv
+    from roughnav.planning.retrieval import RetrievalGenerator
+
+    _, ctrl = checkpoints
+    maze = generate_maze(7, 0)
+    panoramas = DiscreteMazeEnv(maze=maze).panoramas
+    method = make_method(
+        "our-oracle",
+        controller=ctrl["checkpoint"],
+        landmarks="retrieval",
+        retrieval_mazes=["7:0-1"],
+        retrieval_radius=2,
+    )
+    setup = method.setup(maze, None, panoramas, 0)
+    assert isinstance(setup.generator, RetrievalGenerator)
+    assert setup.generator.config.radius == 2
+    assert not setup.generator._allowed[setup.generator.owner == 0].any()
+    assert setup.generator._allowed[setup.generator.owner == 1].all()
+    config = EvaluationConfig(distances=(1, 2), n_tasks=3)
+    first = evaluate(method, [maze], config).results
+    again = evaluate(method, [maze], replace(config, batched=False)).results
+    assert first.success.tolist() == again.success.tolist()
+    assert first.steps.tolist() == again.steps.tolist()
+    with pytest.raises(RoughnavError, match="retrieval_mazes must be a non-empty list"):
+        make_method("our-oracle", controller=ctrl["checkpoint"], retrieval_mazes="7:0")

@@ -154,7 +154,7 @@ def evaluate(
     landmarks: str | None = typer.Option(
         None,
         "--landmarks",
-        help="our-*: cvae (the method) | truth (true landmark views, an instrument).",
+        help="our-*: cvae (the method) | retrieval (beyond the paper) | truth (an instrument).",
     ),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),

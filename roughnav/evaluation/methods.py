@@ -26,6 +26,7 @@ from roughnav.planning import (
     ScriptedController,
     sample_failing_edges,
 )
+from roughnav.planning.retrieval import DEFAULT_RETRIEVAL_MAZES, RetrievalConfig
 from roughnav.roughmap import RoughMap
 
 Checkpoints = str | tuple[tuple[int, str], ...]
@@ -195,8 +196,14 @@ class LearnedMethod:
     cvae: str | None = None
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     landmarks: str = "cvae"
-    """cvae (the method) or truth: the maze's true panorama at each landmark, an instrument
-    (``GroundTruthGenerator``) that measures the controller with perfect imagined goals."""
+    """cvae (the method); retrieval (beyond the paper: real views of other mazes' cells whose
+    rough-map window matches, ``roughnav.planning.retrieval``); or truth: the maze's true
+    panorama at each landmark, an instrument (``GroundTruthGenerator``) that measures the
+    controller with perfect imagined goals."""
+    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+    """retrieval: how windows are matched."""
+    retrieval_mazes: tuple[str, ...] = DEFAULT_RETRIEVAL_MAZES
+    """retrieval: the mazes whose cells are retrieved (the navigated maze is always left out)."""
 
     def setup(
         self, maze: Maze, roughmap: RoughMap, panoramas: np.ndarray, train_seed: int
@@ -206,6 +213,20 @@ class LearnedMethod:
         if self.landmarks == "truth":
             controller, _ = _load_parts(path, None)
             return MethodSetup(controller, GroundTruthGenerator(maze, panoramas), self.navigator)
+        if self.landmarks == "retrieval":
+            from roughnav.pipeline.registry import resolve_mazes
+            from roughnav.planning.retrieval import retrieval_generator
+
+            controller, _ = _load_parts(path, None)
+            if self.retrieval_mazes not in _RETRIEVAL_MAZES:
+                _RETRIEVAL_MAZES[self.retrieval_mazes] = resolve_mazes(list(self.retrieval_mazes))
+            index = retrieval_generator(_RETRIEVAL_MAZES[self.retrieval_mazes], self.retrieval)
+            if index.views.shape[1:] != panoramas.shape[1:]:
+                raise RoughnavError(
+                    f"retrieval views {index.views.shape[1:]} do not match the env's "
+                    f"panoramas {panoramas.shape[1:]}"
+                )
+            return MethodSetup(controller, index.excluding(maze), self.navigator)
         controller, generator = _load_parts(path, self.cvae)
         if generator is None and self.navigator.planner is not Planner.NONE:
             raise RoughnavError(f"method {self.name!r} needs a CVAE checkpoint (--cvae)")
@@ -213,6 +234,9 @@ class LearnedMethod:
             generator = generator.with_z(self.navigator.landmark_z.value)
         return MethodSetup(controller, generator, self.navigator)
 
+
+_RETRIEVAL_MAZES: dict[tuple[str, ...], list[Maze]] = {}
+"""Resolved retrieval mazes, per reference list."""
 
 _PARTS: dict[tuple[str, str | None], tuple[Any, Any]] = {}
 """Loaded checkpoints, shared by every maze of an evaluation."""
@@ -235,8 +259,9 @@ def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
     return _PARTS[key]
 
 
-LANDMARK_SOURCES = ("cvae", "truth")
-"""Where our-* methods' landmark panoramas come from: the CVAE, or the true views (instrument)."""
+LANDMARK_SOURCES = ("cvae", "retrieval", "truth")
+"""Where our-* methods' landmark panoramas come from: the CVAE (the paper), retrieved real views
+of other mazes (beyond the paper), or the true views (an instrument)."""
 
 
 def _learned(reach: ReachSignal) -> Callable[..., Method]:
@@ -246,12 +271,18 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
         navigator: NavigatorConfig | None = None,
         name: str | None = None,
         landmarks: str = "cvae",
+        retrieval_radius: int = 1,
+        retrieval_temperature: float = 0.0,
+        retrieval_centre_weight: float = 4.0,
+        retrieval_mazes: Any = DEFAULT_RETRIEVAL_MAZES,
     ) -> Method:
         if controller is None:
             raise RoughnavError(f"method our-{reach.value} needs a controller checkpoint")
         if landmarks not in LANDMARK_SOURCES:
             allowed = ", ".join(LANDMARK_SOURCES)
             raise RoughnavError(f"unknown landmarks {landmarks!r}: use one of {allowed}")
+        if isinstance(retrieval_mazes, str) or not retrieval_mazes:
+            raise RoughnavError("retrieval_mazes must be a non-empty list of maze references")
         nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
         return LearnedMethod(
             name or f"our-{reach.value}",
@@ -259,6 +290,10 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
             cvae and str(cvae),
             nav,
             landmarks,
+            RetrievalConfig(
+                int(retrieval_radius), float(retrieval_centre_weight), float(retrieval_temperature)
+            ),
+            tuple(str(ref) for ref in retrieval_mazes),
         )
 
     return build

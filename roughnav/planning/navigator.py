@@ -282,7 +282,10 @@ def _landmark(
     generator: LandmarkGenerator, topomap: TopologicalMap, cell: Cell, rng: np.random.Generator
 ) -> Any:
     """The generated panorama of a landmark. A z-sampling generator's z is drawn from the
-    episode's rng and the decoding is requested, so that lockstep batches it."""
+    episode's rng and the decoding is requested, so that lockstep batches it; a generator
+    that ``takes_rng`` (retrieval) draws from the episode's rng directly."""
+    if getattr(generator, "takes_rng", False):
+        return generator.landmark(topomap.roughmap, cell, rng=rng)  # type: ignore[call-arg]
     if getattr(generator, "samples_z", False):
         latent = generator.model.arch.latent  # type: ignore[attr-defined]
         z = rng.standard_normal((N_DIRECTIONS, latent)).astype(np.float32)
