@@ -107,7 +107,8 @@ def test_true_landmarks_instrument_hands_the_navigator_the_real_views(checkpoint
     assert (view == panoramas[maze.cell_index[cell]]).all()
     learned = make_method("our-oracle", controller=ctrl["checkpoint"], cvae=cvae["checkpoint"])
     assert not isinstance(learned.setup(maze, None, panoramas, 0).generator, GroundTruthGenerator)
-    with pytest.raises(RoughnavError, match="unknown landmarks 'dream': use one of cvae, retrieval, truth"):
+    message = "unknown landmarks 'dream': use one of cvae, retrieval, truth"
+    with pytest.raises(RoughnavError, match=message):
         make_method("our-oracle", controller=ctrl["checkpoint"], landmarks="dream")
     args = ["evaluate", "--method", "random", "--mazes", "7:0", "--landmarks", "truth"]
     assert main(args) != 0
