@@ -8,7 +8,13 @@ from roughnav.envs import DiscreteMazeEnv
 from roughnav.errors import RoughnavError
 from roughnav.evaluation.diagnosis import diagnose
 from roughnav.evaluation.methods import MethodSetup, navigator_for
-from roughnav.evaluation.protocol import BlockOutcome, EvaluationConfig, _block, edge_rows
+from roughnav.evaluation.protocol import (
+    EDGE_COLUMNS,
+    BlockOutcome,
+    EvaluationConfig,
+    _block,
+    edge_rows,
+)
 from roughnav.evaluation.tasks import Task
 from roughnav.learned.cvae.model import CVAE
 from roughnav.learned.cvae.train import CVAE_CONFIGS, CVAEGenerator
@@ -218,3 +224,18 @@ def _move(a, b):
     from roughnav.maze import MOVES
 
     return MOVES.index((b[0] - a[0], b[1] - a[1]))
+
+
+def test_a_rough_map_without_a_route_ends_no_route_not_no_path():
+    occupancy = RING.walls.astype(np.uint8)
+    occupancy[4, 3] = 1  # a fake wall across the only way down to (5,3)
+    block = run_block(
+        {"navigator": "authors"}, [Task(4, 0, (1, 3), (5, 3))], (), RoughMap(occupancy)
+    )
+    record = block.records[0]
+    assert record.outcome == "no-route" and record.steps == 0 and record.initial_plan is None
+    import pandas as pd
+
+    results = pd.DataFrame([{"method": "m", "distance": 4, "outcome": record.outcome}])
+    row = diagnose(results, pd.DataFrame(columns=list(EDGE_COLUMNS))).outcomes.iloc[0]
+    assert (row["no-route"], row["no-path"], row["goal"]) == (1.0, 0.0, 0.0)

@@ -1,7 +1,7 @@
 """Why navigation fails: outcomes per distance, per-edge success, false deletions (issue 15).
 
 Read from an evaluation's two tables: the per-episode results (``outcome``: goal, budget,
-no-path) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COLUMNS``).
+no-path, no-route) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COLUMNS``).
 
 - outcomes: the share of episodes ending each way, per method and distance;
 - edges: the controller's per-edge success with generated goals (successes / attempts over
@@ -20,7 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-OUTCOMES = ("goal", "budget", "no-path")
+OUTCOMES = ("goal", "budget", "no-path", "no-route")
+"""no-path: deletions cut the last route mid-episode; no-route: there was none at the start
+(map noise walled it off, or an earlier task of a kept-map block deleted it)."""
 HISTOGRAM_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
 
 

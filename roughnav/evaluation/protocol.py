@@ -6,7 +6,7 @@ navigator; the ``paper`` one builds the map fresh for each task), so blocks, not
 run in lockstep; each episode draws from its own seeded generator, so batched and
 one-at-a-time evaluation give identical results.
 
-Besides the per-episode results (with ``outcome``: goal, budget, no-path), the evaluation
+Besides the per-episode results (with ``outcome``: goal, budget, no-path, no-route), the evaluation
 returns an edge table: per episode and directed edge tried, the attempts, successes, whether
 the episode deleted it, whether it is truly traversable (both cells free in the true maze),
 and whether the landmark's patch on the rough map differs from the true one (map noise).

@@ -26,7 +26,8 @@ Named navigators (``NAVIGATOR_PROFILES``, issue 15):
 Each setting is also a method option; ``landmark_z: checkpoint`` keeps the CVAE config's own
 choice (roughnav's ``default`` CVAE decodes at z = 0).
 
-Each episode records why it ended (``outcome``: goal, budget, no-path) and every landmark
+Each episode records why it ended (``outcome``: goal, budget, no-path when deletions cut the
+last route, no-route when the rough map never had one) and every landmark
 attempt (edge, reached or not) and deletion, for ``roughnav diagnose``.
 """
 
@@ -325,7 +326,7 @@ def navigate(
     plan = topomap.shortest_path(start, goal)
     record.initial_plan = plan
     if plan is None:
-        record.outcome = "no-path"
+        record.outcome = "no-route"  # the rough map (with this block's deletions) has no route
         return record
     record.plans.append(plan)
     position = 1

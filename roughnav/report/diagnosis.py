@@ -32,11 +32,14 @@ def outcome_figure(diagnosis: Diagnosis, path: str | os.PathLike[str]) -> Path:
     methods = sorted(frame.method.unique()) or ["(none)"]
     fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.2), squeeze=False)
     colours = {"goal": "tab:green", "budget": "tab:orange", "no-path": "tab:red"}
+    colours["no-route"] = "tab:purple"  # tables written before no-route existed lack it
     for ax, method in zip(axes[0], methods, strict=True):
         part = frame[frame.method == method].sort_values("distance")
         x = np.arange(len(part))
         bottom = np.zeros(len(part))
         for outcome, colour in colours.items():
+            if outcome not in part:
+                continue
             ax.bar(x, part[outcome], bottom=bottom, color=colour, label=outcome)
             bottom += part[outcome].to_numpy()
         ax.set_xticks(x, [str(d) for d in part.distance])

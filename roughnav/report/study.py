@@ -32,7 +32,8 @@ BEYOND_PAPER = {"improved"}
 BEYOND_PAPER_NOTE = (
     "Beyond the paper: the {profile} profile adds roughnav's levers (map-noise augmented "
     "CVAE, noisy relabel pool, goals 1..3 tiles away with hindsight, five training mazes, a "
-    "longer schedule); its numbers are not the paper's method."
+    "longer schedule, landmarks retrieved from other mazes' real views instead of decoded); "
+    "its numbers are not the paper's method."
 )
 
 
