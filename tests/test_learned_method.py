@@ -141,3 +141,5 @@ def test_retrieved_landmarks_leave_the_navigated_maze_out(checkpoints):
     assert first.steps.tolist() == again.steps.tolist()
     with pytest.raises(RoughnavError, match="retrieval_mazes must be a non-empty list"):
         make_method("our-oracle", controller=ctrl["checkpoint"], retrieval_mazes="7:0")
+    with pytest.raises(RoughnavError, match="retrieval_mazes"):
+        make_method("our-oracle", controller=ctrl["checkpoint"], retrieval_mazes=["paper:x"])

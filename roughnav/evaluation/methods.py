@@ -214,12 +214,13 @@ class LearnedMethod:
             controller, _ = _load_parts(path, None)
             return MethodSetup(controller, GroundTruthGenerator(maze, panoramas), self.navigator)
         if self.landmarks == "retrieval":
-            from roughnav.pipeline.registry import resolve_mazes
             from roughnav.planning.retrieval import retrieval_generator
 
             controller, _ = _load_parts(path, None)
             if self.retrieval_mazes not in _RETRIEVAL_MAZES:
-                _RETRIEVAL_MAZES[self.retrieval_mazes] = resolve_mazes(list(self.retrieval_mazes))
+                _RETRIEVAL_MAZES[self.retrieval_mazes] = [
+                    maze for ref in self.retrieval_mazes for maze in generated_mazes(ref)
+                ]
             index = retrieval_generator(_RETRIEVAL_MAZES[self.retrieval_mazes], self.retrieval)
             if index.views.shape[1:] != panoramas.shape[1:]:
                 raise RoughnavError(
@@ -233,6 +234,26 @@ class LearnedMethod:
         if generator is not None and hasattr(generator, "with_z"):
             generator = generator.with_z(self.navigator.landmark_z.value)
         return MethodSetup(controller, generator, self.navigator)
+
+
+def _generated_ref(ref: str) -> tuple[str, int, tuple[int, ...]]:
+    """(style, size, seeds) of 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS'; one-line errors."""
+    from roughnav.maze import STYLES, check_size
+    from roughnav.maze.specs import parse_maze_spec
+
+    head, sep, rest = str(ref).partition(":")
+    style, spec = (head, rest) if sep and head in STYLES else ("labmaze", str(ref))
+    size, seeds = parse_maze_spec(spec, "retrieval_mazes")
+    check_size(size)
+    return style, size, seeds
+
+
+def generated_mazes(ref: str) -> list[Maze]:
+    """The generated mazes of a reference 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS'."""
+    from roughnav.maze import make_maze
+
+    style, size, seeds = _generated_ref(ref)
+    return [make_maze(size, seed, style) for seed in seeds]
 
 
 _RETRIEVAL_MAZES: dict[tuple[str, ...], list[Maze]] = {}
@@ -283,6 +304,8 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
             raise RoughnavError(f"unknown landmarks {landmarks!r}: use one of {allowed}")
         if isinstance(retrieval_mazes, str) or not retrieval_mazes:
             raise RoughnavError("retrieval_mazes must be a non-empty list of maze references")
+        for ref in retrieval_mazes:
+            _generated_ref(ref)
         nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
         return LearnedMethod(
             name or f"our-{reach.value}",
