@@ -239,3 +239,39 @@ def test_a_rough_map_without_a_route_ends_no_route_not_no_path():
     results = pd.DataFrame([{"method": "m", "distance": 4, "outcome": record.outcome}])
     row = diagnose(results, pd.DataFrame(columns=list(EDGE_COLUMNS))).outcomes.iloc[0]
     assert (row["no-route"], row["no-path"], row["goal"]) == (1.0, 0.0, 0.0)
+
+
+def test_wall_cost_routes_through_a_fake_wall_and_learns_the_cell_is_free():
+    occupancy = RING.walls.astype(np.uint8)
+    occupancy[4, 3] = 1  # the same fake wall across the only way down to (5,3)
+    task = [Task(4, 0, (1, 3), (5, 3))]
+    options = {"navigator": "authors", "wall_cost": 5}
+    block = run_block(options, task, (), RoughMap(occupancy))
+    record = block.records[0]
+    assert record.success and record.outcome == "goal"
+    assert (4, 3) in record.initial_plan and record.steps == 8 and record.deleted == []
+    # The reached believed wall joined the kept map as a known-free node.
+    assert (4, 3) in block.topomap.nodes
+    assert navigator_for("discrete", dict(options)).profile == "authors+changes"
+
+
+def test_a_true_wall_tried_under_wall_cost_is_deleted_at_its_first_failure():
+    # (2,3) and (2,4) are real walls: through one, (1,3) -> (3,3) costs 3 or 5 at
+    # wall_cost 2, around the ring 6; each is tried once and deleted, then the ring.
+    task = [Task(2, 0, (1, 3), (3, 3))]
+    cheap = run_block({"navigator": "authors", "wall_cost": 2}, task, ()).records[0]
+    walls = [((1, 3), (2, 3)), ((1, 4), (2, 4))]
+    assert [tries(cheap, edge) for edge in walls] == [[False], [False]]  # authors allows 11
+    assert cheap.deleted == walls and cheap.success and cheap.steps == 8
+    # A wall dearer than the detour is never tried; without wall_cost walls are not nodes.
+    dear = run_block({"navigator": "authors", "wall_cost": 10}, task, ()).records[0]
+    paper = run_block({"navigator": "authors"}, task, ()).records[0]
+    for record in (dear, paper):
+        assert record.success and record.deleted == [] and record.steps == 6
+        assert not any((2, 3) in plan for plan in record.plans)
+
+
+@pytest.mark.parametrize("value", [0.5, "cheap", True])
+def test_a_bad_wall_cost_is_a_one_line_error(value):
+    with pytest.raises(RoughnavError, match=f"wall_cost {value!r} must be a number >= 1"):
+        navigator_for("discrete", {"wall_cost": value})

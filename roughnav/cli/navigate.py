@@ -13,15 +13,20 @@ from roughnav.cli.parsing import parse_cell, parse_int_list, parse_maze_spec
 from roughnav.errors import RoughnavError
 
 
-def _navigator_config(planner: str, reach_signal: str, steps_per_landmark: int, budget: int):
-    from roughnav.planning import NavigatorConfig, Planner, ReachSignal, parse_choice
+def _navigator_config(
+    planner: str, reach_signal: str, steps_per_landmark: int, budget: int, wall_cost: float | None
+):
+    from roughnav.evaluation.methods import navigator_for
 
-    return NavigatorConfig(
-        planner=parse_choice(Planner, planner, "planner"),
-        reach_signal=parse_choice(ReachSignal, reach_signal, "reach signal"),
-        steps_per_landmark=steps_per_landmark,
-        budget=budget,
-    )
+    options = {
+        "planner": planner,
+        "reach_signal": reach_signal,
+        "steps_per_landmark": steps_per_landmark,
+        "budget": budget,
+    }
+    if wall_cost is not None:
+        options["wall_cost"] = wall_cost
+    return navigator_for("discrete", options)
 
 
 def navigate(
@@ -39,6 +44,9 @@ def navigate(
     noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
     run_seed: int = typer.Option(0, "--seed", help="Seed of failing edges, noise, randomness."),
     budget: int = typer.Option(100, "--budget", help="Env steps."),
+    wall_cost: float | None = typer.Option(
+        None, "--wall-cost", help="Try believed walls at this cost (beyond the paper)."
+    ),
     out: Path | None = typer.Option(None, "--out", help="Rollout figure (PNG)."),
     topomap_out: Path | None = typer.Option(None, "--topomap-out", help="Topological map PNG."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -62,7 +70,7 @@ def navigate(
     maze = generate_maze(size, seed)
     start_cell = maze.require_free(parse_cell(start, "--start"), "--start")
     goal_cell = maze.require_free(parse_cell(goal, "--goal"), "--goal")
-    config = _navigator_config(planner, reach_signal, 1, budget)
+    config = _navigator_config(planner, reach_signal, 1, budget, wall_cost)
     check_proportion(fail_edges)
     eval_config = EvaluationConfig(
         noise=check_proportion(noise), noise_kind=parse_noise_kind(noise_kind), noise_seed=run_seed
@@ -78,7 +86,7 @@ def navigate(
     else:
         raise RoughnavError(f"unknown controller {controller!r}: use scripted or random")
     roughmap = rough_map_for(maze, eval_config)
-    topomap = TopologicalMap(roughmap, config.max_failures)
+    topomap = TopologicalMap(roughmap, config.max_failures, config.wall_cost)
     generator = GroundTruthGenerator(maze, env.panoramas)
     episode = navigate_episode(env, topomap, generator, config, start_cell, goal_cell)
     record = run_lockstep([episode], agent)[0]
@@ -151,6 +159,12 @@ def evaluate(
     navigator: str | None = typer.Option(
         None, "--navigator", help="scripted | our-*: a named navigator, paper | authors."
     ),
+    wall_cost: float | None = typer.Option(
+        None,
+        "--wall-cost",
+        help="scripted | our-*: try believed walls at this cost (beyond the paper).",
+    ),
+    noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     landmarks: str | None = typer.Option(
         None,
         "--landmarks",
@@ -217,6 +231,10 @@ def evaluate(
             options["epsilon"] = check_proportion(epsilon)
     if landmarks is not None and method not in ("our-oracle", "our-pred"):
         raise RoughnavError("--landmarks applies to --method our-oracle or our-pred")
+    if wall_cost is not None:
+        if method not in ("scripted", "our-oracle", "our-pred"):
+            raise RoughnavError("--wall-cost applies to --method scripted, our-oracle or our-pred")
+        options["wall_cost"] = wall_cost
     if method != "her" and epsilon:
         raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(
@@ -226,6 +244,7 @@ def evaluate(
         budget=budget,
         noise=check_proportion(noise),
         noise_kind=parse_noise_kind(noise_kind),
+        noise_seed=noise_seed,
         env=env,
     )
     if navigator is not None and method not in ("scripted", "our-oracle", "our-pred"):

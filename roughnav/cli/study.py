@@ -17,6 +17,8 @@ from roughnav.errors import RoughnavError
 study_app = typer.Typer(help="Declarative studies of the paper.", no_args_is_help=True)
 PROJECT = Path(roughnav.__file__).resolve().parents[1]
 
+PROFILE_HELP = "smoke | quick | paper | improved (where the study has one)."
+
 
 def studies_dir() -> Path:
     """$ROUGHNAV_STUDIES, else the project's studies/ folder."""
@@ -66,7 +68,7 @@ def list_studies() -> None:
 @study_app.command("show")
 def show(
     name: str = typer.Argument(..., help="A study name or a path to a study file."),
-    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """The resolved config of a study and its unit count per stage."""
@@ -89,7 +91,7 @@ def show(
 @study_app.command("run")
 def run(
     name: str = typer.Argument(..., help="A study name or a path to a study file."),
-    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     executor: str = typer.Option("local", "--executor", help="local | dask."),
     workers: int = typer.Option(1, "--workers", help="Local worker processes."),
     address: str | None = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT."),
@@ -175,7 +177,7 @@ def only_seeds(study: Any, seeds: list[int]) -> Any:
 @study_app.command("status")
 def status(
     name: str = typer.Argument(..., help="A study name or a path to a study file."),
-    profile: str | None = typer.Option(None, "--profile", help="smoke | quick | paper."),
+    profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:

@@ -61,9 +61,24 @@ NAVIGATOR_KEYS = (
     "persist_deletions",
     "landmark_z",
     "retry_epsilon",
+    "wall_cost",
     "budget",
 )
 """The method options that set the navigator."""
+
+
+def _wall_cost(value: Any) -> float:
+    """A wall_cost option as a float >= 1, or a one-line error."""
+    try:
+        cost = float(value)
+    except (TypeError, ValueError):
+        cost = float("nan")
+    if not cost >= 1.0 or isinstance(value, bool):
+        raise RoughnavError(
+            f"wall_cost {value!r} must be a number >= 1 (the cost of entering a believed wall; "
+            "leave it out for the paper's map)"
+        )
+    return cost
 
 
 def navigator_for(
@@ -90,8 +105,10 @@ def navigator_for(
             raise RoughnavError(f"unknown navigator {name!r}: use one of {allowed}")
         named = dict(NAVIGATOR_PROFILES[name])
         named["max_failures"] = named["max_failures"][kind]
-    own = {k for k in ("max_failures", "persist_deletions", "landmark_z", "retry_epsilon")}
+    own = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon", "wall_cost"}
     custom = bool(own & set(options))
+    raw_wall_cost = options.pop("wall_cost", named.get("wall_cost"))
+    wall_cost = None if raw_wall_cost is None else _wall_cost(raw_wall_cost)
     epsilon = float(options.pop("retry_epsilon", named.get("retry_epsilon", 0.0)))
     if not 0.0 <= epsilon <= 1.0:
         raise RoughnavError(f"retry_epsilon {epsilon} must be in [0, 1]")
@@ -119,6 +136,7 @@ def navigator_for(
             "landmark_z",
         ),
         retry_epsilon=epsilon,
+        wall_cost=wall_cost,
         profile=f"{name}+changes" if name and custom else (name or "custom"),
     )
 

@@ -185,10 +185,10 @@ def _block(
     nav = setup.navigator
     env = make_env(outcome.maze, panoramas, config)
     max_failures = nav.max_failures
-    topomap = TopologicalMap(roughmap, max_failures)
+    topomap = TopologicalMap(roughmap, max_failures, nav.wall_cost)
     for task in outcome.tasks:
         if not nav.persist_deletions:
-            topomap = TopologicalMap(roughmap, max_failures)
+            topomap = TopologicalMap(roughmap, max_failures, nav.wall_cost)
         rng = episode_rng(outcome.maze, outcome.train_seed, outcome.distance, task.index)
         record = yield from navigate(
             env, topomap, setup.generator, nav, task.start, task.goal, rng=rng

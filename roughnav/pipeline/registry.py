@@ -125,7 +125,7 @@ def build_method(
     pipeline. ``checkpoints`` maps a trained component (controller, cvae, her, map-planner) to
     its checkpoint, or to {training seed: checkpoint}; navigator settings in ``options``
     (navigator, planner, reach_signal, steps_per_landmark, max_failures, persist_deletions,
-    landmark_z, retry_epsilon) get the named ``navigator`` (the study's; a method's own
+    landmark_z, retry_epsilon, wall_cost) get the named ``navigator`` (the study's; a method's own
     ``navigator`` option wins) or the env's defaults
     (``roughnav.evaluation.methods.navigator_for``)."""
     from roughnav.evaluation.methods import navigator_for

@@ -282,7 +282,8 @@ class Study(Strict):
     config has it)."""
     navigator_options: dict[str, Any] = {}
     """Navigator settings for every planning method over the named navigator's
-    (max_failures, persist_deletions, landmark_z, retry_epsilon); a method's options win."""
+    (max_failures, persist_deletions, landmark_z, retry_epsilon, wall_cost); a method's options
+    win."""
     maze_style: Literal["labmaze", "paper"] = "labmaze"
     """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
     and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""
@@ -365,7 +366,7 @@ class Study(Strict):
     def _navigator_options(cls, options: dict[str, Any]) -> dict[str, Any]:
         from roughnav.evaluation.methods import navigator_for
 
-        allowed = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon"}
+        allowed = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon", "wall_cost"}
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise ValueError(f"unknown key {unknown[0]!r}: use {', '.join(sorted(allowed))}")

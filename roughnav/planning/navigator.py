@@ -23,8 +23,9 @@ Named navigators (``NAVIGATOR_PROFILES``, issue 15):
 - ``authors``: the authors' code (NOTES 1): deleted after more than 10 failures (3 in the
   continuous env), failures and deletions kept across the tasks of a block, a fresh z per
   view.
-Each setting is also a method option; ``landmark_z: checkpoint`` keeps the CVAE config's own
-choice (roughnav's ``default`` CVAE decodes at z = 0).
+Each setting is also a method option (``wall_cost``, beyond the paper, lets the map try the
+cells the rough map calls walls: ``roughnav.planning.topomap``); ``landmark_z: checkpoint``
+keeps the CVAE config's own choice (roughnav's ``default`` CVAE decodes at z = 0).
 
 Each episode records why it ended (``outcome``: goal, budget, no-path when deletions cut the
 last route, no-route when the rough map never had one) and every landmark
@@ -122,6 +123,9 @@ class NavigatorConfig:
     retry_epsilon: float = 0.0
     """On a retry of an edge that has failed before, each action is random with this
     probability (a greedy controller otherwise repeats its failure exactly)."""
+    wall_cost: float | None = None
+    """BEYOND THE PAPER: with a cost, believed walls are nodes entered at that cost and deleted
+    at their first failure (None: the paper's map, free cells only)."""
     profile: str = "custom"
     """The named navigator these settings came from (paper, authors), or custom."""
 
@@ -356,6 +360,7 @@ def navigate(
         if reached:
             previous, believed = believed, landmark
             memory[landmark] = robot.obs
+            topomap.add_node(landmark)  # known free now (a believed wall, under wall_cost)
             position += 1
             continue
         if robot.done:

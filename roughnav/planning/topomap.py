@@ -5,6 +5,14 @@ join 4-neighbours and start optimistic in both directions. Shortest paths use Di
 scipy.sparse.csgraph and the map proposes only the next landmark. A traversal that fails more
 than ``max_failures`` times deletes its edge (the authors' code: more than 10 failures for
 tiles, more than 3 for continuous control; NOTES 1).
+
+With ``wall_cost`` set (BEYOND THE PAPER, issue 15), the cells the rough map shows as walls
+(inside the border) are nodes too: entering one costs ``wall_cost`` instead of 1, so Dijkstra
+tries a believed wall only where it saves more than that detour, or where the free cells have
+no route left. A believed wall gets one try: an edge into one is deleted at its first failure.
+A believed wall the robot stands on (a start, a goal, a reached landmark) becomes known free.
+The paper's map (``wall_cost`` None) only ever deletes: a fake wall across the only corridor
+of a corridor maze leaves no route at all.
 """
 
 from __future__ import annotations
@@ -39,11 +47,21 @@ def _move_of(a: Cell, b: Cell) -> int:
 class TopologicalMap:
     """Directed 4-neighbour graph over believed-free cells, with failure-driven deletions."""
 
-    def __init__(self, roughmap: RoughMap, max_failures: int = TILE_MAX_FAILURES) -> None:
+    def __init__(
+        self,
+        roughmap: RoughMap,
+        max_failures: int = TILE_MAX_FAILURES,
+        wall_cost: float | None = None,
+    ) -> None:
         self.roughmap = roughmap
         self.max_failures = int(max_failures)
+        self.wall_cost = None if wall_cost is None else float(wall_cost)
         h, w = roughmap.shape
-        self._node = roughmap.occupancy == FREE
+        free = roughmap.occupancy == FREE
+        self._wall = np.zeros((h, w), dtype=bool)
+        if self.wall_cost is not None:
+            self._wall[1:-1, 1:-1] = ~free[1:-1, 1:-1]
+        self._node = free | self._wall
         self._failures = np.zeros((h, w, len(MOVES)), dtype=np.int64)
         self._deleted = np.zeros((h, w, len(MOVES)), dtype=bool)
 
@@ -59,8 +77,13 @@ class TopologicalMap:
         return 0 <= r < h and 0 <= c < w and bool(self._node[r, c])
 
     def add_node(self, cell: Cell) -> None:
-        """Make a cell a node (the robot stands there, whatever the rough map says)."""
+        """Make a cell a known-free node (the robot stands there, whatever the map says)."""
         self._node[cell] = True
+        self._wall[cell] = False
+
+    def believed_wall(self, cell: Cell) -> bool:
+        """Whether cell is a node only because walls are tried (``wall_cost``), not seen free."""
+        return bool(self._wall[cell])
 
     def patch(self, cell: Cell) -> np.ndarray:
         """The rough map's 3x3 local patch of a node."""
@@ -75,10 +98,12 @@ class TopologicalMap:
         return int(self._failures[a][_move_of(a, b)])
 
     def record_failure(self, a: Cell, b: Cell) -> bool:
-        """Count a failed traversal of a -> b; delete it past max_failures. True if deleted."""
+        """Count a failed traversal of a -> b; delete it past max_failures (at the first
+        failure into a believed wall). True if deleted."""
         move = _move_of(a, b)
         self._failures[a][move] += 1
-        if self._failures[a][move] > self.max_failures:
+        limit = 0 if self._wall[b] else self.max_failures
+        if self._failures[a][move] > limit:
             self._deleted[a][move] = True
             return True
         return False
@@ -97,17 +122,20 @@ class TopologicalMap:
         index = np.full((h, w), -1, dtype=np.int64)
         cells = np.argwhere(self._node)
         index[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
-        rows, cols = [], []
+        rows, cols, costs = [], [], []
         for move, (dr, dc) in enumerate(MOVES):
             dst = cells + (dr, dc)
             ok = (dst[:, 0] >= 0) & (dst[:, 0] < h) & (dst[:, 1] >= 0) & (dst[:, 1] < w)
             src, dst = cells[ok], dst[ok]
             ok = self._node[dst[:, 0], dst[:, 1]] & ~self._deleted[src[:, 0], src[:, 1], move]
-            rows.append(index[src[ok, 0], src[ok, 1]])
-            cols.append(index[dst[ok, 0], dst[ok, 1]])
+            src, dst = src[ok], dst[ok]
+            rows.append(index[src[:, 0], src[:, 1]])
+            cols.append(index[dst[:, 0], dst[:, 1]])
+            wall = self._wall[dst[:, 0], dst[:, 1]]
+            costs.append(np.where(wall, self.wall_cost or 1.0, 1.0))
         r, c = np.concatenate(rows), np.concatenate(cols)
         n = len(cells)
-        return csr_matrix((np.ones(len(r)), (r, c)), shape=(n, n)), index
+        return csr_matrix((np.concatenate(costs), (r, c)), shape=(n, n)), index
 
     def shortest_path(self, start: Cell, goal: Cell) -> list[Cell] | None:
         """Cells from start to goal along a shortest path (Dijkstra), or None if none exists."""
