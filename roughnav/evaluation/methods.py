@@ -277,8 +277,16 @@ def generated_mazes(ref: str) -> list[Maze]:
 _RETRIEVAL_MAZES: dict[tuple[str, ...], list[Maze]] = {}
 """Resolved retrieval mazes, per reference list."""
 
-_PARTS: dict[tuple[str, str | None], tuple[Any, Any]] = {}
-"""Loaded checkpoints, shared by every maze of an evaluation."""
+_LOADED: dict[tuple[str, str], Any] = {}
+"""Loaded checkpoints by (kind, path), shared by every maze of an evaluation and by every
+landmark source (a controller evaluated with CVAE and with retrieved landmarks loads once)."""
+
+
+def _loaded(kind: str, path: str, load: Callable[[str], Any]) -> Any:
+    """The checkpoint at path, loaded once per process."""
+    if (kind, path) not in _LOADED:
+        _LOADED[kind, path] = load(path)
+    return _LOADED[kind, path]
 
 
 def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
@@ -287,15 +295,15 @@ def _load_parts(controller_path: str, cvae_path: str | None) -> tuple[Any, Any]:
     from roughnav.learned.controller import DQNController, load_controller
     from roughnav.learned.cvae import load_cvae
 
-    key = (controller_path, cvae_path)
-    if key not in _PARTS:
-        for path in (controller_path, cvae_path):
-            if path is not None and not Path(path).is_file():
-                raise RoughnavError(f"checkpoint {path} does not exist")
-        controller = DQNController(load_controller(controller_path).network)
-        generator = load_cvae(cvae_path).generator() if cvae_path else None
-        _PARTS[key] = (controller, generator)
-    return _PARTS[key]
+    for path in (controller_path, cvae_path):
+        if path is not None and not Path(path).is_file():
+            raise RoughnavError(f"checkpoint {path} does not exist")
+    controller = _loaded(
+        "controller", controller_path, lambda p: DQNController(load_controller(p).network)
+    )
+    if cvae_path is None:
+        return controller, None
+    return controller, _loaded("cvae", cvae_path, lambda p: load_cvae(p).generator())
 
 
 LANDMARK_SOURCES = ("cvae", "retrieval", "truth")
@@ -375,10 +383,7 @@ class HERMethod:
         from roughnav.baselines.her import HERController, load_her
 
         path = per_seed(self.checkpoint, train_seed, self.name)
-        key = ("her", path)
-        if key not in _PARTS:
-            _PARTS[key] = (load_her(path).policy, None)
-        policy = _PARTS[key][0]
+        policy = _loaded("her", path, lambda p: load_her(p).policy)
         return MethodSetup(
             HERController(policy, self.epsilon, seed=train_seed), None, self.navigator
         )
@@ -405,10 +410,7 @@ class MapPlannerMethod:
         from roughnav.baselines.mapplanner import MapPlannerController, load_map_planner
 
         path = per_seed(self.checkpoint, train_seed, self.name)
-        key = ("map-planner", path)
-        if key not in _PARTS:
-            _PARTS[key] = (load_map_planner(path), None)
-        trained = _PARTS[key][0]
+        trained = _loaded("map-planner", path, load_map_planner)
         config = replace(trained.config, **dict(self.planner_options))
         pool = trained.pools.get(maze.digest)
         controller = MapPlannerController(trained.network, config, maze, pool, seed=train_seed)
