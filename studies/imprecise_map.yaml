@@ -65,14 +65,19 @@ profiles:
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap").
+  # measured bottleneck: README, "Closing the gap"). The map may try believed walls when its
+  # free cells have no route left (wall_cost 1000: a fallback; roughnav.planning.topomap): at
+  # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. Chosen on
+  # noise realisations 1 and 2; the study evaluates realisation 0.
   improved:
     seeds: [0, 1, 2]
     title: "Imprecise rough maps (improved: beyond the paper)"
     groups:
       - {name: seen-15, train: ["15:0-4"], evaluate: ["15:0"]}
     methods:
-      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
+      - name: our-oracle
+        options:
+          {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, wall_cost: 1000}
     components:
       cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
       controller:

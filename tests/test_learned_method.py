@@ -113,6 +113,9 @@ def test_true_landmarks_instrument_hands_the_navigator_the_real_views(checkpoint
     args = ["evaluate", "--method", "random", "--mazes", "7:0", "--landmarks", "truth"]
     assert main(args) != 0
     assert "--landmarks applies to --method our-oracle" in capsys.readouterr().err
+    args = ["evaluate", "--method", "our-oracle", "--controller", str(ctrl["checkpoint"])]
+    assert main([*args, "--mazes", "7:0", "--retrieval-radius", "2"]) != 0
+    assert "--retrieval-radius applies to --landmarks retrieval only" in capsys.readouterr().err
 
 
 def test_retrieved_landmarks_leave_the_navigated_maze_out(checkpoints):

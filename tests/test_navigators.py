@@ -1,5 +1,7 @@
 """The named navigators (paper, authors), sampled landmarks, and the failure diagnosis."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -275,3 +277,21 @@ def test_a_true_wall_tried_under_wall_cost_is_deleted_at_its_first_failure():
 def test_a_bad_wall_cost_is_a_one_line_error(value):
     with pytest.raises(RoughnavError, match=f"wall_cost {value!r} must be a number >= 1"):
         navigator_for("discrete", {"wall_cost": value})
+
+
+def test_cli_evaluate_takes_a_wall_cost_and_a_noise_seed(capsys):
+    from roughnav.cli import main
+
+    args = ["evaluate", "--method", "scripted", "--mazes", "paper:9:0", "--noise", "0.3"]
+    args += ["--distances", "1,3", "--tasks", "4", "--json"]
+    runs = {}
+    for extra in ([], ["--wall-cost", "1000"], ["--noise-seed", "1"]):
+        assert main([*args, *extra]) == 0
+        runs[tuple(extra)] = json.loads(capsys.readouterr().out)["success_by_distance"]
+    assert all(set(run) == {"1", "3"} for run in runs.values())
+    plain, walls = runs[()], runs[("--wall-cost", "1000")]
+    assert all(walls[d] >= plain[d] for d in plain)  # a fallback only ever adds routes
+    assert main([*args, "--wall-cost", "0.5"]) != 0
+    assert "wall_cost 0.5 must be a number >= 1" in capsys.readouterr().err
+    assert main(["evaluate", "--method", "random", "--mazes", "7:0", "--wall-cost", "5"]) != 0
+    assert "--wall-cost applies to --method scripted" in capsys.readouterr().err

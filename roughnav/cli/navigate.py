@@ -170,6 +170,12 @@ def evaluate(
         "--landmarks",
         help="our-*: cvae (the method) | retrieval (beyond the paper) | truth (an instrument).",
     ),
+    retrieval_radius: int | None = typer.Option(
+        None, "--retrieval-radius", help="--landmarks retrieval: window half-size (1: 3x3)."
+    ),
+    retrieval_temperature: float | None = typer.Option(
+        None, "--retrieval-temperature", help="--landmarks retrieval: draw temperature (0)."
+    ),
     out: Path | None = typer.Option(None, "--out", help="Results table (.parquet or .csv)."),
     figures: Path | None = typer.Option(None, "--figures", help="Folder for figures."),
     diagnose_out: Path | None = typer.Option(
@@ -200,6 +206,15 @@ def evaluate(
         checkpoints["controller"] = _per_seed(controller, seeds, "--controller", method)
         if landmarks is not None:
             options["landmarks"] = landmarks
+        for key, value in (
+            ("retrieval_radius", retrieval_radius),
+            ("retrieval_temperature", retrieval_temperature),
+        ):
+            if value is not None:
+                if landmarks != "retrieval":
+                    flag = "--" + key.replace("_", "-")
+                    raise RoughnavError(f"{flag} applies to --landmarks retrieval only")
+                options[key] = value
         if cvae is not None:
             checkpoints["cvae"] = str(cvae)
     elif method == "random":
