@@ -67,8 +67,11 @@ profiles:
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
   # measured bottleneck: README, "Closing the gap"). The map may try believed walls when its
   # free cells have no route left (wall_cost 1000: a fallback; roughnav.planning.topomap): at
-  # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. Chosen on
-  # noise realisations 1 and 2; the study evaluates realisation 0.
+  # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. The map is
+  # built fresh for each task (persist_deletions: false; the believed walls stand in for the
+  # start and goal cells the authors' kept map collects), so one task's false deletions do
+  # not cut the next task's route. Both chosen on noise realisations 1 and 2 (README); the
+  # study evaluates realisation 0.
   improved:
     seeds: [0, 1, 2]
     title: "Imprecise rough maps (improved: beyond the paper)"
@@ -77,7 +80,11 @@ profiles:
     methods:
       - name: our-oracle
         options:
-          {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, wall_cost: 1000}
+          landmarks: retrieval
+          retrieval_radius: 2
+          retrieval_temperature: 2.0
+          wall_cost: 1000
+          persist_deletions: false
     components:
       cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
       controller:
