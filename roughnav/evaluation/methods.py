@@ -66,6 +66,16 @@ NAVIGATOR_KEYS = (
 )
 """The method options that set the navigator."""
 
+NAVIGATOR_SETTINGS = (
+    "max_failures",
+    "persist_deletions",
+    "landmark_z",
+    "retry_epsilon",
+    "wall_cost",
+)
+"""The settings a named navigator fixes and a method (or a study's ``navigator_options``)
+may override."""
+
 
 def _wall_cost(value: Any) -> float:
     """A wall_cost option as a float >= 1, or a one-line error."""
@@ -105,8 +115,7 @@ def navigator_for(
             raise RoughnavError(f"unknown navigator {name!r}: use one of {allowed}")
         named = dict(NAVIGATOR_PROFILES[name])
         named["max_failures"] = named["max_failures"][kind]
-    own = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon", "wall_cost"}
-    custom = bool(own & set(options))
+    custom = bool(set(NAVIGATOR_SETTINGS) & set(options))
     raw_wall_cost = options.pop("wall_cost", named.get("wall_cost"))
     wall_cost = None if raw_wall_cost is None else _wall_cost(raw_wall_cost)
     epsilon = float(options.pop("retry_epsilon", named.get("retry_epsilon", 0.0)))

@@ -364,9 +364,9 @@ class Study(Strict):
     @field_validator("navigator_options")
     @classmethod
     def _navigator_options(cls, options: dict[str, Any]) -> dict[str, Any]:
-        from roughnav.evaluation.methods import navigator_for
+        from roughnav.evaluation.methods import NAVIGATOR_SETTINGS, navigator_for
 
-        allowed = {"max_failures", "persist_deletions", "landmark_z", "retry_epsilon", "wall_cost"}
+        allowed = set(NAVIGATOR_SETTINGS)
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise ValueError(f"unknown key {unknown[0]!r}: use {', '.join(sorted(allowed))}")
