@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -675,3 +676,56 @@ def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys):
     assert "| random | 1 | 16 |" in text  # 2 seeds x 2 mazes x 4 tasks at distance 1
     assert main([*args, "--method", "her"]) == 2
     assert "--method her: not in the study's runs" in capsys.readouterr().err
+
+
+# -- noise realisations ------------------------------------------------------------------------
+def test_noise_realisations_are_a_unit_each_and_the_first_draw_keeps_its_key(tmp_path):
+    single = tiny_with(noise=[{"proportion": 0.1, "kind": "flip"}], methods=[{"name": "random"}])
+    drawn = tiny_with(
+        noise=[{"proportion": 0.1, "kind": "flip", "seed": [0, 3]}], methods=[{"name": "random"}]
+    )
+    one = _keys(resolve_study(write_study(tmp_path, single, "one.yaml")))
+    two = _keys(resolve_study(write_study(tmp_path, drawn, "two.yaml")))
+    evals = sorted(n for n in two if n.startswith("evaluate/"))
+    assert evals == [
+        "evaluate/random/g5/q0.1-flip-draw3/seed0",
+        "evaluate/random/g5/q0.1-flip-draw3/seed1",
+        "evaluate/random/g5/q0.1-flip/seed0",
+        "evaluate/random/g5/q0.1-flip/seed1",
+    ]
+    # Listing more draws adds units; the draw a study evaluated before keeps its cache.
+    assert two["evaluate/random/g5/q0.1-flip/seed0"] == one["evaluate/random/g5/q0.1-flip/seed0"]
+    for bad, shown in (([], "[]"), ([1, 1], "[1, 1]")):
+        doc = tiny_with(noise=[{"proportion": 0.1, "seed": bad}])
+        path = write_study(tmp_path, doc, "bad.yaml")
+        pattern = rf"noise\.0\.seed: .*distinct noise seeds.*{re.escape(shown)}"
+        with pytest.raises(RoughnavError, match=pattern):
+            resolve_study(path)
+
+
+def test_a_study_with_two_noise_draws_pools_them_and_reports_each(tmp_path):
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    doc = tiny_with(
+        noise=[{"proportion": 0.5, "kind": "flip", "seed": [0, 1]}],
+        methods=[{"name": "scripted", "options": {"navigator": "paper"}}],
+        groups=[{"name": "g9", "evaluate": ["9:0"]}],
+        seeds=[0],
+        evaluation={"distances": [4, 8], "n_tasks": 12, "budget": 40},
+    )
+    workspace = Workspace(tmp_path / "ws")
+    summary = run_study(resolve_study(write_study(tmp_path, doc)), PIPELINE, workspace)
+    assert not summary.failed
+    report = build_report(tracking_uri(workspace.root), "tiny", tmp_path / "report")
+    drawn = pd.read_csv(tmp_path / "report" / "tiny-realisations.csv")
+    assert sorted(set(drawn.noise_seed)) == [0, 1]
+    assert drawn["mean"].nunique() > 1  # the two draws of the map differ, and so do the results
+    table = report["table"].set_index("distance")
+    for d in (4, 8):
+        per_draw = drawn[drawn.distance == d]["mean"]
+        assert len(per_draw) == 2
+        # One table row per distance: the draws pooled (equal task counts, so the mean of them).
+        assert table.loc[d, "mean"] == pytest.approx(per_draw.mean())
+    text = report["markdown"].read_text()
+    assert "## Noise realisations" in text and "Noise realisations" in report["html"].read_text()

@@ -389,3 +389,17 @@ def test_the_claims_the_studies_and_the_readme_agree():
         assert path.is_file(), f"claim {claim['id']} names a study {claim['study']!r} with no file"
         assert claim["id"] in load_study_file(path).study["claims"], claim["id"]
         assert f"`{claim['id']}`" in readme or f" {claim['id']}" in readme, claim["id"]
+
+
+def test_the_realisation_table_appears_only_where_a_setting_has_several_draws():
+    from roughnav.report.study import realisations
+
+    one = _noisy("flip", 0.1, 0.5).assign(noise_seed=0)
+    assert realisations(one, pd.DataFrame()) is None
+    assert realisations(one.drop(columns="noise_seed"), pd.DataFrame()) is None
+    other = _noisy("flip", 0.1, 1.0).assign(noise_seed=4)
+    single = _noisy("flip", 0.3, 0.25).assign(noise_seed=0)
+    table = realisations(pd.concat([one, other, single], ignore_index=True), pd.DataFrame())
+    assert set(table.noise) == {0.1}  # the once-drawn 30% setting is not repeated here
+    rates = table[table.distance == 5].set_index("noise_seed")["mean"]
+    assert rates.to_dict() == {0: 0.5, 4: 1.0}

@@ -240,6 +240,7 @@ def evaluate(
                         "maze_size": maze.height,
                         "maze": maze.name,
                         "train_seed": train_seed,
+                        "noise_seed": config.noise_seed,
                         "distance": d,
                     }
                 )
@@ -277,6 +278,7 @@ def evaluate(
                     "maze_seed": maze.seed,
                     "maze": maze.name,
                     "train_seed": block.train_seed,
+                    "noise_seed": config.noise_seed,
                     "distance": block.distance,
                     "task": task.index,
                     "success": bool(record.success),
@@ -288,7 +290,8 @@ def evaluate(
             )
     results = pd.DataFrame(rows, columns=list(COLUMNS))
     missing = pd.DataFrame(
-        missing_rows, columns=["method", "maze_size", "maze", "train_seed", "distance"]
+        missing_rows,
+        columns=["method", "maze_size", "maze", "train_seed", "noise_seed", "distance"],
     )
     edge_table = pd.DataFrame(edges, columns=list(EDGE_COLUMNS))
     return EvaluationResult(results=results, missing=missing, blocks=blocks, edges=edge_table)

@@ -18,6 +18,7 @@ COLUMNS: tuple[str, ...] = (
     "maze_seed",
     "maze",
     "train_seed",
+    "noise_seed",
     "distance",
     "task",
     "success",

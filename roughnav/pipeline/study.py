@@ -117,7 +117,22 @@ class Noise(Strict):
 
     proportion: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     kind: NoiseKind = NoiseKind.FLIP
-    seed: int = 0
+    seed: int | list[int] = 0
+    """The noise realisation(s): one seed, or a list of distinct seeds, each evaluated (a unit
+    each) and pooled in the report, which also shows them one by one."""
+
+    @field_validator("seed")
+    @classmethod
+    def _distinct(cls, seed: int | list[int]) -> int | list[int]:
+        if isinstance(seed, list) and (not seed or len(set(seed)) != len(seed)):
+            raise ValueError(f"a list of distinct noise seeds, got {seed!r}")
+        return seed
+
+    def realisations(self) -> list[dict[str, Any]]:
+        """One unit spec's noise per realisation: {proportion, kind, seed}."""
+        seeds = self.seed if isinstance(self.seed, list) else [self.seed]
+        base = self.model_dump(mode="json")
+        return [{**base, "seed": s} for s in seeds]
 
 
 class CVAEData(Strict):

@@ -161,12 +161,12 @@ def expand(
                         if "precision" in resolved
                         else None,
                     ).key
-                for noise in study.noise:
+                for noise in (r for n in study.noise for r in n.realisations()):
                     spec = {
                         "method": method.model_dump(),
                         "group": group.name,
                         "mazes": group.evaluate,
-                        "noise": noise.model_dump(mode="json"),
+                        "noise": noise,
                         "seed": seed,
                         "evaluation": study.evaluation.model_dump(),
                         "env": study.env,
@@ -174,7 +174,8 @@ def expand(
                         "navigator": study.navigator,
                         "navigator_options": study.navigator_options,
                     }
-                    tag = f"q{noise.proportion:g}-{noise.kind.value}"
+                    tag = f"q{noise['proportion']:g}-{noise['kind']}"
+                    tag += f"-draw{noise['seed']}" if noise["seed"] else ""
                     name = f"evaluate/{method.name}/{group.name}/{tag}/seed{seed}"
                     unit = units.add(
                         "evaluate",

@@ -183,6 +183,33 @@ def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def realisations(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame | None:
+    """Success per noise realisation (method, kind, proportion, noise seed, size, distance)
+    where a noise setting was drawn more than once; None when every setting has one draw.
+
+    The main table pools the draws; this shows how much the verdict depends on which one."""
+    keys = ["noise_kind", "noise"]
+    if results.empty or not {*keys, "noise_seed"} <= set(results.columns):
+        return None
+    draws = results.groupby(keys).noise_seed.nunique()
+    several = draws[draws > 1].reset_index()[keys]
+    if several.empty:
+        return None
+    rows = results.merge(several, on=keys)
+    gone = None
+    if len(missing) and {*keys, "noise_seed"} <= set(missing.columns):
+        gone = missing.merge(several, on=keys)
+    by = ("method", *keys, "noise_seed", "maze_size")
+    table = success_by_distance(rows, gone, by=by)
+    return table.merge(success_intervals(rows, by), on=[*by, "distance"], how="left")
+
+
+def realisation_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The per-realisation table: a row per (method, noise, seed, size), a cell per distance."""
+    shown = table.assign(size=[f"{s}x{s}" for s in table.maze_size])
+    return wide_cells(shown, ["method", "noise_kind", "noise", "noise_seed", "size"])
+
+
 def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
     """Success vs distance: a panel per maze size, a line and 95% band per series."""
     return panels_figure(table, "maze_size", "series", title, path, lambda s: f"{s}x{s}")
@@ -302,6 +329,15 @@ def build_report(
 
     artefacts = paper_artefacts(table, results, list(claims or []), out, study, training)
     text += artefacts_markdown(artefacts)
+    drawn = realisations(results, missing) if len(results) else None
+    drawn_cells = None
+    if drawn is not None:
+        drawn_cells = realisation_cells(drawn)
+        text += (
+            "\n## Noise realisations (success %, each draw alone; the tables above pool them)"
+            "\n\n" + markdown_frame(drawn_cells)
+        )
+        write_table(drawn, out / f"{study}-realisations.csv")
     larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
@@ -351,6 +387,7 @@ def build_report(
             "run_ids": provenance["run_ids"],
             "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
             "short_html": short is not None and table_html(_percent(short)),
+            "realisations_html": drawn_cells is not None and table_html(drawn_cells),
             "tuning": tuning
             and {
                 **tuning,
