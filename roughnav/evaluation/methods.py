@@ -244,11 +244,11 @@ class LearnedMethod:
             from roughnav.planning.retrieval import retrieval_generator
 
             controller, _ = _load_parts(path, None)
-            if self.retrieval_mazes not in _RETRIEVAL_MAZES:
-                _RETRIEVAL_MAZES[self.retrieval_mazes] = [
-                    maze for ref in self.retrieval_mazes for maze in generated_mazes(ref)
-                ]
-            index = retrieval_generator(_RETRIEVAL_MAZES[self.retrieval_mazes], self.retrieval)
+            key = (self.retrieval_mazes, self.retrieval)
+            if key not in _RETRIEVAL:
+                mazes = [maze for ref in self.retrieval_mazes for maze in generated_mazes(ref)]
+                _RETRIEVAL[key] = retrieval_generator(mazes, self.retrieval)
+            index = _RETRIEVAL[key]
             if index.views.shape[1:] != panoramas.shape[1:]:
                 raise RoughnavError(
                     f"retrieval views {index.views.shape[1:]} do not match the env's "
@@ -283,8 +283,9 @@ def generated_mazes(ref: str) -> list[Maze]:
     return [make_maze(size, seed, style) for seed in seeds]
 
 
-_RETRIEVAL_MAZES: dict[tuple[str, ...], list[Maze]] = {}
-"""Resolved retrieval mazes, per reference list."""
+_RETRIEVAL: dict[tuple[tuple[str, ...], RetrievalConfig], Any] = {}
+"""Built retrieval indices by (maze references, config), shared by every maze of an
+evaluation (the navigated maze is left out per maze, not rebuilt)."""
 
 _LOADED: dict[tuple[str, str], Any] = {}
 """Loaded checkpoints by (kind, path), shared by every maze of an evaluation and by every

@@ -130,19 +130,11 @@ class RetrievalGenerator:
         return self.views[best[rng.integers(len(best))]]
 
 
-_INDEX: dict[tuple, RetrievalGenerator] = {}
-"""Built indices, shared by every maze of an evaluation."""
-
-
 def retrieval_generator(
     mazes: Sequence[Maze], config: RetrievalConfig | None = None
 ) -> RetrievalGenerator:
-    """The retrieval index over mazes (their cached true panoramas), built once per process."""
+    """The retrieval index over mazes (their cached true panoramas)."""
     from roughnav.sim import default_cache
 
-    config = config or RetrievalConfig()
-    key = (tuple(m.digest for m in mazes), config)
-    if key not in _INDEX:
-        cache = default_cache()
-        _INDEX[key] = RetrievalGenerator(mazes, [cache.get(m) for m in mazes], config)
-    return _INDEX[key]
+    cache = default_cache()
+    return RetrievalGenerator(mazes, [cache.get(m) for m in mazes], config or RetrievalConfig())
