@@ -9,8 +9,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from roughnav.cli.parsing import parse_cell, parse_int_list, parse_maze_spec
+from roughnav.cli.parsing import parse_cell, parse_int_list
 from roughnav.errors import RoughnavError
+from roughnav.maze.specs import parse_generated_ref
 
 
 def _navigator_config(
@@ -323,17 +324,12 @@ def evaluate(
 def _labmaze_ref(spec: str) -> str:
     """The spec itself, checked with the --mazes wording of its errors ('SIZE:SEEDS', or
     'STYLE:SIZE:SEEDS' for a maze style such as paper:13:0-4)."""
-    from roughnav.pipeline.registry import split_style
-
-    parse_maze_spec(split_style(spec)[1])
+    parse_generated_ref(spec, "--mazes")
     return spec
 
 
 def _first_labmaze(ref: str) -> str:
-    from roughnav.pipeline.registry import split_style
-
-    style, spec = split_style(ref)
-    size, seeds = parse_maze_spec(spec)
+    style, size, seeds = parse_generated_ref(ref, "--mazes")
     return f"{size}:{seeds[0]}" if style == "labmaze" else f"{style}:{size}:{seeds[0]}"
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Maze
+from roughnav.maze.specs import generated_mazes, parse_generated_ref
 from roughnav.planning import (
     GroundTruthGenerator,
     LandmarkGenerator,
@@ -263,26 +264,6 @@ class LearnedMethod:
         return MethodSetup(controller, generator, self.navigator)
 
 
-def _generated_ref(ref: str) -> tuple[str, int, tuple[int, ...]]:
-    """(style, size, seeds) of 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS'; one-line errors."""
-    from roughnav.maze import STYLES, check_size
-    from roughnav.maze.specs import parse_maze_spec
-
-    head, sep, rest = str(ref).partition(":")
-    style, spec = (head, rest) if sep and head in STYLES else ("labmaze", str(ref))
-    size, seeds = parse_maze_spec(spec, "retrieval_mazes")
-    check_size(size)
-    return style, size, seeds
-
-
-def generated_mazes(ref: str) -> list[Maze]:
-    """The generated mazes of a reference 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS'."""
-    from roughnav.maze import make_maze
-
-    style, size, seeds = _generated_ref(ref)
-    return [make_maze(size, seed, style) for seed in seeds]
-
-
 _RETRIEVAL: dict[tuple[tuple[str, ...], RetrievalConfig], Any] = {}
 """Built retrieval indices by (maze references, config), shared by every maze of an
 evaluation (the navigated maze is left out per maze, not rebuilt)."""
@@ -341,7 +322,7 @@ def _learned(reach: ReachSignal) -> Callable[..., Method]:
         if isinstance(retrieval_mazes, str) or not retrieval_mazes:
             raise RoughnavError("retrieval_mazes must be a non-empty list of maze references")
         for ref in retrieval_mazes:
-            _generated_ref(ref)
+            parse_generated_ref(ref, "retrieval_mazes")
         nav = replace(navigator or NavigatorConfig(), reach_signal=reach)
         return LearnedMethod(
             name or f"our-{reach.value}",

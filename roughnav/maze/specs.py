@@ -1,4 +1,5 @@
-"""Maze specs as text: 'SIZE:SEEDS' for labmaze mazes, with one-line errors naming the flag."""
+"""Maze specs as text: 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS', with one-line errors
+naming the flag."""
 
 from __future__ import annotations
 
@@ -40,6 +41,26 @@ def parse_maze_spec(text: str, flag: str = "--mazes") -> tuple[int, tuple[int, .
     except ValueError:
         raise RoughnavError(f"{flag} {text!r}: size {size!r} is not an integer") from None
     return size_value, parse_seed_range(seeds, flag)
+
+
+def parse_generated_ref(ref: str, flag: str = "maze") -> tuple[str, int, tuple[int, ...]]:
+    """(style, size, seeds) of 'SIZE:SEEDS' (labmaze) or 'STYLE:SIZE:SEEDS' (labmaze, paper);
+    a one-line error naming the flag for a bad one."""
+    from roughnav.maze.generate import STYLES, check_size
+
+    head, sep, rest = str(ref).partition(":")
+    style, spec = (head, rest) if sep and head in STYLES else ("labmaze", str(ref))
+    size, seeds = parse_maze_spec(spec, flag)
+    check_size(size)
+    return style, size, seeds
+
+
+def generated_mazes(ref: str, flag: str = "maze") -> list:
+    """The generated mazes a reference 'SIZE:SEEDS' or 'STYLE:SIZE:SEEDS' names."""
+    from roughnav.maze.generate import make_maze
+
+    style, size, seeds = parse_generated_ref(ref, flag)
+    return [make_maze(size, seed, style) for seed in seeds]
 
 
 def as_mazes(items: object) -> list:

@@ -24,8 +24,8 @@ from roughnav.errors import RoughnavError
 from roughnav.evaluation import METHODS, Method
 from roughnav.learned.controller import CONTROLLER_CONFIGS
 from roughnav.learned.cvae import CVAE_CONFIGS
-from roughnav.maze import STYLES, Maze, make_maze, read_dmlab
-from roughnav.maze.specs import parse_maze_spec
+from roughnav.maze import Maze, read_dmlab
+from roughnav.maze.specs import generated_mazes, parse_generated_ref
 
 #: Named configs of every trainable component.
 COMPONENT_CONFIGS: dict[str, dict[str, Any]] = {
@@ -227,15 +227,6 @@ def maze_files(ref: str) -> list[Path]:
     return [Path(pattern)]
 
 
-def split_style(ref: str) -> tuple[str, str]:
-    """('paper', '13:0-4') for 'paper:13:0-4'; ('labmaze', '13:0') for '13:0' or
-    'labmaze:13:0'."""
-    head, sep, rest = ref.partition(":")
-    if sep and head in STYLES:
-        return head, rest
-    return "labmaze", ref
-
-
 def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
     """The mazes of one reference: 'SIZE:SEEDS' (labmaze), 'STYLE:SIZE:SEEDS' (style
     labmaze or paper) or 'file:PATH'."""
@@ -243,19 +234,16 @@ def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
         raise RoughnavError(f"maze {ref!r} is not a string 'SIZE:SEEDS' or 'file:PATH'")
     if ref.startswith("file:"):
         return [read_dmlab(path) for path in maze_files(ref)] if read_files else []
-    from roughnav.maze import check_size
-
-    style, spec = split_style(ref)
-    size, seeds = parse_maze_spec(spec, "maze")
-    check_size(size)
-    return [make_maze(size, s, style) for s in seeds] if read_files else []
+    if not read_files:
+        parse_generated_ref(ref)
+        return []
+    return generated_mazes(ref)
 
 
 def maze_specs(ref: str) -> list[tuple]:
     """A generated reference's mazes as ``(size, seed)`` (labmaze) or ``(size, seed, style)``
     specs, as the CVAE's view datasets store them."""
-    style, spec = split_style(ref)
-    size, seeds = parse_maze_spec(spec, "maze")
+    style, size, seeds = parse_generated_ref(ref)
     return [(size, s) if style == "labmaze" else (size, s, style) for s in seeds]
 
 
@@ -266,7 +254,7 @@ def count_mazes(refs: list[str]) -> int:
         if isinstance(ref, str) and ref.startswith("file:"):
             total += len(maze_files(ref))
         else:
-            total += len(parse_maze_spec(split_style(ref)[1], "maze")[1])
+            total += len(parse_generated_ref(ref)[2])
     return total
 
 
