@@ -14,8 +14,11 @@ study:
   navigator: authors
   groups:
     - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
+  # 10% flips in five realisations of the noise (a unit each, pooled in the report and shown
+  # one by one): on this corridor maze the draw decides how many needed corridors a fake wall
+  # cuts (the scripted ceiling at d = 15 is 0.42 on draw 0 and 1.00 on draws 3 and 4, README).
   noise:
-    - {proportion: 0.1, kind: flip}
+    - {proportion: 0.1, kind: flip, seed: [0, 1, 2, 3, 4]}
     - {proportion: 0.3, kind: flip}
     - {proportion: 0.5, kind: flip}
     - {proportion: 0.1, kind: wall-to-corridor}
@@ -43,7 +46,7 @@ profiles:
     navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups: [{name: seen-15, train: ["15:0"], evaluate: ["15:0"]}]
     noise:
-      - {proportion: 0.1, kind: flip}
+      - {proportion: 0.1, kind: flip, seed: [0, 1, 2, 3, 4]}
       - {proportion: 0.2, kind: flip}
       - {proportion: 0.3, kind: flip}
       - {proportion: 0.4, kind: flip}
@@ -70,8 +73,8 @@ profiles:
   # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. The map is
   # built fresh for each task (persist_deletions: false; the believed walls stand in for the
   # start and goal cells the authors' kept map collects), so one task's false deletions do
-  # not cut the next task's route. Both chosen on noise realisations 1 and 2 (README); the
-  # study evaluates realisation 0.
+  # not cut the next task's route. Both chosen on noise realisations 1 and 2 (README), so of
+  # the five 10% flip draws only 0, 3 and 4 are held out for improved.
   improved:
     seeds: [0, 1, 2]
     title: "Imprecise rough maps (improved: beyond the paper)"

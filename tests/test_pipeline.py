@@ -87,7 +87,8 @@ def test_every_study_file_validates_in_every_profile(path):
         assert (study.claims or study.paper.table) and study.paper.section
         counts = unit_counts(expand(study, PIPELINE))
         methods, groups = len(study.methods), len(study.groups)
-        expected = methods * groups * len(study.noise) * len(study.seeds)
+        draws = sum(len(n.realisations()) for n in study.noise)
+        expected = methods * groups * draws * len(study.seeds)
         assert counts["evaluate"] == expected
         assert counts["report"] == 1
         trained = {m.name for m in study.methods if m.registry_name not in ("random", "scripted")}
