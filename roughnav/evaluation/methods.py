@@ -53,20 +53,6 @@ def as_checkpoints(value: Any) -> Checkpoints:
     return str(value)
 
 
-NAVIGATOR_KEYS = (
-    "navigator",
-    "planner",
-    "reach_signal",
-    "steps_per_landmark",
-    "max_failures",
-    "persist_deletions",
-    "landmark_z",
-    "retry_epsilon",
-    "wall_cost",
-    "budget",
-)
-"""The method options that set the navigator."""
-
 NAVIGATOR_SETTINGS = (
     "max_failures",
     "persist_deletions",
@@ -76,6 +62,16 @@ NAVIGATOR_SETTINGS = (
 )
 """The settings a named navigator fixes and a method (or a study's ``navigator_options``)
 may override."""
+
+NAVIGATOR_KEYS = (
+    "navigator",
+    "planner",
+    "reach_signal",
+    "steps_per_landmark",
+    *NAVIGATOR_SETTINGS,
+    "budget",
+)
+"""The method options that set the navigator."""
 
 
 def _wall_cost(value: Any) -> float:
