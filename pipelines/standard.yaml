@@ -5,22 +5,22 @@
 name: standard
 stages:
   - name: collect
-    run: roughnav.pipeline.stages:collect
+    run: roughnav.pipeline.stages.collect:collect
     consumes: []
     code: [maze, roughmap, sim, envs, learned]
     description: collect the CVAE's random-policy views (Appendix B)
   - name: train-cvae
-    run: roughnav.pipeline.stages:train_cvae
+    run: roughnav.pipeline.stages.cvae:train_cvae
     consumes: [collect]
     code: [maze, roughmap, sim, envs, learned]
     description: train the CVAE landmark generator
   - name: train
-    run: roughnav.pipeline.stages:train
+    run: roughnav.pipeline.stages.train:train
     consumes: [train-cvae]
     code: [maze, roughmap, sim, envs, learned, baselines]
     description: train the controllers and the baselines
   - name: evaluate
-    run: roughnav.pipeline.stages:evaluate
+    run: roughnav.pipeline.stages.evaluate:evaluate
     consumes: [train, train-cvae]
     code: [maze, roughmap, sim, envs, learned, baselines, planning, evaluation]
     description: run every method on the task sets

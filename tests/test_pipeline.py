@@ -454,6 +454,24 @@ def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_onl
     changed = {n.split("/")[0] for n in base if base[n] != after_planning[n]}
     assert changed == {"evaluate", "report"}
 
+    # Each stage function has a module of its own: editing the evaluate stage's code
+    # recomputes evaluations (and reports), never the training before them.
+    def edited_module(module):
+        def fingerprint(packages, run):
+            digests = code_fingerprint(packages, run)
+            if module in digests:
+                digests[module] = "edited"
+            return digests
+
+        return fingerprint
+
+    after_stage = _keys(study, edited_module("roughnav.pipeline.stages.evaluate"))
+    changed = {n.split("/")[0] for n in base if base[n] != after_stage[n]}
+    assert changed == {"evaluate", "report"}
+    after_stage = _keys(study, edited_module("roughnav.pipeline.stages.train"))
+    changed = {n.split("/")[0] for n in base if base[n] != after_stage[n]}
+    assert changed == {"train", "evaluate", "report"}
+
 
 def test_editing_a_maze_file_rekeys_its_evaluation(tmp_path):
     from roughnav.maze import generate_maze, write_dmlab
@@ -569,11 +587,11 @@ def test_maze_style_paper_names_every_generated_maze_of_the_study_in_that_style(
     (group,) = study.groups
     assert group.train == ["paper:5:0"] and group.evaluate == ["paper:5:1", "labmaze:5:2"]
     assert all(ref.startswith("paper:") for ref in study.cvae_data.mazes)
-    from roughnav.pipeline.stages import _specs
+    from roughnav.pipeline.registry import cvae_maze_specs
 
-    assert _specs(["paper:5:0", "7:1"]) == [(5, 0, "paper"), (7, 1)]  # the CVAE data's mazes
+    assert cvae_maze_specs(["paper:5:0", "7:1"]) == [(5, 0, "paper"), (7, 1)]  # CVAE's data
     with pytest.raises(RoughnavError, match="generated mazes"):
-        _specs(["file:/nowhere.txt"])
+        cvae_maze_specs(["file:/nowhere.txt"])
     units = expand(study, PIPELINE)
     evaluate = [u for u in units if u.stage == "evaluate"]
     assert evaluate and all(u.spec["mazes"] == group.evaluate for u in evaluate)
@@ -617,7 +635,7 @@ def test_the_papers_studies_use_its_maze_style_and_its_navigator_in_paper():
 
 
 def test_the_studys_navigator_and_its_options_reach_the_planning_methods(tmp_path):
-    from roughnav.pipeline.stages import unit_method
+    from roughnav.pipeline.stages.evaluate import unit_method
 
     doc = tiny_with(navigator="paper", navigator_options={"retry_epsilon": 0.25})
     doc["study"]["methods"] = [

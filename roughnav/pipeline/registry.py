@@ -247,6 +247,19 @@ def maze_specs(ref: str) -> list[tuple]:
     return [(size, s) if style == "labmaze" else (size, s, style) for s in seeds]
 
 
+def cvae_maze_specs(refs: list[str]) -> list[tuple]:
+    """The CVAE data's mazes as (size, seed) or (size, seed, style): generated mazes only."""
+    out: list[tuple] = []
+    for ref in refs:
+        if isinstance(ref, str) and ref.startswith("file:"):
+            raise RoughnavError(
+                f"cvae_data maze {ref!r}: the CVAE's data is drawn from generated mazes "
+                "(SIZE:SEEDS or STYLE:SIZE:SEEDS), not files"
+            )
+        out.extend(maze_specs(ref))
+    return out
+
+
 def count_mazes(refs: list[str]) -> int:
     """How many mazes the references name, without building them."""
     total = 0

@@ -1,0 +1,47 @@
+"""The train stage: one controller or baseline on a group's training mazes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.registry import component_config, resolve_mazes
+from roughnav.pipeline.stages import UnitInput, trained_result
+
+
+def train(
+    spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
+) -> dict[str, Any]:
+    """Train one controller or baseline on the group's training mazes."""
+    from roughnav.baselines.entry import run_her_training, run_map_planner_training
+    from roughnav.learned.entry import run_controller_training
+
+    component = spec["component"]
+    changes = dict(spec["changes"])
+    mazes = resolve_mazes(spec["mazes"])
+    if component == "controller":
+        config = component_config("controller", spec["config"], changes)
+        cvae = next(iter(inputs.values())).output("checkpoint") if inputs else None
+        if config.relabel_proportion > 0 and cvae is None:
+            raise RoughnavError("controller relabelling needs the CVAE")
+        summary = run_controller_training(
+            config,
+            mazes,
+            out,
+            # With p = 0 the CVAE still makes the curve's generated goals (Appendix D measures
+            # every proportion's one-step success on generated goals).
+            cvae,
+            progress=context.get("progress"),
+            env=spec["env"],
+        )
+    elif component in ("her", "map-planner"):
+        changes.setdefault("env", spec["env"])
+        if spec["env"] == "continuous" and component == "map-planner":
+            changes.setdefault("threshold", 0.3)
+        config = component_config(component, spec["config"], changes)
+        run = run_her_training if component == "her" else run_map_planner_training
+        summary = run(config, mazes, out, progress=context.get("progress"))
+    else:
+        raise RoughnavError(f"unknown component {component!r}")
+    return trained_result(summary)
