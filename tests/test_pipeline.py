@@ -473,6 +473,46 @@ def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_onl
     assert changed == {"train", "evaluate", "report"}
 
 
+def record_render(spec, inputs, out, **context):
+    """A stage function for the test below: the world the worker set up around it."""
+    from roughnav.sim import default_render_settings
+
+    per_face = default_render_settings().wall_textures == "per-face"
+    return {"outputs": {}, "metrics": {"per_face": float(per_face)}}
+
+
+def test_a_studys_render_settings_key_its_units_and_are_the_world_its_stages_run_in(tmp_path):
+    from roughnav.pipeline.worker import execute, unit_payload
+    from roughnav.sim import default_render_settings
+
+    doc = tiny_with(methods=[{"name": "random"}])
+    plain = resolve_study(write_study(tmp_path, doc))
+    doc["study"]["render"] = {"wall_textures": "per-face"}
+    per_face = resolve_study(write_study(tmp_path, doc, "per-face.yaml"))
+    assert plain.render["wall_textures"] == "theme"  # resolved: every field, defaults filled
+    assert per_face.render == {**plain.render, "wall_textures": "per-face"}
+    before, after = _keys(plain), _keys(per_face)
+    assert before.keys() == after.keys() and all(before[n] != after[n] for n in before)
+    for bad, match in (
+        ({"wall_textures": "random"}, "wall_textures 'random': allowed are 'theme'"),
+        ({"walls": "theme"}, "render: unknown key 'walls'"),
+    ):
+        with pytest.raises(RoughnavError, match=match):
+            resolve_study(write_study(tmp_path, tiny_with(render=bad), "bad.yaml"))
+    unit = next(u for u in expand(per_face, PIPELINE) if u.stage == "evaluate")
+    job = {
+        "unit": unit_payload(unit),
+        "run": f"{__name__}:record_render",
+        "workspace": str(tmp_path / "ws"),
+        "inputs": {},
+        "threads": 1,
+    }
+    done = execute(job)
+    assert done["status"] == "computed", done
+    assert done["manifest"]["metrics"]["per_face"] == 1.0
+    assert default_render_settings().wall_textures == "theme"  # restored after the unit
+
+
 def test_editing_a_maze_file_rekeys_its_evaluation(tmp_path):
     from roughnav.maze import generate_maze, write_dmlab
 

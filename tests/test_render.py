@@ -61,12 +61,14 @@ def _jittered(renderer, maze, rng, jitter):
     return np.stack(out)
 
 
-def test_adjacent_cells_differ_more_than_a_jittered_cell():
+@pytest.mark.parametrize("mode", ["theme", "per-face"])
+def test_adjacent_cells_differ_more_than_a_jittered_cell(mode):
     maze = generate_maze(13, 2)
     rng = np.random.default_rng(0)
     cache = PanoramaCache(use_disk=False)
-    exact = cache.get(maze).astype(np.float32)
-    with PanoramaRenderer(maze) as renderer:
+    settings = RenderSettings(wall_textures=mode)
+    exact = cache.get(maze, settings).astype(np.float32)
+    with PanoramaRenderer(maze, settings) as renderer:
         jittered = _jittered(renderer, maze, rng, 0.05).astype(np.float32)
     self_dist = np.linalg.norm((exact - jittered).reshape(len(exact), -1), axis=1)
     neighbour = []
@@ -76,15 +78,19 @@ def test_adjacent_cells_differ_more_than_a_jittered_cell():
             if j >= 0:
                 neighbour.append(np.linalg.norm(exact[i] - exact[j]))
     assert np.median(self_dist) < 0.5 * np.median(neighbour)
-    assert np.mean(self_dist) < np.min(neighbour)
+    if mode == "per-face":  # every neighbour differs: each wall face has its own texture
+        assert np.mean(self_dist) < np.min(neighbour)
+    else:  # one theme: a step along a straight corridor can look like a jitter
+        assert np.mean(self_dist) > np.min(neighbour)
 
 
 @pytest.mark.slow
-def test_nearest_panorama_retrieval_survives_jitter_on_21x21():
+def test_nearest_panorama_retrieval_survives_jitter_on_21x21_with_per_face_textures():
     maze = generate_maze(21, 0)
-    exact = PanoramaCache(use_disk=False).get(maze).reshape(len(maze.free_cells), -1)
+    settings = RenderSettings(wall_textures="per-face")  # the theme aliases places (README)
+    exact = PanoramaCache(use_disk=False).get(maze, settings).reshape(len(maze.free_cells), -1)
     exact = exact.astype(np.float32)
-    with PanoramaRenderer(maze) as renderer:
+    with PanoramaRenderer(maze, settings) as renderer:
         query = _jittered(renderer, maze, np.random.default_rng(1), 0.15)
     query = query.reshape(len(query), -1).astype(np.float32)
     d2 = (query**2).sum(1)[:, None] - 2 * query @ exact.T + (exact**2).sum(1)[None, :]
@@ -111,5 +117,39 @@ def test_texture_seed_changes_the_walls_not_the_geometry(tmp_path):
     maze = generate_maze(7, 5)
     retextured = type(maze)(walls=maze.walls, name="same", texture_seed=maze.texture_seed + 1)
     cache = PanoramaCache(tmp_path)
-    assert not np.array_equal(cache.get(maze), cache.get(retextured))
-    assert cache.path(maze, RenderSettings()) != cache.path(retextured, RenderSettings())
+    for mode in ("per-face", "per-maze"):
+        settings = RenderSettings(wall_textures=mode)
+        assert not np.array_equal(cache.get(maze, settings), cache.get(retextured, settings))
+        assert cache.path(maze, settings) != cache.path(retextured, settings)
+    # The default theme gives every maze the same look: the texture seed changes nothing.
+    assert np.array_equal(cache.get(maze), cache.get(retextured))
+
+
+def test_wall_textures_theme_per_maze_and_per_face(tmp_path):
+    from roughnav.sim import default_render_settings, render_defaults
+    from roughnav.sim.mesh import build_maze_mesh
+    from roughnav.sim.textures import texture_atlas
+
+    maze, other = generate_maze(9, 0), generate_maze(9, 1)
+    atlas = texture_atlas(RenderSettings().texture_px)
+
+    def wall_uvs(m, mode):  # the texture rectangle of each wall quad
+        mesh = build_maze_mesh(m, atlas, 1.0, mode)
+        walls = np.abs(mesh.normals[::4, 2]) < 0.5
+        return {tuple(np.round(q.min(axis=0), 4)) for q in mesh.uvs.reshape(-1, 4, 2)[walls]}
+
+    theme = wall_uvs(maze, "theme")
+    assert len(theme) == 1 and wall_uvs(other, "theme") == theme
+    per_maze = wall_uvs(maze, "per-maze")
+    assert len(per_maze) == 1
+    assert len(wall_uvs(maze, "per-face")) > 3
+    with pytest.raises(ValueError, match="wall_textures 'plain': allowed are 'theme'"):
+        RenderSettings(wall_textures="plain")
+    cache = PanoramaCache(tmp_path)
+    per_face = cache.get(maze, RenderSettings(wall_textures="per-face"))
+    assert not np.array_equal(per_face, cache.get(maze))
+    with render_defaults(RenderSettings(wall_textures="per-face")):  # one unit's world
+        assert np.array_equal(PanoramaCache(tmp_path).get(maze), per_face)  # given no settings
+        with PanoramaRenderer(maze) as renderer:
+            assert renderer.settings.wall_textures == "per-face"
+    assert default_render_settings().wall_textures == "theme"

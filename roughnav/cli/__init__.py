@@ -28,6 +28,30 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@app.callback()
+def world(
+    ctx: typer.Context,
+    wall_textures: str = typer.Option(
+        "theme",
+        "--wall-textures",
+        help="the simulator's wall textures for train, evaluate and navigate: theme (one look "
+        "in every maze, the default), per-maze or per-face (roughnav before session 10); "
+        "studies set theirs with `render:`",
+    ),
+) -> None:
+    """Hierarchical robot navigation with rough 2-D maps: mazes, studies and reports."""
+    from roughnav.sim import WALL_TEXTURES, render_defaults, render_settings_from
+
+    if wall_textures not in WALL_TEXTURES:
+        raise typer.BadParameter(
+            f"{wall_textures!r}: allowed are {', '.join(WALL_TEXTURES)}",
+            param_hint="--wall-textures",
+        )
+    ctx.with_resource(render_defaults(render_settings_from({"wall_textures": wall_textures})))
+
+
 app.add_typer(maze_app, name="maze")
 app.add_typer(bench_app, name="bench")
 app.add_typer(train_app, name="train")

@@ -25,6 +25,7 @@ from roughnav.sim import (
     RenderSettings,
     cell_centre,
     default_cache,
+    default_render_settings,
     world_to_cell,
 )
 
@@ -51,7 +52,7 @@ class ContinuousMazeEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         self.maze = resolve_maze(maze, size, maze_seed, maze_file)
-        self.render_settings = render_settings or RenderSettings()
+        self.render_settings = render_settings or default_render_settings()
         self.max_steps = int(max_steps)
         self.reach_radius = float(reach_radius)
         if self.reach_radius <= 0:

@@ -18,7 +18,7 @@ from gymnasium import spaces
 from roughnav.envs.common import choose_start_goal, resolve_maze
 from roughnav.maze import ACTION_NAMES, Cell, Maze
 from roughnav.roughmap import N_DIRECTIONS
-from roughnav.sim import PanoramaRenderer, RenderSettings, default_cache
+from roughnav.sim import PanoramaRenderer, RenderSettings, default_cache, default_render_settings
 
 DEFAULT_MAX_STEPS = 100
 
@@ -43,7 +43,7 @@ class DiscreteMazeEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         self.maze = resolve_maze(maze, size, maze_seed, maze_file)
-        self.render_settings = render_settings or RenderSettings()
+        self.render_settings = render_settings or default_render_settings()
         self.max_steps = int(max_steps)
         self.render_mode = render_mode
         self.naive_render = naive_render

@@ -299,6 +299,9 @@ class Study(Strict):
     """Navigator settings for every planning method over the named navigator's
     (max_failures, persist_deletions, landmark_z, retry_epsilon, wall_cost); a method's options
     win."""
+    render: Annotated[dict[str, Any], Field(validate_default=True)] = {}
+    """The simulator's look for every unit (``roughnav.sim.RenderSettings`` fields over their
+    defaults, e.g. ``{wall_textures: per-face}``)."""
     maze_style: Literal["labmaze", "paper"] = "labmaze"
     """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
     and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""
@@ -375,6 +378,18 @@ class Study(Strict):
                 raise ValueError(f"unknown component {name!r}: use one of {allowed}")
             check_component_changes(name, component.config, component.changes)
         return components
+
+    @field_validator("render")
+    @classmethod
+    def _render(cls, changes: dict[str, Any]) -> dict[str, Any]:
+        """Every RenderSettings field, resolved (so a unit's key names its whole world)."""
+        import dataclasses
+        import json
+
+        from roughnav.sim import render_settings_from
+
+        settings = render_settings_from(changes)  # ValueError names the key or value
+        return json.loads(json.dumps(dataclasses.asdict(settings)))
 
     @field_validator("navigator_options")
     @classmethod

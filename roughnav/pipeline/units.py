@@ -113,11 +113,20 @@ def expand(
     kinds = {m.name: method_kind(m.registry_name, m.entry) for m in study.methods}
     cvae_key = None
     if any("cvae" in k.components for k in kinds.values()):
-        data = study.cvae_data.model_dump()
+        data = {**study.cvae_data.model_dump(), "render": study.render}
         collect = units.add("collect", "collect/cvae-data", data, (), mazes=data["mazes"])
         cvae = study.components["cvae"]
-        spec = {"config": cvae.config, "changes": cvae.changes, "held_out": data["held_out"]}
-        resolved = {**_resolved("cvae", cvae.config, cvae.changes), "held_out": data["held_out"]}
+        spec = {
+            "config": cvae.config,
+            "changes": cvae.changes,
+            "held_out": data["held_out"],
+            "render": study.render,
+        }
+        resolved = {
+            **_resolved("cvae", cvae.config, cvae.changes),
+            "held_out": data["held_out"],
+            "render": study.render,
+        }
         cvae_key = units.add(
             "train-cvae",
             f"train-cvae/{cvae.config}",
@@ -146,6 +155,7 @@ def expand(
                         "changes": changes,
                         "mazes": group.train,
                         "env": study.env,
+                        "render": study.render,
                     }
                     inputs = (cvae_key,) if component == "controller" and cvae_key else ()
                     name = f"train/{component}/{method.name}/{group.name}/seed{seed}"
@@ -155,7 +165,12 @@ def expand(
                         name,
                         spec,
                         inputs,
-                        config={**resolved, "mazes": group.train, "env": study.env},
+                        config={
+                            **resolved,
+                            "mazes": group.train,
+                            "env": study.env,
+                            "render": study.render,
+                        },
                         mazes=group.train,
                         precision=_precision(resolved["precision"])
                         if "precision" in resolved
@@ -173,6 +188,7 @@ def expand(
                         "trained": trained,
                         "navigator": study.navigator,
                         "navigator_options": study.navigator_options,
+                        "render": study.render,
                     }
                     tag = f"q{noise['proportion']:g}-{noise['kind']}"
                     tag += f"-draw{noise['seed']}" if noise["seed"] else ""

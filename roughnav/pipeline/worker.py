@@ -21,6 +21,7 @@ from roughnav.pipeline.registry import import_object
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
 from roughnav.progress import ProgressFile, StopRequested
+from roughnav.sim import render_defaults, render_settings_from
 
 
 def _unit(d: dict[str, Any]) -> Unit:
@@ -74,7 +75,11 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
         }
         progress = ProgressFile(workspace.progress_path(unit), "steps")
         run = import_object(job["run"])
-        result = run(unit.spec, inputs, staging, tracking=job.get("tracking"), progress=progress)
+        # The unit's world: renderers, caches and envs built inside use the spec's settings.
+        with render_defaults(render_settings_from(unit.spec.get("render"))):
+            result = run(
+                unit.spec, inputs, staging, tracking=job.get("tracking"), progress=progress
+            )
         manifest = {
             "key": unit.key,
             "stage": unit.stage,

@@ -3,7 +3,13 @@
 from roughnav.sim.cache import PanoramaCache, default_cache, panorama_key
 from roughnav.sim.physics import MazePhysics, PhysicsSettings
 from roughnav.sim.renderer import PanoramaRenderer, cell_centre, world_to_cell
-from roughnav.sim.settings import RenderSettings
+from roughnav.sim.settings import (
+    WALL_TEXTURES,
+    RenderSettings,
+    default_render_settings,
+    render_defaults,
+    render_settings_from,
+)
 
 __all__ = [
     "MazePhysics",
@@ -11,8 +17,12 @@ __all__ = [
     "PanoramaRenderer",
     "PhysicsSettings",
     "RenderSettings",
+    "WALL_TEXTURES",
     "cell_centre",
     "default_cache",
+    "default_render_settings",
     "panorama_key",
+    "render_defaults",
+    "render_settings_from",
     "world_to_cell",
 ]

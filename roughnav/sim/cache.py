@@ -17,7 +17,7 @@ import numpy as np
 
 from roughnav.maze.core import Maze
 from roughnav.sim.renderer import PanoramaRenderer
-from roughnav.sim.settings import RenderSettings
+from roughnav.sim.settings import RenderSettings, default_render_settings
 from roughnav.storage import atomic_save_npy, cache_dir
 
 
@@ -42,7 +42,7 @@ class PanoramaCache:
 
     def get(self, maze: Maze, settings: RenderSettings | None = None) -> np.ndarray:
         """(n_free, 8, res, res, 3) uint8, read-only, in maze.free_cells order."""
-        settings = settings or RenderSettings()
+        settings = settings or default_render_settings()
         key = panorama_key(maze, settings)
         with self._lock:
             cached = self._memory.get(key)

@@ -2,7 +2,8 @@
 
 One mesh with a texture atlas renders about twice as fast as one body per wall (NOTES 3).
 Only wall faces that border a free cell are built, each facing into that cell, each with a
-texture drawn from the maze's texture seed; every free cell gets a floor quad.
+texture (one theme for every maze by default, or drawn from the maze's texture seed per maze
+or per face); every free cell gets a floor quad.
 """
 
 from __future__ import annotations
@@ -36,8 +37,11 @@ def wall_faces(maze: Maze) -> list[tuple[int, int, str]]:
     return faces
 
 
-def build_maze_mesh(maze: Maze, atlas: TextureAtlas, wall_height: float = 1.0) -> MeshArrays:
-    """The maze mesh, with wall textures drawn from maze.texture_seed in a fixed order."""
+def build_maze_mesh(
+    maze: Maze, atlas: TextureAtlas, wall_height: float = 1.0, wall_textures: str = "theme"
+) -> MeshArrays:
+    """The maze mesh; textures as ``wall_textures`` says (RenderSettings), those drawn from
+    maze.texture_seed in a fixed order."""
     rng = np.random.default_rng(maze.texture_seed)
     verts: list[list[float]] = []
     norms: list[list[float]] = []
@@ -59,6 +63,11 @@ def build_maze_mesh(maze: Maze, atlas: TextureAtlas, wall_height: float = 1.0) -
     faces = wall_faces(maze)
     slots = rng.choice(np.asarray(atlas.wall_slots), size=len(faces))
     floor_slot = int(rng.choice(np.asarray(atlas.floor_slots)))
+    if wall_textures == "theme":  # one look for every maze, as a DeepMind Lab theme
+        slots = np.full(len(faces), atlas.wall_slots[0])
+        floor_slot = atlas.floor_slots[0]
+    elif wall_textures == "per-maze" and len(faces):
+        slots = np.full(len(faces), slots[0])
     z = wall_height
     for (r, c, side), slot in zip(faces, slots, strict=True):
         x0, x1 = float(c), float(c + 1)

@@ -16,7 +16,7 @@ from roughnav.roughmap.directions import N_DIRECTIONS, YAWS_DEG
 from roughnav.sim.mesh import build_maze_mesh
 from roughnav.sim.quiet import connect_direct
 from roughnav.sim.quiet import pybullet as p
-from roughnav.sim.settings import RenderSettings
+from roughnav.sim.settings import RenderSettings, default_render_settings
 from roughnav.sim.textures import texture_atlas
 
 
@@ -41,10 +41,10 @@ class PanoramaRenderer:
         cache_root: str | os.PathLike[str] | None = None,
     ) -> None:
         self.maze = maze
-        self.settings = settings or RenderSettings()
+        self.settings = settings or default_render_settings()
         self._client = connect_direct()
         atlas = texture_atlas(self.settings.texture_px, cache_root)
-        mesh = build_maze_mesh(maze, atlas, self.settings.wall_height)
+        mesh = build_maze_mesh(maze, atlas, self.settings.wall_height, self.settings.wall_textures)
         shape = p.createVisualShape(
             p.GEOM_MESH,
             vertices=mesh.vertices.tolist(),

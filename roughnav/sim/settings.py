@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 #: Bump when rendering code changes pixels, so that stale cached panoramas are not reused.
 RENDER_VERSION = 1
+#: How wall faces are textured (``RenderSettings.wall_textures``).
+WALL_TEXTURES = ("theme", "per-maze", "per-face")
 
 
 @dataclass(frozen=True)
@@ -24,6 +29,11 @@ class RenderSettings:
     """Wall height in tiles."""
     texture_px: int = 32
     """Side of each texture in the atlas, in pixels."""
+    wall_textures: str = "theme"
+    """'theme': one wall and one floor texture in every maze, as a DeepMind Lab level's theme
+    (the default; the CVAE can then draw a landmark's view as it is); 'per-maze': one wall
+    texture a maze, drawn from its texture seed; 'per-face': a texture drawn for every wall
+    face (roughnav's world before session 10: nearly unique views, unpredictable from a map)."""
     near: float = 0.01
     """Near clipping plane, in tiles."""
     far: float = 40.0
@@ -44,8 +54,46 @@ class RenderSettings:
             raise ValueError(f"render resolution {self.resolution} is outside 8..512")
         if not (10.0 <= self.fov_deg <= 170.0):
             raise ValueError(f"render fov_deg {self.fov_deg} is outside 10..170")
+        if self.wall_textures not in WALL_TEXTURES:
+            raise ValueError(
+                f"render wall_textures {self.wall_textures!r}: allowed are "
+                + ", ".join(repr(w) for w in WALL_TEXTURES)
+            )
 
     def digest(self) -> str:
         """A stable hash of these settings and the render code version."""
         payload = json.dumps({"v": RENDER_VERSION, **asdict(self)}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
+
+
+_defaults: RenderSettings | None = None
+
+
+def default_render_settings() -> RenderSettings:
+    """The settings a renderer, cache or env uses when given none (``render_defaults``)."""
+    return _defaults if _defaults is not None else RenderSettings()
+
+
+def render_settings_from(changes: dict[str, Any] | None) -> RenderSettings:
+    """RenderSettings with these fields changed; an unknown field is a ValueError naming it."""
+    changes = dict(changes or {})
+    known = {f.name for f in fields(RenderSettings)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        allowed = ", ".join(sorted(known))
+        raise ValueError(f"render: unknown key {unknown[0]!r}; allowed are {allowed}")
+    if "light_direction" in changes:
+        changes["light_direction"] = tuple(changes["light_direction"])
+    return RenderSettings(**changes)
+
+
+@contextmanager
+def render_defaults(settings: RenderSettings) -> Iterator[RenderSettings]:
+    """Within the block, renderers, caches and envs given no settings use these (one unit's
+    world, set by its stage function)."""
+    global _defaults
+    before, _defaults = _defaults, settings
+    try:
+        yield settings
+    finally:
+        _defaults = before
