@@ -165,6 +165,8 @@ def test_no_map_ablation_uses_the_final_goal_directly():
 
 
 def test_navigator_runs_on_the_continuous_env():
+    # Off the tile centre under one wall theme, a corridor's places look alike: the scripted
+    # instrument is handed the true cells (CellController), it does not recognise them.
     corridor = parse_dmlab("*******\n*     *\n*******\n", "corridor.txt")
     env = ContinuousMazeEnv(maze=corridor)
     nav = NavigatorConfig(steps_per_landmark=20, max_failures=3, budget=100)

@@ -9,6 +9,7 @@ from roughnav.planning.instruments import (
     sample_failing_edges,
 )
 from roughnav.planning.interfaces import (
+    CellController,
     LandmarkGenerator,
     LocalController,
     PatchGenerator,
@@ -35,6 +36,7 @@ from roughnav.planning.topomap import (
 )
 
 __all__ = [
+    "CellController",
     "StateController",
     "CONTINUOUS_MAX_FAILURES",
     "TILE_MAX_FAILURES",

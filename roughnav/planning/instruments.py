@@ -136,17 +136,31 @@ class ScriptedController:
         return int(others[rng.integers(len(others))])
 
     def act(self, observations: np.ndarray, goals: np.ndarray, keys: list[int]) -> np.ndarray:
-        """Shortest-path actions, or the edge's failure action on a failing edge."""
-        cells = self.index.lookup(observations)
-        targets = self.index.lookup(goals)
+        """Shortest-path actions between the cells the panoramas are recognised as."""
         free = self.maze.free_cells
+        cells = [(int(free[c][0]), int(free[c][1])) for c in self.index.lookup(observations)]
+        goal_cells = [
+            None if g == UNRECOGNISED else (int(free[g][0]), int(free[g][1]))
+            for g in self.index.lookup(goals)
+        ]
+        return self._actions(cells, goal_cells)
+
+    def act_from_cells(
+        self, cells: list[Cell], goal_cells: list[Cell], keys: list[int]
+    ) -> np.ndarray:
+        """The same from the true cells (what the navigator hands an instrument): no
+        recognition, so places that look alike under one wall theme cannot fool it."""
+        goals = [g if g is not None and self.maze.is_free(g) else None for g in goal_cells]
+        return self._actions([(int(c[0]), int(c[1])) for c in cells], goals)
+
+    def _actions(self, cells: list[Cell], goal_cells: list[Cell | None]) -> np.ndarray:
+        """Shortest-path actions, or the edge's failure action on a failing edge; a goal that
+        is no free cell (a fake corridor) fails the same way."""
         actions = np.empty(len(cells), dtype=np.int64)
-        for i, (ci, gi) in enumerate(zip(cells, targets, strict=True)):
-            cell = (int(free[ci][0]), int(free[ci][1]))
-            if gi == UNRECOGNISED:
+        for i, (cell, goal) in enumerate(zip(cells, goal_cells, strict=True)):
+            if goal is None:
                 actions[i] = self._failure_action(cell, -1)
                 continue
-            goal = (int(free[gi][0]), int(free[gi][1]))
             action = self._greedy(cell, goal)
             nxt = self.maze.step(cell, action)
             if (cell, nxt) in self.failing_edges:

@@ -59,6 +59,20 @@ class StateController(Protocol):
         ...
 
 
+@runtime_checkable
+class CellController(Protocol):
+    """An instrument that acts on true cells: the robot's tile and the tile it is sent to.
+
+    The navigator hands it the cells instead of asking it to recognise them in panoramas
+    (under one wall theme, places alias: README, "Simulator")."""
+
+    def act_from_cells(
+        self, cells: list[Cell], goal_cells: list[Cell], keys: list[int]
+    ) -> np.ndarray:
+        """Actions (B,) for the robot's true cells and the cells it is sent to."""
+        ...
+
+
 class PatchGenerator:
     """Base of generators that see only the 3x3 patch: (patch, direction) -> view."""
 

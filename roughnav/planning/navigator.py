@@ -43,7 +43,12 @@ import numpy as np
 
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Cell
-from roughnav.planning.interfaces import LandmarkGenerator, LocalController, StateController
+from roughnav.planning.interfaces import (
+    CellController,
+    LandmarkGenerator,
+    LocalController,
+    StateController,
+)
 from roughnav.planning.topomap import (
     CONTINUOUS_MAX_FAILURES,
     TILE_MAX_FAILURES,
@@ -143,6 +148,10 @@ class ActRequest:
     goal: np.ndarray
     state: tuple[float, ...] = (0.0, 0.0)
     goal_state: tuple[float, float] = (0.0, 0.0)
+    cell: Cell | None = None
+    """The robot's true tile and the tile it is sent to (``goal_cell``): only a
+    ``CellController`` (an instrument) reads them."""
+    goal_cell: Cell | None = None
 
 
 @dataclass(frozen=True)
@@ -214,9 +223,10 @@ class _Robot:
         """True world (x, y) of the final goal tile's centre."""
         return cell_centre(self.env.maze, self.record.goal)
 
-    def request(self, goal_view: np.ndarray) -> ActRequest:
-        """An action request towards goal_view, carrying the true states."""
-        return ActRequest(self.obs, goal_view, self.state, self.goal_state)
+    def request(self, goal_view: np.ndarray, goal_cell: Cell) -> ActRequest:
+        """An action request towards goal_view (the view of goal_cell), carrying the truth."""
+        cell = self.info["cell"]
+        return ActRequest(self.obs, goal_view, self.state, self.goal_state, cell, goal_cell)
 
     @property
     def out_of_budget(self) -> bool:
@@ -267,7 +277,7 @@ def _go_to(
         if epsilon > 0 and rng is not None and rng.random() < epsilon:
             action = int(rng.integers(robot.env.action_space.n))
         else:
-            action = yield robot.request(goal_view)
+            action = yield robot.request(goal_view, cell)
         robot.step(action)
         if robot.done:
             return robot.record.success
@@ -317,7 +327,7 @@ def navigate(
     if config.planner is Planner.NONE:
         goal_view = robot.env.goal_panorama
         while not robot.done and not robot.out_of_budget:
-            action = yield robot.request(goal_view)
+            action = yield robot.request(goal_view, goal)
             robot.step(action)
         return record
 
@@ -420,6 +430,11 @@ def run_lockstep(
             states = np.array([pending[i].state for i in acts], dtype=np.float32)
             goal_states = np.array([pending[i].goal_state for i in acts], dtype=np.float32)
             actions = controller.act_from_states(states, goal_states, [keys[i] for i in acts])
+            answers.update(zip(acts, (int(a) for a in actions), strict=True))
+        elif acts and isinstance(controller, CellController):
+            cells = [pending[i].cell for i in acts]
+            goal_cells = [pending[i].goal_cell for i in acts]
+            actions = controller.act_from_cells(cells, goal_cells, [keys[i] for i in acts])
             answers.update(zip(acts, (int(a) for a in actions), strict=True))
         elif acts:
             obs = np.stack([pending[i].observation for i in acts])
