@@ -42,14 +42,13 @@ def world(
     ),
 ) -> None:
     """Hierarchical robot navigation with rough 2-D maps: mazes, studies and reports."""
-    from roughnav.sim import WALL_TEXTURES, render_defaults, render_settings_from
+    from roughnav.sim import RenderSettings, render_defaults
 
-    if wall_textures not in WALL_TEXTURES:
-        raise typer.BadParameter(
-            f"{wall_textures!r}: allowed are {', '.join(WALL_TEXTURES)}",
-            param_hint="--wall-textures",
-        )
-    ctx.with_resource(render_defaults(render_settings_from({"wall_textures": wall_textures})))
+    try:  # RenderSettings checks the value and names what is allowed
+        settings = RenderSettings(wall_textures=wall_textures)
+    except ValueError as error:
+        raise typer.BadParameter(str(error), param_hint="--wall-textures") from None
+    ctx.with_resource(render_defaults(settings))
 
 
 app.add_typer(maze_app, name="maze")

@@ -90,7 +90,7 @@ def render_settings_from(changes: dict[str, Any] | None) -> RenderSettings:
 @contextmanager
 def render_defaults(settings: RenderSettings) -> Iterator[RenderSettings]:
     """Within the block, renderers, caches and envs given no settings use these (one unit's
-    world, set by its stage function)."""
+    world, set by the pipeline worker around its stage; the CLI's --wall-textures)."""
     global _defaults
     before, _defaults = _defaults, settings
     try:
