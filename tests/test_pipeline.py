@@ -788,3 +788,21 @@ def test_a_study_with_two_noise_draws_pools_them_and_reports_each(tmp_path):
         assert table.loc[d, "mean"] == pytest.approx(per_draw.mean())
     text = report["markdown"].read_text()
     assert "## Noise realisations" in text and "Noise realisations" in report["html"].read_text()
+
+
+def test_code_digests_ignore_comments_docstrings_and_formatting(tmp_path):
+    from roughnav.pipeline.fingerprint import package_digest
+
+    def digest(root, source):  # the package "pkg" under its own root
+        (tmp_path / root / "pkg").mkdir(parents=True)
+        (tmp_path / root / "pkg" / "__init__.py").write_text(source)
+        return package_digest("pkg", tmp_path / root)
+
+    code = 'def f(x):\n    """Twice x."""\n    return 2 * x\n'
+    base = digest("a", code)
+    reworded = "# a comment\ndef f(x):  # inline\n    '''Double.'''\n\n    return 2*x\n"
+    assert digest("b", '"""A module."""\n' + reworded) == base
+    assert digest("c", code.replace("2 * x", "3 * x")) != base
+    used = 'def f(x):\n    """Twice x."""\n    y = "Twice x."\n    return 2 * x\n'
+    assert digest("d", used) != base  # a string the code uses is code
+    assert digest("e", "def f(x:\n") != digest("f", "def f(x:\n  ")  # unparsable: the bytes

@@ -37,3 +37,28 @@ def test_plain_checkpoints_load_and_kinds_are_checked(tmp_path):
     assert torch.equal(back["pool"], torch.zeros(2, 2))
     with pytest.raises(RoughnavError, match="is not a controller checkpoint"):
         load_checkpoint(path, "controller", "controller")
+
+
+def test_a_checkpoint_remembers_its_world_and_refuses_another(tmp_path):
+    from roughnav.learned.controller import ControllerConfig, save_controller
+    from roughnav.learned.controller.network import GoalQNetwork
+    from roughnav.learned.controller.train import ControllerTrainResult
+    from roughnav.sim import RenderSettings, render_defaults
+
+    result = ControllerTrainResult(GoalQNetwork(), ControllerConfig(), ("7:0",))
+    with render_defaults(RenderSettings(wall_textures="per-face")):
+        path = save_controller(result, tmp_path / "c.pt")
+        assert load_controller(path).maze_specs == ("7:0",)  # its own world
+    assert load_checkpoint(path, "controller", "controller")["render"]["wall_textures"] == (
+        "per-face"
+    )
+    with pytest.raises(RoughnavError, match=r"wall_textures='per-face'.*'theme'"):
+        load_controller(path)  # the default world is the theme
+    with render_defaults(RenderSettings(wall_textures="per-face", resolution=16)):
+        with pytest.raises(RoughnavError, match=r"resolution=32, but this run draws"):
+            load_controller(path)
+    # A checkpoint written before worlds were recorded loads anywhere.
+    data = load_checkpoint(path, "controller", "controller")
+    del data["render"]
+    old = atomic_torch_save(data, tmp_path / "old.pt")
+    assert load_controller(old).maze_specs == ("7:0",)

@@ -25,6 +25,7 @@ from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, pa
 from roughnav.errors import RoughnavError
 from roughnav.learned.precision import check_precision, resolve_precision
 from roughnav.maze import Maze
+from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint
 
 Progress = Callable[[int, int, dict[str, float]], None]
@@ -261,6 +262,7 @@ def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
             "resolution": resolution,
             "history": result.history,
             "mazes": result.mazes,
+            "render": world_record(),
         },
         path,
     )
@@ -272,6 +274,7 @@ def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERT
     from stable_baselines3.dqn.policies import MultiInputPolicy
 
     data = load_checkpoint(path, "her", "HER")
+    check_world(data.get("render"), f"HER checkpoint {path}")
     config = HERConfig.from_dict(data["config"])
     observation_space, action_space = _spaces(int(data["resolution"]))
     precision = resolve_precision(precision or config.precision)

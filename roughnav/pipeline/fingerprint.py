@@ -1,14 +1,16 @@
 """What computed a unit's result, as digests: code, input files, libraries, provenance.
 
-A unit's key hashes its resolved config, the digests of its input files, the source of the
-roughnav subpackages its stage declares in the pipeline file (``code:``), the versions of the
-libraries that change numbers, and the precision chosen on this CPU: DVC's declared
-dependencies, for Python packages. Editing ``roughnav/report`` then recomputes only reports,
+A unit's key hashes its resolved config, the digests of its input files, the code of the
+roughnav subpackages its stage declares in the pipeline file (``code:``; as syntax trees, so
+comments, docstrings and formatting do not count), the versions of the libraries that change
+numbers, and the precision chosen on this CPU: DVC's declared dependencies, for Python
+packages. Editing ``roughnav/report`` then recomputes only reports,
 editing ``roughnav/learned`` recomputes training and everything after it.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import os
 import platform
@@ -39,32 +41,54 @@ def subpackages() -> list[str]:
     return sorted(p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file())
 
 
+def source_text(path: Path) -> bytes:
+    """What of a Python file decides what it computes: its syntax tree without docstrings
+    (comments, formatting and docstrings then leave a unit's key alone); the raw bytes where
+    the file does not parse."""
+    raw = path.read_bytes()
+    try:
+        tree = ast.parse(raw)
+    except (SyntaxError, ValueError):
+        return raw
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, include_attributes=False).encode()
+
+
 def _digest_files(paths: list[Path], base: Path) -> str:
     h = hashlib.sha256()
     for path in sorted(paths):
         h.update(str(path.relative_to(base)).encode())
         h.update(b"\0")
-        h.update(path.read_bytes())
+        h.update(source_text(path))
         h.update(b"\0")
     return h.hexdigest()
 
 
 @cache
 def package_digest(package: str, root: Path = ROOT) -> str:
-    """sha256 of the source text of one subpackage (every .py file below it)."""
+    """sha256 of the code of one subpackage (``source_text`` of every .py file below it)."""
     folder = root / package
     return _digest_files(list(folder.rglob("*.py")), root)
 
 
 def module_digest(ref: str) -> str:
-    """sha256 of the source file of the module of a 'module:function' reference."""
+    """sha256 of the code (``source_text``) of the module of a 'module:function' reference."""
     import importlib.util
 
     spec = importlib.util.find_spec(ref.partition(":")[0])
     if spec is None or not spec.origin or not os.path.isfile(spec.origin):
         return "unknown"
     path = Path(spec.origin)
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return hashlib.sha256(source_text(path)).hexdigest()
 
 
 def code_fingerprint(packages: tuple[str, ...], run: str) -> dict[str, str]:

@@ -6,9 +6,11 @@ from roughnav.sim.renderer import PanoramaRenderer, cell_centre, world_to_cell
 from roughnav.sim.settings import (
     WALL_TEXTURES,
     RenderSettings,
+    check_world,
     default_render_settings,
     render_defaults,
     render_settings_from,
+    world_record,
 )
 
 __all__ = [
@@ -19,10 +21,12 @@ __all__ = [
     "RenderSettings",
     "WALL_TEXTURES",
     "cell_centre",
+    "check_world",
     "default_cache",
     "default_render_settings",
     "panorama_key",
     "render_defaults",
     "render_settings_from",
+    "world_record",
     "world_to_cell",
 ]

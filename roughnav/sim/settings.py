@@ -97,3 +97,34 @@ def render_defaults(settings: RenderSettings) -> Iterator[RenderSettings]:
         yield settings
     finally:
         _defaults = before
+
+
+def world_record() -> dict[str, Any]:
+    """The world panoramas are drawn in now (``default_render_settings``), as plain data for a
+    checkpoint trained on them."""
+    return asdict(default_render_settings())
+
+
+def check_world(recorded: dict[str, Any] | None, what: str) -> None:
+    """Refuse what was trained on panoramas of another world than the one drawn now: a
+    one-line RoughnavError naming the first differing field. None (a checkpoint written before
+    worlds were recorded) is accepted."""
+    from roughnav.errors import RoughnavError
+
+    if recorded is None:
+        return
+    current = asdict(default_render_settings())
+    for name in sorted(set(current) & set(recorded)):
+        then, now = recorded[name], current[name]
+        if isinstance(now, tuple):
+            then = tuple(then)
+        if then != now:
+            how = (
+                f"roughnav --wall-textures {then} ..., or a study's render: key"
+                if name == "wall_textures"
+                else "a study's render: key"
+            )
+            raise RoughnavError(
+                f"{what} was trained with render {name}={then!r}, but this run draws "
+                f"{name}={now!r}; evaluate it in its own world ({how})"
+            )

@@ -12,6 +12,7 @@ from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
 from roughnav.learned.precision import resolve_precision
+from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint
 
 
@@ -76,6 +77,7 @@ def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str])
             "config": result.config.to_dict(),
             "mazes": list(result.maze_specs),
             "history": result.history,
+            "render": world_record(),
         },
         path,
     )
@@ -87,6 +89,7 @@ def load_controller(
     """Load a checkpoint written by save_controller; the network runs at ``precision`` if
     given, else at the config's, resolved on this CPU."""
     data = load_checkpoint(path, "controller", "controller")
+    check_world(data.get("render"), f"controller checkpoint {path}")
     config = ControllerConfig.from_dict(data["config"])
     chosen = resolve_precision(precision or config.precision)
     network = GoalQNetwork(pred=config.pred, precision=chosen)

@@ -27,6 +27,7 @@ from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_t
 from roughnav.learned.encoder import views_to_tensor
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
+from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint
 
 
@@ -314,6 +315,7 @@ def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
             "state_dict": result.model.state_dict(),
             "config": result.config.to_dict(),
             "history": result.history,
+            "render": world_record(),
         },
         path,
     )
@@ -322,6 +324,7 @@ def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
 def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
     """Load a checkpoint written by save_cvae."""
     data = load_checkpoint(path, "cvae", "CVAE")
+    check_world(data.get("render"), f"CVAE checkpoint {path}")
     config = CVAEConfig.from_dict(data["config"])
     model = CVAE(config.arch)
     model.load_state_dict(data["state_dict"])
