@@ -56,8 +56,11 @@ def test_groups_with_different_distance_ranges_get_their_figure(tmp_path):
     assert len(row) == 1 and bool(row.missing.iloc[0])
     figure = success_figure(table, "uneven", tmp_path / "fig.png")
     assert figure.stat().st_size > 10_000
-    assert "| random, g13 | 50.0 [0.0, 100.0] | 50.0 [0.0, 100.0] | - |" in markdown_table(table)
+    # One group a size: the size's heading names it, and a method keeps one colour.
+    assert "| random | 50.0 [0.0, 100.0] | 50.0 [0.0, 100.0] | - |" in markdown_table(table)
     assert "±" not in markdown_table(table)
+    two = pd.concat([results, _episodes("h13", 13, [1, 20])], ignore_index=True)
+    assert {"random, g13", "random, h13"} <= set(summarise(two, missing).series)
 
 
 def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():

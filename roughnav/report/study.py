@@ -179,6 +179,8 @@ def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
     # 95% bootstrap intervals over seeds, else mazes, else tasks (roughnav.report.intervals).
     table = table.merge(success_intervals(results, by), on=[*by, "distance"], how="left")
     varying = [c for c in SERIES if c in table.columns and table[c].nunique() > 1]
+    if "group" in varying and table.groupby("maze_size").group.nunique().max() == 1:
+        varying.remove("group")  # one group a size: its panel (or heading) names it already
     table.insert(0, "series", [_label(r, varying) for _, r in table.iterrows()])
     return table
 
