@@ -80,6 +80,7 @@ def package_digest(package: str, root: Path = ROOT) -> str:
     return _digest_files(list(folder.rglob("*.py")), root)
 
 
+@cache
 def module_digest(ref: str) -> str:
     """sha256 of the code (``source_text``) of the module of a 'module:function' reference."""
     import importlib.util

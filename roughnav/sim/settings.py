@@ -113,7 +113,7 @@ def check_world(recorded: dict[str, Any] | None, what: str) -> None:
 
     if recorded is None:
         return
-    current = asdict(default_render_settings())
+    current = world_record()
     for name in sorted(set(current) & set(recorded)):
         then, now = recorded[name], current[name]
         if isinstance(now, tuple):
