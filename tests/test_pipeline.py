@@ -714,7 +714,7 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert "--seed 7 is not a seed of tiny (use 0, 1)" in capsys.readouterr().err
 
 
-def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys):
+def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, monkeypatch):
     doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}])
     path = write_study(tmp_path, doc)
     workspace = Workspace(tmp_path / "ws")
@@ -735,6 +735,14 @@ def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys):
     assert "| random | 1 | 16 |" in text  # 2 seeds x 2 mazes x 4 tasks at distance 1
     assert main([*args, "--method", "her"]) == 2
     assert "--method her: not in the study's runs" in capsys.readouterr().err
+    # Without --out, a profile's diagnosis has its own folder: another profile's is kept.
+    monkeypatch.chdir(tmp_path)
+    assert (
+        main(["diagnose", str(path), "--workspace", str(workspace.root), "--profile", "smoke"]) == 0
+    )
+    assert (tmp_path / "reports" / "tiny" / "smoke" / "diagnosis" / "diagnosis.md").is_file()
+    assert main(["report", "tiny", "--workspace", str(workspace.root), "--profile", "smoke"]) == 0
+    assert (tmp_path / "reports" / "tiny" / "smoke" / "index.html").is_file()
 
 
 # -- noise realisations ------------------------------------------------------------------------

@@ -38,12 +38,12 @@ def diagnose(
     group: list[str] | None = typer.Option(None, "--group", help="Only these groups."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     out: Path | None = typer.Option(
-        None, "--out", help="Output folder (default reports/NAME/diagnosis)."
+        None, "--out", help="Output folder (default reports/NAME[/PROFILE]/diagnosis)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the headline numbers as JSON."),
 ) -> None:
     """Outcomes per distance, per-edge success and false deletions of a study's methods."""
-    from roughnav.cli.study import _workspace
+    from roughnav.cli.study import _workspace, report_folder
     from roughnav.evaluation.diagnosis import diagnose as run_diagnosis
     from roughnav.report.diagnosis import diagnosis_markdown, write_diagnosis
     from roughnav.report.study import evaluate_runs, unit_tables
@@ -75,7 +75,7 @@ def diagnose(
             edges = edges[edges[column].isin(wanted)]
     results, edges = labelled(results, edges)
     found = run_diagnosis(results, edges)
-    folder = out or Path("reports") / name / "diagnosis"
+    folder = out or report_folder(name, profile) / "diagnosis"
     files = write_diagnosis(found, folder, f"{name} (parent run {parent})")
     if as_json:
         payload = {"study": name, "parent_run_id": parent, **found.summary()}

@@ -42,6 +42,12 @@ def _load(name: str, profile: str | None):
     return path, study, load_pipeline(pipeline_path)
 
 
+def report_folder(name: str, profile: str | None) -> Path:
+    """Where a study's report goes by default: reports/NAME, or reports/NAME/PROFILE."""
+    folder = Path("reports") / name
+    return folder / profile if profile else folder
+
+
 def _workspace(workspace: Path | None):
     from roughnav.pipeline import Workspace
 
@@ -203,7 +209,9 @@ def status(
 
 def report(
     name: str | None = typer.Argument(None, help="A study name (or --all)."),
-    out: Path | None = typer.Option(None, "--out", help="Output folder (default reports/NAME)."),
+    out: Path | None = typer.Option(
+        None, "--out", help="Output folder (default reports/NAME, or reports/NAME/PROFILE)."
+    ),
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print the verdicts as one JSON object."),
@@ -227,7 +235,11 @@ def report(
         typer.echo(f"roughnav: note: {error}; the report is titled {name!r}", err=True)
         described = {"title": name}
     result = build_report(
-        tracking_uri(ws.root), name, out or Path("reports") / name, profile=profile, **described
+        tracking_uri(ws.root),
+        name,
+        out or report_folder(name, profile),
+        profile=profile,
+        **described,
     )
     if as_json:
         payload = {
