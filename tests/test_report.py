@@ -342,6 +342,13 @@ def test_imprecise_map_gets_figure_5_per_flip_proportion_and_the_appendix_e_scen
     assert rows[("wall-to-corridor", "10%")].startswith("50.0")
     assert rows[("mixed", "5%")].startswith("25.0")
     assert "flip" not in set(appendix.table.scenario)
+    assert not figure5.title.endswith(")")  # no label for the paper's profiles
+    # A profile beyond the paper labels every artefact's title (the figures' titles too).
+    note = " (improved: beyond the paper)"
+    labelled = paper_artefacts(
+        table, results, ["imprecise-10", "imprecise-scenarios"], tmp_path, "imp", note=note
+    )
+    assert [a.title.endswith(note) for a in labelled] == [True, True]
 
 
 def test_multi_maze_sets_five_training_mazes_against_one(tmp_path):

@@ -123,7 +123,9 @@ def _series(table: pd.DataFrame, base: str) -> pd.Series:
     return table[base].astype(str)
 
 
-def figure_5(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str) -> Artefact | None:
+def figure_5(
+    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str, note: str = ""
+) -> Artefact | None:
     """Figure 5: success vs distance, a panel per flip proportion, a line per method."""
     rows = _noise_rows(table, ("flip",))
     if rows.empty:
@@ -133,14 +135,14 @@ def figure_5(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str) -
         rows,
         "q",
         "line",
-        "Figure 5: imprecise rough maps (flip)",
+        "Figure 5: imprecise rough maps (flip)" + note,
         out / f"{name}-figure5.png",
         lambda q: f"{100 * float(q):g}% of cells sampled, flipped w.p. 0.5",
     )
     cells = wide_cells(rows.assign(flip=[f"{100 * q:g}%" for q in rows.q]), ["method", "flip"])
     return Artefact(
         "figure-5",
-        "Figure 5: success per flip proportion",
+        "Figure 5: success per flip proportion" + note,
         figure,
         cells,
         "At 10% the paper's method keeps success >= 60% for distance <= 15; "
@@ -148,7 +150,9 @@ def figure_5(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str) -
     )
 
 
-def appendix_e(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str) -> Artefact | None:
+def appendix_e(
+    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str, note: str = ""
+) -> Artefact | None:
     """Appendix E: a panel per flipping scenario, a line per proportion; the mean over
     distances <= 15 per scenario and proportion with its 95% interval."""
     rows = _noise_rows(table, SCENARIOS)
@@ -161,7 +165,7 @@ def appendix_e(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str)
         rows.assign(panel=rows.noise_kind.map(order)),
         "panel",
         "line",
-        "Appendix E: flipping scenarios",
+        "Appendix E: flipping scenarios" + note,
         out / f"{name}-appendix-e.png",
         lambda i: SCENARIOS[int(i)],
     )
@@ -178,7 +182,7 @@ def appendix_e(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str)
     )
     return Artefact(
         "appendix-e",
-        "Appendix E: the three flipping scenarios",
+        "Appendix E: the three flipping scenarios" + note,
         figure,
         summary,
         "At proportions <= 10%, the paper's average success over distance <= 15 is about 75%.",
@@ -186,7 +190,7 @@ def appendix_e(table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str)
 
 
 def continuous_d1(
-    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str
+    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str, note: str = ""
 ) -> Artefact | None:
     """Section 5.5's numbers: success at distance 1 per method with acceleration actions."""
     rows = table[(table.distance == 1) & ~table.missing.astype(bool)]
@@ -203,7 +207,7 @@ def continuous_d1(
     )
     return Artefact(
         "continuous-d1",
-        "Continuous control: success at distance 1 (Section 5.5)",
+        "Continuous control: success at distance 1 (Section 5.5)" + note,
         None,
         cells,
         "HER reaches only about 40% at distance 1; ours is much better at short distances.",
@@ -216,6 +220,7 @@ def one_against_five(
     out: Path,
     name: str,
     training: dict[str, int] | None = None,
+    note: str = "",
 ) -> Artefact | None:
     """Appendix A: the controller trained on one maze against five, a panel per maze size,
     and the difference (five - one) per distance."""
@@ -230,7 +235,7 @@ def one_against_five(
         rows,
         "maze_size",
         "line",
-        "Appendix A: multi-maze training (unseen mazes)",
+        "Appendix A: multi-maze training (unseen mazes)" + note,
         out / f"{name}-multi-maze.png",
         lambda s: f"{s}x{s}",
     )
@@ -255,7 +260,7 @@ def one_against_five(
     both = both.sort_values(["method", "maze_size"], kind="stable")
     return Artefact(
         "multi-maze",
-        f"Appendix A: {most} training mazes against {fewest}",
+        f"Appendix A: {most} training mazes against {fewest}" + note,
         figure,
         both.rename(columns={"maze_size": "size"}),
         "Five mazes instead of one: about +20 points on 13x13; on 17x17 little change at "
@@ -264,7 +269,7 @@ def one_against_five(
 
 
 def larger_mazes_figure(
-    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str
+    table: pd.DataFrame, results: pd.DataFrame, out: Path, name: str, note: str = ""
 ) -> Artefact | None:
     """Appendix A drawn: a panel per size, ours (95% interval) and the published cells
     (band: +- 1.96 published standard errors); the table itself is ``larger_mazes``."""
@@ -286,13 +291,13 @@ def larger_mazes_figure(
         drawn[["maze_size", "distance", "mean", "lo", "hi", "missing", "line"]],
         "maze_size",
         "line",
-        "Appendix A: larger mazes, ours beside the published cells",
+        "Appendix A: larger mazes, ours beside the published cells" + note,
         out / f"{name}-appendix-a.png",
         lambda s: f"{s}x{s}",
     )
     return Artefact(
         "larger-mazes",
-        "Appendix A drawn: ours beside the published table",
+        "Appendix A drawn: ours beside the published table" + note,
         figure,
         None,
         "Trained in one 15x15 maze: about 95% at distance 1 in every larger size, "
@@ -316,15 +321,17 @@ def paper_artefacts(
     out: Path,
     name: str,
     training: dict[str, int] | None = None,
+    note: str = "",
 ) -> list[Artefact]:
-    """The artefacts the study's claims call for, in claim order (those with data)."""
+    """The artefacts the study's claims call for, in claim order (those with data); ``note``
+    ends every figure's and table's title (the report's beyond-the-paper label)."""
     found = []
     for claim in claims:
         build = ARTEFACTS.get(claim)
         if build is None or table.empty:
             continue
         extra = {"training": training} if build is one_against_five else {}
-        artefact = build(table, results, out, name, **extra)
+        artefact = build(table, results, out, name, note=note, **extra)
         if artefact is not None:
             found.append(artefact)
     return found

@@ -157,9 +157,14 @@ def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
     }
 
 
+def beyond_paper_profiles(profiles: str) -> list[str]:
+    """Those of the runs' profiles (comma-separated) that go beyond the paper."""
+    return sorted(set(profiles.split(", ")) & BEYOND_PAPER)
+
+
 def beyond_paper_note(profiles: str) -> str | None:
     """The report's warning when the runs' profiles (comma-separated) go beyond the paper."""
-    beyond = sorted(set(profiles.split(", ")) & BEYOND_PAPER)
+    beyond = beyond_paper_profiles(profiles)
     return BEYOND_PAPER_NOTE.format(profile=", ".join(beyond)) if beyond else None
 
 
@@ -329,7 +334,11 @@ def build_report(
         )
     from roughnav.report.artefacts import artefacts_markdown, paper_artefacts
 
-    artefacts = paper_artefacts(table, results, list(claims or []), out, study, training)
+    beyond = beyond_paper_profiles(provenance["table"]["profile"])
+    label = f" ({', '.join(beyond)}: beyond the paper)" if beyond else ""
+    artefacts = paper_artefacts(
+        table, results, list(claims or []), out, study, training, note=label
+    )
     text += artefacts_markdown(artefacts)
     drawn = realisations(results, missing) if len(results) else None
     drawn_cells = None
@@ -347,7 +356,8 @@ def build_report(
         larger = larger_mazes.side_by_side(larger_mazes.reproduced_table(results))
         bands = larger_mazes.band_summary(larger)
         text += (
-            "\n## Appendix A: larger mazes (ours [95% interval] / paper (difference), %)\n\n"
+            f"\n## Appendix A: larger mazes (ours [95% interval] / paper (difference), %){label}"
+            + "\n\n"
             + larger_mazes.markdown(larger, bands)
         )
         write_table(larger, out / f"{study}-larger-mazes.csv")
