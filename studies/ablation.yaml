@@ -46,14 +46,16 @@ profiles:
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap").
+  # measured bottleneck: README, "Closing the gap"). The dynamic map is built fresh for each
+  # task (persist_deletions: false): kept, its false deletions left 16-31% of the tasks at
+  # d = 10..30 without a route, below open-loop following (README, session 12).
   improved:
     seeds: [0, 1, 2]
     title: "Ablations of the topological map (improved: beyond the paper)"
     groups:
       - {name: seen-15, train: ["15:0-4"], evaluate: ["15:0"]}
     methods:
-      - {name: our-dyna-map, method: our-oracle, options: {planner: dynamic, landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
+      - {name: our-dyna-map, method: our-oracle, options: {planner: dynamic, landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
       - {name: our-2d-map, method: our-oracle, options: {planner: open-loop, landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
       - {name: our-no-map, method: our-oracle, options: {planner: none}}
     components:
