@@ -743,6 +743,14 @@ def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, mon
     assert (tmp_path / "reports" / "tiny" / "smoke" / "diagnosis" / "diagnosis.md").is_file()
     assert main(["report", "tiny", "--workspace", str(workspace.root), "--profile", "smoke"]) == 0
     assert (tmp_path / "reports" / "tiny" / "smoke" / "index.html").is_file()
+    # report, like diagnose, takes the study file: its runs are tracked under the file's name.
+    (tmp_path / "reports" / "tiny" / "smoke" / "index.html").unlink()
+    assert (
+        main(["report", str(path), "--workspace", str(workspace.root), "--profile", "smoke"]) == 0
+    )
+    assert (tmp_path / "reports" / "tiny" / "smoke" / "index.html").is_file()
+    assert main(["report", "missing.yaml", "--workspace", str(workspace.root)]) == 2
+    assert "study file missing.yaml does not exist" in capsys.readouterr().err
 
 
 # -- noise realisations ------------------------------------------------------------------------

@@ -32,7 +32,9 @@ def labelled(results: pd.DataFrame, edges: pd.DataFrame) -> tuple[pd.DataFrame, 
 
 
 def diagnose(
-    name: str = typer.Argument(..., help="A study name (its tracked MLflow runs are read)."),
+    name: str = typer.Argument(
+        ..., help="A study name or a path to a study file (its tracked MLflow runs are read)."
+    ),
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     method: list[str] | None = typer.Option(None, "--method", help="Only these methods."),
     group: list[str] | None = typer.Option(None, "--group", help="Only these groups."),
@@ -43,16 +45,13 @@ def diagnose(
     as_json: bool = typer.Option(False, "--json", help="Print the headline numbers as JSON."),
 ) -> None:
     """Outcomes per distance, per-edge success and false deletions of a study's methods."""
-    from roughnav.cli.study import _workspace, report_folder
+    from roughnav.cli.study import _workspace, report_folder, tracked_name
     from roughnav.evaluation.diagnosis import diagnose as run_diagnosis
     from roughnav.report.diagnosis import diagnosis_markdown, write_diagnosis
     from roughnav.report.study import evaluate_runs, unit_tables
     from roughnav.tracking import tracking_uri
 
-    if name.endswith((".yaml", ".yml")) and Path(name).is_file():  # a study file: its name
-        from roughnav.pipeline.study import load_study_file
-
-        name = str(load_study_file(name).study.get("name", Path(name).stem))
+    name = tracked_name(name)
     uri = tracking_uri(_workspace(workspace).root)
     runs, parent, _ = evaluate_runs(uri, name, profile=profile)
     tables, failures = unit_tables(uri, runs, ("results", "edges"))

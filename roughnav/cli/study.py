@@ -48,6 +48,17 @@ def report_folder(name: str, profile: str | None) -> Path:
     return folder / profile if profile else folder
 
 
+def tracked_name(name: str) -> str:
+    """The name a study's runs are tracked under: NAME as given, or the name in FILE.yaml."""
+    if not name.endswith((".yaml", ".yml")):
+        return name
+    from roughnav.pipeline import load_study_file
+
+    if not Path(name).is_file():
+        raise RoughnavError(f"study file {name} does not exist")
+    return str(load_study_file(Path(name)).study.get("name", Path(name).stem))
+
+
 def _workspace(workspace: Path | None):
     from roughnav.pipeline import Workspace
 
@@ -208,7 +219,9 @@ def status(
 
 
 def report(
-    name: str | None = typer.Argument(None, help="A study name (or --all)."),
+    name: str | None = typer.Argument(
+        None, help="A study name or a path to a study file (or --all)."
+    ),
     out: Path | None = typer.Option(
         None, "--out", help="Output folder (default reports/NAME, or reports/NAME/PROFILE)."
     ),
@@ -229,21 +242,22 @@ def report(
         return
     if name is None:
         raise RoughnavError("roughnav report: give a study NAME or --all")
+    tracked = tracked_name(name)
     try:
         described = _described(name, profile)
     except RoughnavError as error:  # the records are in MLflow; the file gives title and claims
-        typer.echo(f"roughnav: note: {error}; the report is titled {name!r}", err=True)
-        described = {"title": name}
+        typer.echo(f"roughnav: note: {error}; the report is titled {tracked!r}", err=True)
+        described = {"title": tracked}
     result = build_report(
         tracking_uri(ws.root),
-        name,
-        out or report_folder(name, profile),
+        tracked,
+        out or report_folder(tracked, profile),
         profile=profile,
         **described,
     )
     if as_json:
         payload = {
-            "study": name,
+            "study": tracked,
             "parent_run_id": result["parent_run_id"],
             "verdicts": [v.to_dict() for v in result["verdicts"]],
             "missing_units": result["failures"].to_dict(orient="records"),
