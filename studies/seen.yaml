@@ -70,7 +70,8 @@ profiles:
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap").
+  # measured bottleneck: README, "Closing the gap"). The map is built fresh for each task
+  # (persist_deletions: false), as in unseen's improved profile (README, session 13).
   improved:
     seeds: [0, 1, 2]
     title: "Seen mazes (improved: beyond the paper)"
@@ -78,8 +79,8 @@ profiles:
       - {name: seen-13, train: ["13:0", "13:10-13"], evaluate: ["13:0"]}
       - {name: seen-17, train: ["17:0", "17:10-13"], evaluate: ["17:0"]}
     methods:
-      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
-      - {name: our-pred, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
+      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
+      - {name: our-pred, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
       - {name: her}
       - {name: her-eps, method: her, options: {epsilon: 0.1}}
       - {name: map-planner}

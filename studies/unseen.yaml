@@ -58,14 +58,16 @@ profiles:
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap").
+  # measured bottleneck: README, "Closing the gap"). The map is built fresh for each task
+  # (persist_deletions: false): kept, its false deletions left 28% of the tasks at d = 20
+  # without a route (66.2% success against 89.5 fresh; README, session 13).
   improved:
     title: "Unseen mazes (improved: beyond the paper)"
     seeds: [0, 1, 2]
     groups:
       - {name: unseen-13, train: ["13:0", "13:10-13"], evaluate: ["13:1-9"]}
     methods:
-      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0}}
+      - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
       - {name: her}
       - {name: map-planner, options: {seed_states: 50}}
       - {name: random}
