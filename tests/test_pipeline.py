@@ -217,6 +217,16 @@ def test_status_and_list_commands(finished, capsys, monkeypatch):
     assert main(["study", "status", str(path), "--workspace", str(workspace.root), "--json"]) == 0
     groups = json.loads(capsys.readouterr().out)
     assert len(groups["done"]) + len(groups["cached"]) == 9 and not groups["pending"]
+    # --method / --seed narrow status as they narrow run.
+    ws = str(workspace.root)
+    args = ["study", "status", str(path), "--workspace", ws, "--json", "--method", "random"]
+    assert main([*args, "--seed", "1"]) == 0
+    narrow = json.loads(capsys.readouterr().out)
+    evaluations = [u for u in narrow["done"] + narrow["cached"] if u.startswith("evaluate/")]
+    assert evaluations == ["evaluate/random/g5/q0-flip/seed1"]
+    assert narrow["pending"] == ["report/tiny"]  # a narrowed run reports its own subset
+    assert main(["study", "status", str(path), "--workspace", ws, "--method", "nope"]) == 2
+    assert "--method 'nope' is not a method of tiny" in capsys.readouterr().err
     assert main(["study", "list"]) == 0
     out = capsys.readouterr().out
     assert "seen" in out and "imprecise_map" in out

@@ -134,10 +134,7 @@ def run(
     from roughnav.pipeline import run_study
 
     path, study, pipeline = _load(name, profile)
-    if method:
-        study = only_methods(study, method)
-    if seed:
-        study = only_seeds(study, seed)
+    study = narrowed(study, method, seed)
     ws = _workspace(workspace)
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
         summary = run_study(
@@ -171,6 +168,15 @@ def run(
         raise typer.Exit(1)
 
 
+def narrowed(study: Any, methods: list[str] | None, seeds: list[int] | None) -> Any:
+    """The study restricted by --method and --seed, where given."""
+    if methods:
+        study = only_methods(study, methods)
+    if seeds:
+        study = only_seeds(study, seeds)
+    return study
+
+
 def only_methods(study: Any, names: list[str]) -> Any:
     """The study restricted to the named methods (a one-line error for an unknown name)."""
     known = [m.name for m in study.methods]
@@ -197,11 +203,18 @@ def status(
     profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    method: list[str] | None = typer.Option(
+        None, "--method", help="Only the units of these methods (repeatable), as run takes."
+    ),
+    seed: list[int] | None = typer.Option(
+        None, "--seed", help="Only the units of these training seeds (repeatable), as run takes."
+    ),
 ) -> None:
     """Done (computed by the latest run), cached, pending and failed units."""
     from roughnav.pipeline import unit_status
 
     _, study, pipeline = _load(name, profile)
+    study = narrowed(study, method, seed)
     groups = unit_status(study, pipeline, _workspace(workspace))
     if as_json:
         typer.echo(json.dumps(groups))
