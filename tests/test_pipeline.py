@@ -190,6 +190,33 @@ def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
     assert "| scripted |" in report["markdown"].read_text()
 
 
+def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_one(
+    finished, tmp_path, capsys
+):
+    import shutil
+
+    from roughnav.tracking import _client, latest_parent_run, start_parent, tracking_uri
+
+    path, workspace, summary = finished
+    copy = tmp_path / "ws"
+    shutil.copytree(workspace.root, copy)
+    uri = tracking_uri(copy)
+    experiment = _client(uri).get_experiment_by_name("tiny").experiment_id
+    running = start_parent(uri, experiment, "tiny", "smoke", {})  # begun, never ended
+    assert latest_parent_run(uri, "tiny").info.run_id == summary.parent_run_id
+    args = ["report", str(path), "--workspace", str(copy), "--out", str(tmp_path / "r"), "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["parent_run_id"] == summary.parent_run_id
+    # Named with --run, the running one is read, and it has no evaluations yet.
+    assert main([*args, "--run", running]) == 2
+    assert "the tracked invocation has no evaluate runs" in capsys.readouterr().err
+    assert main([*args, "--run", "0123abcd"]) == 2
+    assert "--run 0123abcd: no such run" in capsys.readouterr().err
+    diagnose = ["diagnose", str(path), "--workspace", str(copy), "--out", str(tmp_path / "d")]
+    assert main([*diagnose, "--run", summary.parent_run_id, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["parent_run_id"] == summary.parent_run_id
+
+
 @pytest.mark.parametrize("quiet", [True, False])
 def test_a_study_run_without_a_tty_prints_plain_lines_per_unit(tmp_path, capsys, quiet):
     doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}], seeds=[0])

@@ -43,6 +43,9 @@ def diagnose(
         None, "--out", help="Output folder (default reports/NAME[/PROFILE]/diagnosis)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the headline numbers as JSON."),
+    run_id: str | None = typer.Option(
+        None, "--run", help="This invocation's parent run id (default: the newest that ended)."
+    ),
 ) -> None:
     """Outcomes per distance, per-edge success and false deletions of a study's methods."""
     from roughnav.cli.study import _workspace, report_folder, tracked_name
@@ -53,7 +56,7 @@ def diagnose(
 
     name = tracked_name(name)
     uri = tracking_uri(_workspace(workspace).root)
-    runs, parent, _ = evaluate_runs(uri, name, profile=profile)
+    runs, parent, _ = evaluate_runs(uri, name, run_id, profile)
     tables, failures = unit_tables(uri, runs, ("results", "edges"))
     results, edges = tables["results"], tables["edges"]
     if results.empty:

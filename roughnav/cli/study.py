@@ -244,6 +244,9 @@ def report(
     every: bool = typer.Option(
         False, "--all", help="Every tracked study's report, and reports/index.html."
     ),
+    run_id: str | None = typer.Option(
+        None, "--run", help="This invocation's parent run id (default: the newest that ended)."
+    ),
 ) -> None:
     """The figure, tables and claim verdicts of a study, from its tracked MLflow runs."""
     from roughnav.report.study import build_report
@@ -265,6 +268,7 @@ def report(
         tracking_uri(ws.root),
         tracked,
         out or report_folder(tracked, profile),
+        parent_run_id=run_id,
         profile=profile,
         **described,
     )

@@ -61,7 +61,7 @@ def evaluate_runs(
 ) -> tuple[pd.DataFrame, str, str]:
     """(evaluate unit runs, parent run id, experiment id) of a study's newest invocation (or
     of the given parent run); a one-line error when there is none."""
-    from roughnav.tracking import _client, latest_parent_run, unit_runs
+    from roughnav.tracking import latest_parent_run, unit_runs
 
     if parent_run_id is None:
         parent = latest_parent_run(uri, study, profile)
@@ -73,7 +73,7 @@ def evaluate_runs(
         parent_run_id = parent.info.run_id
         experiment_id = parent.info.experiment_id
     else:
-        experiment_id = _client(uri).get_run(parent_run_id).info.experiment_id
+        experiment_id = _given_parent(uri, study, parent_run_id)
     runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
     if runs.empty:
         raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
@@ -113,6 +113,23 @@ def unit_tables(
         for name, parts in frames.items()
     }
     return tables, pd.DataFrame(failures, columns=["unit", "reason"])
+
+
+def _given_parent(uri: str, study: str, run_id: str) -> str:
+    """The experiment id of a named study invocation; a one-line error when it is not one."""
+    from mlflow.exceptions import MlflowException
+
+    from roughnav.tracking import _client
+
+    client = _client(uri)
+    try:
+        run = client.get_run(run_id)
+    except MlflowException:
+        raise RoughnavError(f"--run {run_id}: no such run at {uri}") from None
+    experiment = client.get_experiment(run.info.experiment_id).name
+    if experiment != study or run.data.tags.get("role") != "study":
+        raise RoughnavError(f"--run {run_id}: not an invocation of study {study!r}")
+    return run.info.experiment_id
 
 
 def _has_tuning(uri: str, study: str) -> bool:

@@ -211,7 +211,10 @@ def study_names(uri: str) -> list[str]:
 
 
 def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
-    """The newest parent run of a study (optionally of one profile), or None."""
+    """The newest parent run of a study (optionally of one profile) that has ended, or None.
+
+    An invocation still running (or killed, which leaves it RUNNING) is passed over for the
+    newest one that ended; when none has ended, the newest is returned."""
     client = _client(uri)
     experiment = client.get_experiment_by_name(study)
     if experiment is None:
@@ -220,9 +223,10 @@ def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
     if profile:
         query += f" and tags.profile = '{profile}'"
     runs = client.search_runs(
-        [experiment.experiment_id], query, order_by=["attributes.start_time DESC"], max_results=1
+        [experiment.experiment_id], query, order_by=["attributes.start_time DESC"]
     )
-    return runs[0] if runs else None
+    ended = [run for run in runs if run.info.status != "RUNNING"]
+    return (ended or runs or [None])[0]
 
 
 def unit_runs(uri: str, parent_run_id: str, experiment_id: str, stage: str) -> pd.DataFrame:
