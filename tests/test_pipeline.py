@@ -201,12 +201,13 @@ def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_on
     copy = tmp_path / "ws"
     shutil.copytree(workspace.root, copy)
     uri = tracking_uri(copy)
+    ended = latest_parent_run(uri, "tiny").info.run_id  # other tests may have run it again
     experiment = _client(uri).get_experiment_by_name("tiny").experiment_id
     running = start_parent(uri, experiment, "tiny", "smoke", {})  # begun, never ended
-    assert latest_parent_run(uri, "tiny").info.run_id == summary.parent_run_id
+    assert latest_parent_run(uri, "tiny").info.run_id == ended != running
     args = ["report", str(path), "--workspace", str(copy), "--out", str(tmp_path / "r"), "--json"]
     assert main(args) == 0
-    assert json.loads(capsys.readouterr().out)["parent_run_id"] == summary.parent_run_id
+    assert json.loads(capsys.readouterr().out)["parent_run_id"] == ended
     # Named with --run, the running one is read, and it has no evaluations yet.
     assert main([*args, "--run", running]) == 2
     assert "the tracked invocation has no evaluate runs" in capsys.readouterr().err
