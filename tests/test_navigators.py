@@ -295,3 +295,22 @@ def test_cli_evaluate_takes_a_wall_cost_and_a_noise_seed(capsys):
     assert "wall_cost 0.5 must be a number >= 1" in capsys.readouterr().err
     assert main(["evaluate", "--method", "random", "--mazes", "7:0", "--wall-cost", "5"]) != 0
     assert "--wall-cost applies to --method scripted" in capsys.readouterr().err
+
+
+def test_cli_evaluate_takes_the_navigator_options_one_by_one(capsys, tmp_path):
+    import pandas as pd
+
+    from roughnav.cli import main
+
+    args = ["evaluate", "--method", "scripted", "--mazes", "paper:9:0", "--fail-edges", "0.3"]
+    args += ["--distances", "1,3,5", "--tasks", "6", "--navigator", "authors", "--json"]
+    attempts = {}
+    for extra in (["--keep-map"], ["--fresh-map"], ["--keep-map", "--max-failures", "0"]):
+        folder = tmp_path / "-".join(extra)
+        assert main([*args, *extra, "--diagnose", str(folder)]) == 0
+        capsys.readouterr()
+        attempts[extra[-1]] = pd.read_csv(folder / "edges.csv").attempts.sum()
+    # A kept map never tries a deleted edge again; deleting at the first failure tries less.
+    assert attempts["--fresh-map"] > attempts["--keep-map"] > attempts["0"]
+    assert main(["evaluate", "--method", "random", "--mazes", "7:0", "--fresh-map"]) != 0
+    assert "--keep-map/--fresh-map applies to --method scripted" in capsys.readouterr().err

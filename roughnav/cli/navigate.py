@@ -165,6 +165,14 @@ def evaluate(
         "--wall-cost",
         help="scripted | our-*: try believed walls at this cost (beyond the paper).",
     ),
+    max_failures: int | None = typer.Option(
+        None, "--max-failures", help="scripted | our-*: failures an edge survives (0: paper)."
+    ),
+    keep_map: bool | None = typer.Option(
+        None,
+        "--keep-map/--fresh-map",
+        help="scripted | our-*: keep deletions across a block (authors) or rebuild per task.",
+    ),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     landmarks: str | None = typer.Option(
         None,
@@ -247,10 +255,15 @@ def evaluate(
             options["epsilon"] = check_proportion(epsilon)
     if landmarks is not None and method not in ("our-oracle", "our-pred"):
         raise RoughnavError("--landmarks applies to --method our-oracle or our-pred")
-    if wall_cost is not None:
-        if method not in ("scripted", "our-oracle", "our-pred"):
-            raise RoughnavError("--wall-cost applies to --method scripted, our-oracle or our-pred")
-        options["wall_cost"] = wall_cost
+    for flag, key, value in (
+        ("--wall-cost", "wall_cost", wall_cost),
+        ("--max-failures", "max_failures", max_failures),
+        ("--keep-map/--fresh-map", "persist_deletions", keep_map),
+    ):
+        if value is not None:
+            if method not in ("scripted", "our-oracle", "our-pred"):
+                raise RoughnavError(f"{flag} applies to --method scripted, our-oracle or our-pred")
+            options[key] = value
     if method != "her" and epsilon:
         raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(
