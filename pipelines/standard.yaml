@@ -17,7 +17,7 @@ stages:
   - name: train
     run: roughnav.pipeline.stages.train:train
     consumes: [train-cvae]
-    code: [maze, roughmap, sim, envs, learned, baselines]
+    code: [maze, roughmap, sim, envs, learned, baselines, planning]
     description: train the controllers and the baselines
   - name: evaluate
     run: roughnav.pipeline.stages.evaluate:evaluate

@@ -88,3 +88,82 @@ def test_hindsight_training_runs_and_is_refused_in_the_continuous_env():
     assert result.history[-1]["train/updates"] > 0
     with pytest.raises(ValueError, match="hindsight relabelling is for the discrete env"):
         train_controller([maze], config, env="continuous")
+
+
+@pytest.fixture(scope="module")
+def retrieval_index():
+    from roughnav.planning.retrieval import RetrievalConfig, RetrievalGenerator
+    from roughnav.sim import default_cache
+
+    mazes = [generate_maze(7, 0), generate_maze(7, 1), generate_maze(9, 0)]
+    panoramas = [default_cache().get(m) for m in mazes]
+    return mazes, RetrievalGenerator(mazes, panoramas, RetrievalConfig(radius=2, temperature=2.0))
+
+
+def test_a_retrieved_relabel_pool_holds_other_mazes_true_views(retrieval_index):
+    from roughnav.roughmap import RoughMap
+
+    mazes, index = retrieval_index
+    maze = mazes[0]
+    pool = generate_pool(index, maze, pool_size=3, seed=0)
+    assert pool.shape[:2] == (len(maze.free_cells), 3) and pool.shape[2:] == index.views.shape[1:]
+    own = index.owner == 0
+    others = {v.tobytes() for v in index.views[~own]}
+    assert all(pool[i, k].tobytes() in others for i in range(len(pool)) for k in range(3))
+    # Drawn as navigation draws a landmark: from the best-matching windows, a few flips away.
+    exact = RoughMap.from_maze(maze)
+    cell = tuple(maze.free_cells[4])
+    d = np.where(own, np.inf, index.distances(exact, cell))
+    drawn = [
+        int(np.flatnonzero((index.views == pool[4, k]).all(axis=(1, 2, 3, 4)))[0]) for k in range(3)
+    ]
+    assert np.mean([d[i] - d.min() for i in drawn]) < np.mean(d[~own] - d.min())
+    assert not np.array_equal(pool[:, 0], pool[:, 1])  # k draws, not k copies
+    assert np.array_equal(pool, generate_pool(index, maze, pool_size=3, seed=0))  # seeded
+    assert not np.array_equal(pool, generate_pool(index, maze, pool_size=3, seed=1))
+    noisy = generate_pool(index, maze, pool_size=3, seed=0, patch_noise=0.2)
+    assert not np.array_equal(noisy, pool)  # the window is read off a noisy map
+
+
+def test_the_controller_trains_on_a_retrieved_pool_and_a_bad_source_is_refused(retrieval_index):
+    from roughnav.errors import RoughnavError
+
+    mazes, index = retrieval_index
+    config = replace(
+        CONTROLLER_CONFIGS["quick"],
+        pred=True,
+        total_steps=200,
+        learning_starts=50,
+        eval_every=200,
+        batch_size=16,
+        pool_source="retrieval",
+        precision="float32",
+    )
+    result = train_controller([mazes[0]], config, generator=index)
+    row = result.history[-1]
+    assert row["train/updates"] > 0 and 0.0 <= row["eval/one_step_success"] <= 1.0
+    with pytest.raises(
+        RoughnavError, match="unknown pool_source 'dream': use one of cvae, retrieval"
+    ):
+        replace(config, pool_source="dream")
+
+
+def test_the_retrieval_pool_index_is_the_navigators_default_one(monkeypatch, tmp_path):
+    import roughnav.planning.retrieval as retrieval
+    from roughnav.errors import RoughnavError
+    from roughnav.learned.entry import run_controller_training
+    from roughnav.pipeline.stages.train import retrieval_pool_index
+
+    seen = {}
+
+    def fake(mazes, config):
+        seen.update(n=len(mazes), config=config)
+        return "index"
+
+    monkeypatch.setattr(retrieval, "retrieval_generator", fake)
+    config = replace(CONTROLLER_CONFIGS["quick"], pool_source="retrieval", pool_retrieval_radius=3)
+    assert retrieval_pool_index(config) == "index"
+    assert seen["n"] == 10 * len(retrieval.DEFAULT_RETRIEVAL_MAZES)
+    assert seen["config"] == retrieval.RetrievalConfig(radius=3, temperature=2.0)
+    with pytest.raises(RoughnavError, match="pool_source retrieval needs a retrieval index"):
+        run_controller_training(config, [(7, 0)], tmp_path)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from roughnav.errors import RoughnavError
 from roughnav.learned.controller import (
     ControllerConfig,
     save_controller,
@@ -102,10 +103,19 @@ def run_controller_training(
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     name: str = "controller",
     env: str = "discrete",
+    pool_index: Any | None = None,
 ) -> dict[str, Any]:
-    """Train the controller on the mazes (relabelling with the CVAE if given); checkpoint it."""
+    """Train the controller on the mazes (relabelling with the CVAE if given, or with the
+    retrieval index ``pool_index`` under ``pool_source: retrieval``); checkpoint it."""
     mazes = as_mazes(maze_specs)
-    generator = load_cvae(cvae_checkpoint).generator(seed=config.seed) if cvae_checkpoint else None
+    if config.pool_source == "retrieval":
+        if pool_index is None:
+            raise RoughnavError("pool_source retrieval needs a retrieval index (pool_index)")
+        generator: Any = pool_index
+    elif cvae_checkpoint:
+        generator = load_cvae(cvae_checkpoint).generator(seed=config.seed)
+    else:
+        generator = None
     train = train_controller_continuous if env == "continuous" else train_controller
     result = train(mazes, config, generator=generator, progress=progress)
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")

@@ -5,7 +5,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+from roughnav.errors import RoughnavError
 from roughnav.learned.precision import check_precision
+
+POOL_SOURCES = ("cvae", "retrieval")
+"""Where the relabel pool's goal panoramas come from (``ControllerConfig.pool_source``)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,15 @@ class ControllerConfig:
     pool_noise: float = 0.0
     """Relabel pool from noisy patches (issue 15, beyond the paper): each patch entry is
     flipped with this probability before the CVAE generates the pool (0 = exact patches)."""
+    pool_source: str = "cvae"
+    """Where relabel goals come from: cvae (the paper: the CVAE decodes each cell's patch) or
+    retrieval (issue 15, beyond the paper: the true view of another maze's cell whose rough-map
+    window matches, as ``landmarks: retrieval`` draws them when navigating), so the controller
+    and its reach head train on the kind of goal image they are later given."""
+    pool_retrieval_radius: int = 2
+    """pool_source retrieval: window half-size (2 = 5x5, the improved profiles' landmarks)."""
+    pool_retrieval_temperature: float = 2.0
+    """pool_source retrieval: draw temperature (as the improved profiles' landmarks)."""
     hindsight: float = 0.0
     """Hindsight relabelling (issue 15, beyond the paper; discrete env): this proportion of
     sampled transitions gets the cell the move reached as its goal (0 = the paper)."""
@@ -76,6 +89,9 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         check_precision(self.precision)
+        if self.pool_source not in POOL_SOURCES:
+            allowed = ", ".join(POOL_SOURCES)
+            raise RoughnavError(f"unknown pool_source {self.pool_source!r}: use one of {allowed}")
 
     def epsilon(self, step: int) -> float:
         """Linear decay from eps_start to eps_end over eps_fraction of the run."""

@@ -47,6 +47,8 @@ def generate_pool(
     image would only pretend to be k goals. With ``patch_noise`` each draw's patches have
     their entries flipped with that probability (a noisy relabel pool).
     """
+    if hasattr(generator, "excluding"):  # a retrieval index (pool_source: retrieval)
+        return _retrieved_pool(generator, maze, pool_size, seed, patch_noise)
     if getattr(generator, "deterministic", False) and patch_noise == 0:
         pool_size = 1
     rough = RoughMap.from_maze(maze)
@@ -61,6 +63,29 @@ def generate_pool(
             draws.append(_panoramas_with(generator, patches, g))
         else:
             draws.append(np.stack([generator.panorama(p.reshape(3, 3)) for p in patches]))
+    return np.stack(draws, axis=1)
+
+
+def _retrieved_pool(
+    index: Any, maze: Maze, pool_size: int, seed: int, patch_noise: float
+) -> np.ndarray:
+    """(n_cells, k, 8, H, W, 3) retrieved panoramas of every cell (``pool_source: retrieval``).
+
+    As ``landmarks: retrieval`` draws a landmark while navigating: the index without the maze's
+    own cells, each draw from the maze's rough map; with ``patch_noise`` that map first gets
+    flip noise at 2 x patch_noise (a window entry wrong with probability patch_noise, as in
+    the CVAE's noisy pool).
+    """
+    from roughnav.roughmap import add_noise
+
+    index = index.excluding(maze)
+    exact = RoughMap.from_maze(maze)
+    cells = [tuple(int(v) for v in cell) for cell in maze.free_cells]
+    draws = []
+    for k in range(pool_size):
+        rng = np.random.default_rng([seed, k, 0x9E7])
+        rough = add_noise(exact, min(1.0, 2 * patch_noise), seed=rng) if patch_noise else exact
+        draws.append(np.stack([index.landmark(rough, cell, rng) for cell in cells]))
     return np.stack(draws, axis=1)
 
 

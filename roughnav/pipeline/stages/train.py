@@ -34,6 +34,7 @@ def train(
             cvae,
             progress=context.get("progress"),
             env=spec["env"],
+            pool_index=retrieval_pool_index(config) if config.pool_source == "retrieval" else None,
         )
     elif component in ("her", "map-planner"):
         changes.setdefault("env", spec["env"])
@@ -45,3 +46,17 @@ def train(
     else:
         raise RoughnavError(f"unknown component {component!r}")
     return trained_result(summary)
+
+
+def retrieval_pool_index(config: Any) -> Any:
+    """The index a ``pool_source: retrieval`` controller relabels from: the one ``landmarks:
+    retrieval`` navigates with by default (the CVAE's paper-style data suite), matched with
+    the config's pool_retrieval_radius and pool_retrieval_temperature."""
+    from roughnav.maze.specs import generated_mazes
+    from roughnav.planning import retrieval
+
+    settings = retrieval.RetrievalConfig(
+        radius=config.pool_retrieval_radius, temperature=config.pool_retrieval_temperature
+    )
+    mazes = [maze for ref in retrieval.DEFAULT_RETRIEVAL_MAZES for maze in generated_mazes(ref)]
+    return retrieval.retrieval_generator(mazes, settings)
