@@ -213,6 +213,12 @@ def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_on
     assert "the tracked invocation has no evaluate runs" in capsys.readouterr().err
     assert main([*args, "--run", "0123abcd"]) == 2
     assert "--run 0123abcd: no such run" in capsys.readouterr().err
+    assert main([*args, "--run", ended, "--profile", "paper"]) == 2
+    assert (
+        f"--run {ended}: an invocation of profile 'smoke', not 'paper'" in capsys.readouterr().err
+    )
+    assert main([*args, "--run", ended, "--profile", "smoke"]) == 0
+    capsys.readouterr()
     diagnose = ["diagnose", str(path), "--workspace", str(copy), "--out", str(tmp_path / "d")]
     assert main([*diagnose, "--run", summary.parent_run_id, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["parent_run_id"] == summary.parent_run_id

@@ -73,7 +73,7 @@ def evaluate_runs(
         parent_run_id = parent.info.run_id
         experiment_id = parent.info.experiment_id
     else:
-        experiment_id = _given_parent(uri, study, parent_run_id)
+        experiment_id = _given_parent(uri, study, parent_run_id, profile)
     runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
     if runs.empty:
         raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
@@ -115,8 +115,9 @@ def unit_tables(
     return tables, pd.DataFrame(failures, columns=["unit", "reason"])
 
 
-def _given_parent(uri: str, study: str, run_id: str) -> str:
-    """The experiment id of a named study invocation; a one-line error when it is not one."""
+def _given_parent(uri: str, study: str, run_id: str, profile: str | None = None) -> str:
+    """The experiment id of a named study invocation (of ``profile``, when given); a one-line
+    error when it is not one."""
     from mlflow.exceptions import MlflowException
 
     from roughnav.tracking import _client
@@ -129,6 +130,9 @@ def _given_parent(uri: str, study: str, run_id: str) -> str:
     experiment = client.get_experiment(run.info.experiment_id).name
     if experiment != study or run.data.tags.get("role") != "study":
         raise RoughnavError(f"--run {run_id}: not an invocation of study {study!r}")
+    ran = run.data.tags.get("profile")
+    if profile and ran != profile:
+        raise RoughnavError(f"--run {run_id}: an invocation of profile {ran!r}, not {profile!r}")
     return run.info.experiment_id
 
 
