@@ -146,3 +146,44 @@ def test_retrieved_landmarks_leave_the_navigated_maze_out(checkpoints):
         make_method("our-oracle", controller=ctrl["checkpoint"], retrieval_mazes="7:0")
     with pytest.raises(RoughnavError, match="retrieval_mazes"):
         make_method("our-oracle", controller=ctrl["checkpoint"], retrieval_mazes=["paper:x"])
+
+
+def test_the_probe_counts_the_scripted_failures_and_splits_a_pred_edge(checkpoints, capsys):
+    from roughnav.envs import DiscreteMazeEnv
+    from roughnav.evaluation.probe import directed_edges, probe_landmarks
+    from roughnav.planning import GroundTruthGenerator, ScriptedController, sample_failing_edges
+    from roughnav.roughmap import RoughMap, add_noise
+
+    maze = generate_maze(7, 0)
+    panoramas = DiscreteMazeEnv(maze=maze).panoramas
+    exact = RoughMap.from_maze(maze)
+    failing = sample_failing_edges(maze, 0.3, seed=0)
+    scripted = ScriptedController(maze, panoramas, failing, seed=0)
+    found = probe_landmarks(scripted, GroundTruthGenerator(maze, panoramas), maze, exact, panoramas)
+    sources, targets, _ = directed_edges(maze)
+    assert len(sources) == len(found.step) and found.reach_at_goal is None
+    expected = [(tuple(s), tuple(t)) not in failing for s, t in zip(sources, targets, strict=True)]
+    assert found.step.tolist() == expected and 0 < found.summary()["step"] < 1
+    # Under noise the summary splits the edges by whether the landmark's patch is wrong.
+    noisy = add_noise(exact, 0.3, "flip", seed=1)
+    split = probe_landmarks(scripted, GroundTruthGenerator(maze, panoramas), maze, noisy, panoramas)
+    assert 0 < split.summary()["wrong_patch"] < 1 and "edge_wrong_patch" in split.summary()
+    # A pred controller: an edge is crossed when the step, the arrival call and no early call
+    # all go right.
+    _, ctrl = checkpoints
+    args = ["probe", "--method", "our-pred", "--controller", str(ctrl["checkpoint"])]
+    assert main([*args, "--mazes", "7:0", "--landmarks", "truth", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)["mazes"][0]
+    assert row["edges"] == len(sources)
+    assert row["edge"] <= min(row["step"], row["reach_at_goal"], 1 - row["reach_at_source"])
+    method = make_method("our-pred", controller=ctrl["checkpoint"], landmarks="truth")
+    setup = method.setup(maze, exact, panoramas, 0)
+    again = probe_landmarks(setup.controller, setup.generator, maze, exact, panoramas)
+    crossed = again.step & again.reach_at_goal & ~again.reach_at_source
+    assert row["edge"] == pytest.approx(crossed.mean())
+    assert main(["probe", "--method", "scripted", "--mazes", "7:0", "--fail-edges", "0.3"]) == 0
+    assert "one-step calls on every directed edge" in capsys.readouterr().out
+    assert main(["probe", "--method", "our-pred", "--mazes", "7:0"]) == 2
+    assert "--method our-pred needs --controller CHECKPOINT" in capsys.readouterr().err
+    assert main(["probe", "--method", "her", "--mazes", "7:0"]) == 2
+    assert "unknown --method 'her': use our-oracle, our-pred or scripted" in capsys.readouterr().err

@@ -15,7 +15,7 @@ from roughnav.cli.bench import bench_app
 from roughnav.cli.demo import demo
 from roughnav.cli.diagnose import diagnose
 from roughnav.cli.maze import maze_app
-from roughnav.cli.navigate import evaluate, navigate
+from roughnav.cli.navigate import evaluate, navigate, probe
 from roughnav.cli.study import report, study_app
 from roughnav.cli.train import train_app
 from roughnav.cli.tune import tune
@@ -60,6 +60,7 @@ app.command("tune")(tune)
 app.command("demo")(demo)
 app.command("navigate")(navigate)
 app.command("evaluate")(evaluate)
+app.command("probe")(probe)
 app.command("diagnose")(diagnose)
 
 

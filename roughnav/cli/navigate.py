@@ -213,17 +213,7 @@ def evaluate(
             raise RoughnavError("--fail-edges applies to --method scripted only")
         options.update(planner=planner or "dynamic", reach_signal=reach_signal)
         checkpoints["controller"] = _per_seed(controller, seeds, "--controller", method)
-        if landmarks is not None:
-            options["landmarks"] = landmarks
-        for key, value in (
-            ("retrieval_radius", retrieval_radius),
-            ("retrieval_temperature", retrieval_temperature),
-        ):
-            if value is not None:
-                if landmarks != "retrieval":
-                    flag = "--" + key.replace("_", "-")
-                    raise RoughnavError(f"{flag} applies to --landmarks retrieval only")
-                options[key] = value
+        options.update(_landmark_options(landmarks, retrieval_radius, retrieval_temperature))
         if cvae is not None:
             checkpoints["cvae"] = str(cvae)
     elif method == "random":
@@ -332,6 +322,120 @@ def evaluate(
         typer.echo(f"{len(missing)} (maze, distance) pairs missing: the mazes lack those distances")
     for path in written:
         typer.echo(f"wrote {path}")
+
+
+def _landmark_options(
+    landmarks: str | None, retrieval_radius: int | None, retrieval_temperature: float | None
+) -> dict:
+    """our-* method options from --landmarks and the --retrieval-* flags (checked)."""
+    options: dict = {}
+    if landmarks is not None:
+        options["landmarks"] = landmarks
+    for key, value in (
+        ("retrieval_radius", retrieval_radius),
+        ("retrieval_temperature", retrieval_temperature),
+    ):
+        if value is not None:
+            if landmarks != "retrieval":
+                flag = "--" + key.replace("_", "-")
+                raise RoughnavError(f"{flag} applies to --landmarks retrieval only")
+            options[key] = value
+    return options
+
+
+PROBE_COLUMNS = {
+    "edges": "edges",
+    "step": "step",
+    "reach_at_goal": "reached@goal",
+    "reach_at_source": "reached@src",
+    "edge": "edge",
+    "wrong_patch": "wrong patch",
+    "edge_exact_patch": "edge exact",
+    "edge_wrong_patch": "edge wrong",
+}
+"""``roughnav probe``'s summary keys and their short table headers."""
+
+
+def probe(
+    method: str = typer.Option(..., "--method", help="our-oracle | our-pred | scripted."),
+    mazes: list[str] = typer.Option(
+        ..., "--mazes", help="SIZE:SEEDS (e.g. 13:0) or file:PATH (a glob too); repeatable."
+    ),
+    controller: Path | None = typer.Option(None, "--controller", help="our-*: controller .pt."),
+    cvae: Path | None = typer.Option(None, "--cvae", help="our-* with --landmarks cvae: CVAE."),
+    landmarks: str | None = typer.Option(
+        None,
+        "--landmarks",
+        help="our-*: cvae (the method) | retrieval (beyond the paper) | truth (an instrument).",
+    ),
+    retrieval_radius: int | None = typer.Option(
+        None, "--retrieval-radius", help="--landmarks retrieval: window half-size (1: 3x3)."
+    ),
+    retrieval_temperature: float | None = typer.Option(
+        None, "--retrieval-temperature", help="--landmarks retrieval: draw temperature (0)."
+    ),
+    fail_edges: float | None = typer.Option(None, "--fail-edges", help="scripted: fail fraction."),
+    noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
+    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the landmark draws."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Probe a controller's one-step calls on every edge with a method's landmarks."""
+    from roughnav.evaluation import EvaluationConfig, rough_map_for
+    from roughnav.evaluation.probe import probe_landmarks
+    from roughnav.pipeline.registry import build_method, resolve_mazes
+    from roughnav.roughmap import check_proportion, parse_noise_kind
+    from roughnav.sim import default_cache
+
+    options: dict = {}
+    checkpoints: dict = {}
+    if method in ("our-oracle", "our-pred"):
+        if controller is None:
+            raise RoughnavError(f"--method {method} needs --controller CHECKPOINT")
+        if fail_edges is not None:
+            raise RoughnavError("--fail-edges applies to --method scripted only")
+        options.update(_landmark_options(landmarks, retrieval_radius, retrieval_temperature))
+        checkpoints["controller"] = str(controller)
+        if cvae is not None:
+            checkpoints["cvae"] = str(cvae)
+    elif method == "scripted":
+        if controller is not None or cvae is not None or landmarks is not None:
+            raise RoughnavError("--controller, --cvae and --landmarks apply to --method our-*")
+        options["fail_edges"] = check_proportion(fail_edges or 0.0)
+    else:
+        raise RoughnavError(f"unknown --method {method!r}: use our-oracle, our-pred or scripted")
+    config = EvaluationConfig(
+        noise=check_proportion(noise),
+        noise_kind=parse_noise_kind(noise_kind),
+        noise_seed=noise_seed,
+    )
+    refs = [spec if spec.startswith("file:") else _labmaze_ref(spec) for spec in mazes]
+    built = build_method(method, None, method, options, "discrete", checkpoints)
+    rows = []
+    for maze in resolve_mazes(refs):
+        panoramas = default_cache().get(maze)
+        roughmap = rough_map_for(maze, config)
+        setup = built.setup(maze, roughmap, panoramas, 0)
+        threshold = setup.navigator.reach_threshold
+        found = probe_landmarks(
+            setup.controller, setup.generator, maze, roughmap, panoramas, seed, threshold
+        )
+        rows.append({"maze": maze.name, **found.summary()})
+    if as_json:
+        typer.echo(json.dumps({"method": method, "mazes": rows}))
+        return
+    columns = [k for k in PROBE_COLUMNS if k in rows[0]]
+    table = Table(title=f"{method}: one-step calls on every directed edge")
+    table.add_column("maze")
+    for column in columns:
+        table.add_column(PROBE_COLUMNS[column], justify="right")
+    for row in rows:
+        cells = [
+            f"{row[k]:.0f}" if k == "edges" else f"{row.get(k, float('nan')):.3f}" for k in columns
+        ]
+        table.add_row(row["maze"], *cells)
+    Console().print(table)
 
 
 def _labmaze_ref(spec: str) -> str:
