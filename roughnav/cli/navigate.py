@@ -375,6 +375,11 @@ def probe(
         None, "--retrieval-temperature", help="--landmarks retrieval: draw temperature (0)."
     ),
     fail_edges: float | None = typer.Option(None, "--fail-edges", help="scripted: fail fraction."),
+    navigator: str | None = typer.Option(
+        None,
+        "--navigator",
+        help="A named navigator, paper | authors: its landmark z (sampled) and reach threshold.",
+    ),
     noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
     noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
@@ -411,7 +416,7 @@ def probe(
         noise_seed=noise_seed,
     )
     refs = [spec if spec.startswith("file:") else _labmaze_ref(spec) for spec in mazes]
-    built = build_method(method, None, method, options, "discrete", checkpoints)
+    built = build_method(method, None, method, options, "discrete", checkpoints, navigator)
     rows = []
     for maze in resolve_mazes(refs):
         panoramas = default_cache().get(maze)
