@@ -81,6 +81,11 @@ profiles:
     methods:
       - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
       - {name: our-pred, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
+      # The same controllers with the CVAE's landmarks decoded at z = 0 (session 15: in this
+      # world the noise-augmented CVAE's z = 0 views are crossed on 91-97% of the edges in one
+      # step, retrieved ones on 44-83%, z-sampled ones on 33-68%: `roughnav probe`, README).
+      - {name: our-oracle-z0, method: our-oracle, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
+      - {name: our-pred-z0, method: our-pred, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
       - {name: her}
       - {name: her-eps, method: her, options: {epsilon: 0.1}}
       - {name: map-planner}

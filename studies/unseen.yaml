@@ -68,6 +68,8 @@ profiles:
       - {name: unseen-13, train: ["13:0", "13:10-13"], evaluate: ["13:1-9"]}
     methods:
       - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
+      # The same controllers with the CVAE's landmarks decoded at z = 0 (session 15, README).
+      - {name: our-oracle-z0, method: our-oracle, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
       - {name: her}
       - {name: map-planner, options: {seed_states: 50}}
       - {name: random}

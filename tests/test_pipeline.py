@@ -704,12 +704,18 @@ def test_the_papers_studies_use_its_maze_style_and_its_navigator_in_paper():
             improved = resolve_study(path, "improved")
             assert "beyond the paper" in improved.title and len(improved.seeds) >= 3, name
             assert "BEYOND THE PAPER" in path.read_text(), name
-            # improved retrieves its landmarks; quick and paper decode them with the CVAE.
+            # improved's our-* retrieve their landmarks (the -z0 rows beside them decode at
+            # z = 0); quick and paper decode them with the CVAE, z as the navigator says.
             ours = [
-                m for m in improved.methods if (m.method or m.name) in ("our-oracle", "our-pred")
+                m
+                for m in improved.methods
+                if (m.method or m.name) in ("our-oracle", "our-pred") and "-z0" not in m.name
             ]
             planned = [m for m in ours if m.options.get("planner") != "none"]
             assert planned and all(m.options["landmarks"] == "retrieval" for m in planned), name
+            for m in improved.methods:
+                if m.name.endswith("-z0"):
+                    assert m.options["landmarks"] == "cvae" and m.options["landmark_z"] == "zero"
             for profile in (quick, paper):
                 assert all("landmarks" not in m.options for m in profile.methods), name
     from roughnav.report.study import beyond_paper_note
