@@ -1,5 +1,5 @@
 # Which landmarks (issue 15), BEYOND THE PAPER: the improved profiles' goal images, decoded by
-# the CVAE (the method) or retrieved (the true view of another maze's cell whose 5x5 rough-map
+# the CVAE (the method: z sampled per view; or at z = 0, lm-cvae-z0) or retrieved (the true view of another maze's cell whose 5x5 rough-map
 # window matches best, drawn with temperature 2; roughnav.planning.retrieval), with one
 # controller and CVAE shared by both (the improved profiles' components: five training mazes,
 # goals 1..3 tiles away, hindsight, a noisy relabel pool, a noise-augmented CVAE). Evaluated
@@ -34,6 +34,12 @@ study:
     - name: lm-cvae
       method: our-oracle
       options: {landmarks: cvae, wall_cost: 1000, persist_deletions: false}
+    # Decoded at z = 0 rather than with a z sampled per view (session 15: `roughnav probe`
+    # crosses 94% of the seen maze's edges in one step with these, 81% with retrieved, 64% with
+    # z-sampled ones; README).
+    - name: lm-cvae-z0
+      method: our-oracle
+      options: {landmarks: cvae, landmark_z: zero, wall_cost: 1000, persist_deletions: false}
   components:
     cvae: {config: default, changes: {epochs: 4, patch_noise: 0.05}}
     controller:
