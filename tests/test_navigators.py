@@ -314,3 +314,12 @@ def test_cli_evaluate_takes_the_navigator_options_one_by_one(capsys, tmp_path):
     assert attempts["--fresh-map"] > attempts["--keep-map"] > attempts["0"]
     assert main(["evaluate", "--method", "random", "--mazes", "7:0", "--fresh-map"]) != 0
     assert "--keep-map/--fresh-map applies to --method scripted" in capsys.readouterr().err
+    # Random actions on retries get a scripted failure across where the greedy retry cannot.
+    success = {}
+    for extra in ([], ["--retry-epsilon", "0.5"]):
+        assert main([*args, "--fresh-map", *extra]) == 0
+        by_distance = json.loads(capsys.readouterr().out)["success_by_distance"]
+        success[len(extra)] = sum(by_distance.values())
+    assert success[2] > success[0]
+    assert main([*args, "--landmark-z", "zero"]) != 0
+    assert "--landmark-z applies to --method our-oracle or our-pred" in capsys.readouterr().err

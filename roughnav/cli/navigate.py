@@ -173,11 +173,17 @@ def evaluate(
         "--keep-map/--fresh-map",
         help="scripted | our-*: keep deletions across a block (authors) or rebuild per task.",
     ),
+    retry_epsilon: float | None = typer.Option(
+        None, "--retry-epsilon", help="scripted | our-*: random actions on an edge's retries."
+    ),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     landmarks: str | None = typer.Option(
         None,
         "--landmarks",
         help="our-*: cvae (the method) | retrieval (beyond the paper) | truth (an instrument).",
+    ),
+    landmark_z: str | None = typer.Option(
+        None, "--landmark-z", help="our-* with CVAE landmarks: checkpoint | zero | sample."
     ),
     retrieval_radius: int | None = typer.Option(
         None, "--retrieval-radius", help="--landmarks retrieval: window half-size (1: 3x3)."
@@ -249,11 +255,16 @@ def evaluate(
         ("--wall-cost", "wall_cost", wall_cost),
         ("--max-failures", "max_failures", max_failures),
         ("--keep-map/--fresh-map", "persist_deletions", keep_map),
+        ("--retry-epsilon", "retry_epsilon", retry_epsilon),
     ):
         if value is not None:
             if method not in ("scripted", "our-oracle", "our-pred"):
                 raise RoughnavError(f"{flag} applies to --method scripted, our-oracle or our-pred")
             options[key] = value
+    if landmark_z is not None:
+        if method not in ("our-oracle", "our-pred"):
+            raise RoughnavError("--landmark-z applies to --method our-oracle or our-pred")
+        options["landmark_z"] = landmark_z
     if method != "her" and epsilon:
         raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(
