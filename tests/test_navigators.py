@@ -21,7 +21,13 @@ from roughnav.evaluation.tasks import Task
 from roughnav.learned.cvae.model import CVAE
 from roughnav.learned.cvae.train import CVAE_CONFIGS, CVAEGenerator
 from roughnav.maze import parse_dmlab
-from roughnav.planning import GroundTruthGenerator, ScriptedController, run_lockstep
+from roughnav.planning import (
+    GroundTruthGenerator,
+    ScriptedController,
+    TopologicalMap,
+    navigate,
+    run_lockstep,
+)
 from roughnav.roughmap import RoughMap
 
 # A ring: two routes between (1,1) and (1,5); a dead end hangs below (3,3).
@@ -90,7 +96,10 @@ def test_retry_exploration_breaks_an_identical_repeat():
         ({"navigator": "fast"}, "unknown navigator 'fast': use one of paper, authors"),
         ({"max_failures": -1}, "max_failures -1 must be >= 0"),
         ({"retry_epsilon": 2.0}, "retry_epsilon 2.0 must be in [0, 1]"),
-        ({"landmark_z": "mean"}, "unknown landmark_z 'mean': use one of checkpoint, zero, sample"),
+        (
+            {"landmark_z": "mean"},
+            "unknown landmark_z 'mean': use one of checkpoint, zero, sample, zero-first",
+        ),
     ],
 )
 def test_bad_navigator_options_are_one_line_errors(options, message):
@@ -113,6 +122,53 @@ def test_sampled_landmarks_differ_between_requests_and_z_zero_ones_do_not():
     assert np.array_equal(a, again)
     zero = generator.with_z("zero")
     assert np.array_equal(zero.landmark(roughmap, (1, 1)), zero.landmark(roughmap, (1, 1)))
+
+
+class Bumper:
+    """A controller that records the goal panoramas it is given and always bumps a wall."""
+
+    def __init__(self, action: int) -> None:
+        self.action, self.goals = action, []
+
+    def act(self, observations, goals, keys):
+        self.goals.extend(np.array(g) for g in goals)
+        return np.full(len(goals), self.action)
+
+    def reach_probability(self, observations, goals, keys):
+        return None
+
+
+def test_zero_first_decodes_the_first_attempt_at_zero_and_each_retry_at_a_fresh_z():
+    torch.manual_seed(0)
+    generator = CVAEGenerator(CVAE(CVAE_CONFIGS["default"].arch), CVAE_CONFIGS["default"])
+    env = DiscreteMazeEnv(maze=RING)
+    roughmap = RoughMap.from_maze(RING)
+    start = (1, 1)
+    bump = next(a for a in range(4) if RING.step(start, a) == start)
+
+    def run(z: str) -> tuple[Bumper, object]:
+        nav = navigator_for("discrete", {"navigator": "authors", "landmark_z": z})
+        controller = Bumper(bump)
+        episode = navigate(env, TopologicalMap(roughmap), generator.with_z(z), nav, start, (1, 5))
+        return controller, run_lockstep([episode], controller)[0]
+
+    controller, record = run("zero-first")
+    first_edge = record.attempts[0][:2]
+    on_first = [i for i, (a, b, _) in enumerate(record.attempts) if (a, b) == first_edge]
+    assert on_first == list(range(11)) and first_edge in record.deleted  # 11 tries, then deleted
+    zero = generator.with_z("zero").landmark(roughmap, first_edge[1])
+    goals = [controller.goals[i] for i in on_first]
+    assert np.array_equal(goals[0], zero)  # the first try: the z = 0 image
+    retries = {g.tobytes() for g in goals[1:]}
+    assert len(retries) == 10 and zero.tobytes() not in retries  # each retry a new image
+    # The next edge's first try is at z = 0 again.
+    second_edge = record.attempts[11][:2]
+    assert second_edge != first_edge
+    second_zero = generator.with_z("zero").landmark(roughmap, second_edge[1])
+    assert np.array_equal(controller.goals[11], second_zero)
+    # With z = 0 throughout, every try at the edge is the same image.
+    same, _ = run("zero")
+    assert all(np.array_equal(g, zero) for g in same.goals[:11])
 
 
 def test_the_failure_record_names_the_failing_edge_and_the_outcome():

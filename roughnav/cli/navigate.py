@@ -183,7 +183,9 @@ def evaluate(
         help="our-*: cvae (the method) | retrieval (beyond the paper) | truth (an instrument).",
     ),
     landmark_z: str | None = typer.Option(
-        None, "--landmark-z", help="our-* with CVAE landmarks: checkpoint | zero | sample."
+        None,
+        "--landmark-z",
+        help="our-* with CVAE landmarks: checkpoint | zero | sample | zero-first.",
     ),
     retrieval_radius: int | None = typer.Option(
         None, "--retrieval-radius", help="--landmarks retrieval: window half-size (1: 3x3)."

@@ -25,7 +25,9 @@ Named navigators (``NAVIGATOR_PROFILES``, issue 15):
   view.
 Each setting is also a method option (``wall_cost``, beyond the paper, lets the map try the
 cells the rough map calls walls: ``roughnav.planning.topomap``); ``landmark_z: checkpoint``
-keeps the CVAE config's own choice (roughnav's ``default`` CVAE decodes at z = 0).
+keeps the CVAE config's own choice (roughnav's ``default`` CVAE decodes at z = 0);
+``landmark_z: zero-first`` (beyond the paper) decodes an edge's first attempt at z = 0, the
+most faithful image, and each retry at a fresh z, so a retry is not the same attempt again.
 
 Each episode records why it ended (``outcome``: goal, budget, no-path when deletions cut the
 last route, no-route when the rough map never had one) and every landmark
@@ -83,11 +85,13 @@ def parse_choice(enum: type[StrEnum], value: str, what: str) -> Any:
 
 
 class LandmarkZ(StrEnum):
-    """How a landmark's panorama is generated: the CVAE config's choice, z = 0, or z ~ N(0, I)."""
+    """How a landmark's panorama is generated: the CVAE config's choice, z = 0, z ~ N(0, I),
+    or z = 0 on an edge's first attempt and z ~ N(0, I) on each retry (beyond the paper)."""
 
     CHECKPOINT = "checkpoint"
     ZERO = "zero"
     SAMPLE = "sample"
+    ZERO_FIRST = "zero-first"
 
 
 #: Named navigators: the settings each fixes (max_failures per env kind).
@@ -294,14 +298,20 @@ def _return_to(robot: _Robot, goal_view: np.ndarray, cell: Cell, config: Navigat
 
 
 def _landmark(
-    generator: LandmarkGenerator, topomap: TopologicalMap, cell: Cell, rng: np.random.Generator
+    generator: LandmarkGenerator,
+    topomap: TopologicalMap,
+    cell: Cell,
+    rng: np.random.Generator,
+    retry: bool = False,
 ) -> Any:
-    """The generated panorama of a landmark. A z-sampling generator's z is drawn from the
-    episode's rng and the decoding is requested, so that lockstep batches it; a generator
-    that ``takes_rng`` (retrieval) draws from the episode's rng directly."""
+    """The generated panorama of a landmark. A z-sampling generator's z (and, on a retry of a
+    failed edge, a ``resamples_on_retry`` one's) is drawn from the episode's rng and the
+    decoding is requested, so that lockstep batches it; a generator that ``takes_rng``
+    (retrieval) draws from the episode's rng directly."""
     if getattr(generator, "takes_rng", False):
         return generator.landmark(topomap.roughmap, cell, rng=rng)  # type: ignore[call-arg]
-    if getattr(generator, "samples_z", False):
+    resample = retry and getattr(generator, "resamples_on_retry", False)
+    if resample or getattr(generator, "samples_z", False):
         latent = generator.model.arch.latent  # type: ignore[attr-defined]
         z = rng.standard_normal((N_DIRECTIONS, latent)).astype(np.float32)
         return (yield LandmarkRequest(generator, topomap.roughmap.patch(cell), z))
@@ -360,8 +370,8 @@ def navigate(
                 break
         else:
             landmark = plan[position]
-        goal_view = yield from _landmark(generator, topomap, landmark, rng)
         retry = config.planner is Planner.DYNAMIC and topomap.failures(believed, landmark) > 0
+        goal_view = yield from _landmark(generator, topomap, landmark, rng, retry)
         epsilon = config.retry_epsilon if retry else 0.0
         lost = robot.info["cell"] != believed
         reached = yield from _go_to(robot, goal_view, landmark, config, rng, epsilon)

@@ -108,6 +108,11 @@ CVAE_CONFIGS: dict[str, CVAEConfig] = {
 }
 
 
+#: How a generator picks z: the config's choice, z = 0, z ~ N(0, I) per view, or z = 0 on an
+#: edge's first attempt and z ~ N(0, I) on its retries (beyond the paper).
+LANDMARK_Z = ("checkpoint", "zero", "sample", "zero-first")
+
+
 class CVAEGenerator:
     """The trained decoder as a landmark generator: (patch, direction[, z]) -> view."""
 
@@ -116,8 +121,8 @@ class CVAEGenerator:
     def __init__(
         self, model: CVAE, config: CVAEConfig, seed: int = 0, z: str = "checkpoint"
     ) -> None:
-        if z not in ("checkpoint", "zero", "sample"):
-            raise ValueError(f"unknown landmark z {z!r}: use checkpoint, zero or sample")
+        if z not in LANDMARK_Z:
+            raise ValueError(f"unknown landmark z {z!r}: use one of {', '.join(LANDMARK_Z)}")
         self.model = model.eval()
         self.config = config
         self.z = z
@@ -127,7 +132,8 @@ class CVAEGenerator:
 
     def with_z(self, z: str) -> CVAEGenerator:
         """The same decoder generating landmarks at z = 0 (zero), at fresh z ~ N(0, I) per
-        view (sample), or as the CVAE's config says (checkpoint)."""
+        view (sample), at z = 0 on an edge's first attempt and fresh z on its retries
+        (zero-first), or as the CVAE's config says (checkpoint)."""
         if z == self.z:
             return self
         return CVAEGenerator(self.model, self.config, self._seed, z)
@@ -138,6 +144,11 @@ class CVAEGenerator:
         if self.z == "checkpoint":
             return not self.config.decode_at_zero
         return self.z == "sample"
+
+    @property
+    def resamples_on_retry(self) -> bool:
+        """Whether a retry of a failed edge draws fresh z (zero-first: z = 0 on the first try)."""
+        return self.z == "zero-first"
 
     @torch.no_grad()
     def views(
