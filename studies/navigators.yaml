@@ -17,6 +17,8 @@ study:
     - {name: nav-authors-z0, method: our-oracle, options: {navigator: authors, landmark_z: zero}}
     - {name: nav-paper-z0, method: our-oracle, options: {navigator: paper, landmark_z: zero}}
     - {name: nav-authors-explore, method: our-oracle, options: {navigator: authors, landmark_z: zero, retry_epsilon: 0.3}}
+    # BEYOND THE PAPER: z = 0 on an edge's first attempt (the surest image), a fresh z on each retry.
+    - {name: nav-authors-zero-first, method: our-oracle, options: {navigator: authors, landmark_z: zero-first}}
     # The authors' counting with a fresh map per task: do the deletions kept for a block cost routes?
     - {name: nav-authors-fresh, method: our-oracle, options: {navigator: authors, persist_deletions: false}}
     - {name: random}

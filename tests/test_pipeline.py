@@ -494,8 +494,13 @@ def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_onl
     after_learned = _keys(study, edited("learned"))
     changed = {n.split("/")[0] for n in base if base[n] != after_learned[n]}
     assert changed == {"collect", "train-cvae", "train", "evaluate", "report"}
+    # The train stage declares planning (a retrieval relabel pool uses its index), not the
+    # CVAE's stages before it; evaluation declares it too.
     after_planning = _keys(study, edited("planning"))
     changed = {n.split("/")[0] for n in base if base[n] != after_planning[n]}
+    assert changed == {"train", "evaluate", "report"}
+    after_evaluation = _keys(study, edited("evaluation"))
+    changed = {n.split("/")[0] for n in base if base[n] != after_evaluation[n]}
     assert changed == {"evaluate", "report"}
 
     # Each stage function has a module of its own: editing the evaluate stage's code
