@@ -18,11 +18,11 @@ study:
     cvae: {config: default, changes: {epochs: 1}}
     controller:
       config: quick
-      changes: {total_steps: 600, learning_starts: 100, eval_every: 300, eval_tasks: 20,
-                pool_refresh: 300, batch_size: 32}
+      changes: {total_steps: 300, learning_starts: 100, eval_every: 150, eval_tasks: 20,
+                pool_refresh: 150, batch_size: 32}
     her: {config: smoke}
     map-planner: {config: smoke}
-  cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
+  cvae_data: {views: 800, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
   seeds: [0]
   evaluation: {distances: [1, 3, 5, 8], n_tasks: 10, budget: 30}
 default_profile: smoke

@@ -265,7 +265,7 @@ def test_every_baseline_runs_on_the_continuous_env(method, tmp_path):
 
     options = {}
     if method == "her":
-        cfg = her_config("smoke", env="continuous", total_steps=150)
+        cfg = her_config("smoke", env="continuous", total_steps=100)
         options["checkpoint"] = run_her_training(cfg, [(5, 0)], tmp_path)["checkpoint"]
     elif method == "map-planner":
         cfg = replace(map_planner_config("smoke", env="continuous", threshold=0.3), clip=15.0)

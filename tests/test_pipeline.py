@@ -349,6 +349,45 @@ def test_a_killed_study_resumes_without_lost_or_corrupt_units(tmp_path):
     assert not list((workspace / "units").glob("*/.tmp-*"))
 
 
+def test_reading_a_report_leaves_the_next_workspace_its_own_store(finished, tmp_path, monkeypatch):
+    from roughnav.tracking import latest_parent_run, tracking_uri, unit_runs
+
+    _, workspace, _ = finished
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    uri = tracking_uri(workspace.root)
+    parent = latest_parent_run(uri, "tiny")
+    assert len(unit_runs(uri, parent.info.run_id, parent.info.experiment_id, "evaluate")) == 6
+    assert "MLFLOW_TRACKING_URI" not in os.environ  # else every later workspace logs here
+    assert tracking_uri(tmp_path / "next") != uri
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:1")  # a user's server setting
+    unit_runs(uri, parent.info.run_id, parent.info.experiment_id, "evaluate")
+    assert os.environ["MLFLOW_TRACKING_URI"] == "http://127.0.0.1:1"
+
+
+def test_a_new_workspace_store_is_copied_from_the_migrated_template(tmp_path, monkeypatch):
+    from mlflow.tracking import MlflowClient
+
+    from roughnav.tracking import ensure_experiment, prepare_store, tracking_uri
+
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    ids = []
+    for name in ("a", "b"):
+        root = tmp_path / name
+        uri = tracking_uri(root)
+        ids.append(ensure_experiment(uri, "tiny", root))
+        client = MlflowClient(uri)
+        # The Default experiment points into this workspace, not where the template was made.
+        assert client.get_experiment("0").artifact_location == (root / "mlartifacts/0").as_uri()
+        run = client.create_run(ids[-1])
+        client.log_metric(run.info.run_id, "m", 2.0)
+        assert client.get_run(run.info.run_id).data.metrics == {"m": 2.0}
+        assert not prepare_store(uri, root)  # an existing store is never replaced
+        assert [r.info.run_id for r in client.search_runs([ids[-1]])] == [run.info.run_id]
+    assert len(list((tmp_path / "cache" / "mlflow").glob("empty-*.db"))) == 1
+    assert not list(tmp_path.glob("*/.mlflow.db.*"))  # no temporary copy left behind
+    assert not prepare_store("http://127.0.0.1:5000", tmp_path / "c")  # a server: untouched
+
+
 # -- real MLflow server and real Dask cluster ----------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:

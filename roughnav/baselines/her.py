@@ -105,12 +105,12 @@ class HERConfig:
 
 HER_CONFIGS: dict[str, HERConfig] = {
     "smoke": HERConfig(
-        total_steps=300,
+        total_steps=150,
         episode_length=10,
         buffer_size=300,
         learning_starts=50,
-        target_update_interval=100,
-        log_every=100,
+        target_update_interval=50,
+        log_every=50,
     ),
     "quick": HERConfig(),
     "continuous-quick": HERConfig(

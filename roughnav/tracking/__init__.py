@@ -58,8 +58,62 @@ def git_commit() -> str:
         return "unknown"
 
 
+def _sqlite_path(uri: str) -> Path | None:
+    prefix = "sqlite:///"
+    return Path(uri[len(prefix) :]) if uri.startswith(prefix) else None
+
+
+def prepare_store(uri: str, workspace: str | os.PathLike[str]) -> bool:
+    """Give a workspace a fresh embedded store from an empty template; True if it copied one.
+
+    A new MLflow sqlite store runs every schema migration (2.5-5 s of alembic on a 2-core CPU,
+    paid by each new workspace). The migrated empty store is kept once per MLflow version in
+    the cache directory and copied; the copy's Default experiment (id 0) is pointed at the
+    workspace's ``mlartifacts/0``. Other stores (a server, an existing file) are left alone.
+    """
+    import shutil
+    import sqlite3
+    import tempfile
+
+    import mlflow
+
+    from roughnav.storage import cache_dir
+
+    path = _sqlite_path(uri)
+    if path is None or path.exists():
+        return False
+    template = cache_dir() / "mlflow" / f"empty-{mlflow.__version__}.db"
+    if not template.exists():
+        template.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=".template-", dir=template.parent))
+        try:
+            _client(f"sqlite:///{scratch / 'mlflow.db'}").get_experiment("0")  # migrates
+            os.replace(scratch / "mlflow.db", template)  # atomic: whole or absent
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".mlflow.db.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        shutil.copyfile(template, tmp)
+        default = (Path(workspace).resolve() / "mlartifacts" / "0").as_uri()
+        with sqlite3.connect(tmp) as db:
+            db.execute(
+                "UPDATE experiments SET artifact_location = ? WHERE experiment_id = 0", (default,)
+            )
+        db.close()
+        try:
+            os.link(tmp, path)  # atomic and never over a store another process made meanwhile
+        except FileExistsError:
+            return False
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return True
+
+
 def ensure_experiment(uri: str, name: str, workspace: str | os.PathLike[str]) -> str:
     """The experiment's id, created (with the store) if needed."""
+    prepare_store(uri, workspace)
     client = _client(uri)
     experiment = client.get_experiment_by_name(name)
     if experiment is not None:
@@ -232,10 +286,21 @@ def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
 def unit_runs(uri: str, parent_run_id: str, experiment_id: str, stage: str) -> pd.DataFrame:
     """The parent's nested runs of one stage as pandas (params.*, metrics.*, tags.*)."""
     import mlflow
+    from mlflow.tracking._tracking_service import utils
 
-    mlflow.set_tracking_uri(uri)
     query = f"tags.mlflow.parentRunId = '{parent_run_id}' and tags.stage = '{stage}'"
-    return mlflow.search_runs([experiment_id], filter_string=query, output_format="pandas")
+    # mlflow.search_runs reads the global tracking URI, and setting it also exports
+    # $MLFLOW_TRACKING_URI: left set, every later workspace of this process would log here.
+    previous, env = utils._tracking_uri, os.environ.get("MLFLOW_TRACKING_URI")
+    mlflow.set_tracking_uri(uri)
+    try:
+        return mlflow.search_runs([experiment_id], filter_string=query, output_format="pandas")
+    finally:
+        mlflow.set_tracking_uri(previous)
+        if env is None:
+            os.environ.pop("MLFLOW_TRACKING_URI", None)
+        else:
+            os.environ["MLFLOW_TRACKING_URI"] = env
 
 
 def download_artifact(uri: str, run_id: str, path: str, dst: str | os.PathLike[str]) -> Path:
