@@ -209,7 +209,7 @@ def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_inter
 ):
     folder, workspace = warm
     controller = {**TINY["study"]["components"]["controller"]}
-    controller["changes"] = {**controller["changes"], "total_steps": 240, "eval_every": 80}
+    controller["changes"] = {**controller["changes"], "total_steps": 160, "eval_every": 40}
     components = {**TINY["study"]["components"], "controller": controller}
     grid = {
         "space": {P: {"type": "categorical", "choices": [0.1, 0.2, 0.3]}},
