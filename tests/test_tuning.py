@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -257,6 +258,41 @@ def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_inter
     assert retries[0]["params"] == before[interrupted[0]][1]
     complete = [t for t in payload["trials"] if t["state"] == "COMPLETE"]
     assert sorted(t["params"][P] for t in complete) == [0.1, 0.2, 0.3]
+
+
+def _exited_pid() -> int:
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+@pytest.mark.parametrize("owner_alive", [False, True])
+def test_a_trial_killed_before_its_first_heartbeat_is_retried_once_its_process_is_gone(
+    tmp_path, owner_alive
+):
+    from roughnav.pipeline.study import Tune
+    from roughnav.pipeline.tuning import WORKER, recover_trials
+
+    storage = optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(tmp_path / "j.journal"))
+    )
+    study = optuna.create_study(study_name="s", storage=storage)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        pid = sleeper.pid if owner_alive else _exited_pid()
+        host = socket.gethostname()
+        study.set_user_attr(f"{WORKER}{host}:{pid}", {"host": host, "pid": pid, "time": 0})
+        study.ask()  # RUNNING, no heartbeat yet: its process died (or not) right after
+        tune = Tune(space={P: {"type": "float", "low": 0.0, "high": 1.0}}, grace_s=600)
+        retried = recover_trials(study, tune)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    states = [t.state.name for t in study.get_trials()]
+    if owner_alive:
+        assert (retried, states) == ([], ["RUNNING"])
+    else:
+        assert (retried, states) == ([0], ["FAIL", "WAITING"])
 
 
 def test_two_tuning_processes_on_one_journal_never_share_a_trial_number(tmp_path, warm):

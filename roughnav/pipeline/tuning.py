@@ -11,7 +11,11 @@ an RDB URL. Interrupted trials are failed and retried with Optuna's
 ``RetryHeartbeatStaleTrialCallback`` (formerly ``RetryFailedTrialCallback``): an RDB storage's
 own heartbeat does it; for a journal, each running trial keeps a heartbeat in its user
 attributes (host, pid, time), and a trial whose process on this host is gone, or that has been
-silent for ``grace_s``, is failed and retried when tuning (re)starts.
+silent for ``grace_s``, is failed and retried when tuning (re)starts. A trial killed between
+its creation and its first heartbeat has no owner of its own; every tuning process therefore
+registers itself in the study's user attributes (``worker:HOST:PID``) before its first trial,
+and such a trial is failed at once when every registered process ran on this host and is
+gone (else after ``grace_s``).
 
 Pruning: the training loop's periodic one-step success reaches the tuner through the unit's
 progress record (``roughnav.progress``); at each evaluation step that every seed of the trial
@@ -45,6 +49,7 @@ from roughnav.progress import stop_path
 
 ONE_STEP = "eval/one_step_success"
 HEARTBEAT = "heartbeat"
+WORKER = "worker:"
 SEED_VALUES = "seed_values"
 
 
@@ -172,6 +177,30 @@ def _alive(beat: dict[str, Any], grace_s: float) -> bool:
     return time.time() - float(beat.get("time", 0)) <= grace_s
 
 
+def register_worker(optuna_study: Any) -> None:
+    """Record this process as one that runs the study's trials (journal storage)."""
+    beat = {"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}
+    optuna_study.set_user_attr(f"{WORKER}{beat['host']}:{beat['pid']}", beat)
+
+
+def _workers_gone(optuna_study: Any) -> bool:
+    """Whether every other registered tuning process ran on this host and has exited."""
+    host = socket.gethostname()
+    me = f"{WORKER}{host}:{os.getpid()}"
+    workers = [v for k, v in optuna_study.user_attrs.items() if k.startswith(WORKER) and k != me]
+    if not workers or any(w.get("host") != host for w in workers):
+        return False
+    for worker in workers:
+        try:
+            os.kill(int(worker["pid"]), 0)
+        except ProcessLookupError:
+            continue
+        except (PermissionError, ValueError, KeyError):
+            pass
+        return False
+    return True
+
+
 def recover_trials(optuna_study: Any, tune: Tune) -> list[int]:
     """Fail the running trials whose heartbeat is stale, and queue a retry of every failed
     trial not retried yet (up to ``max_retry`` times); the numbers of the trials retried.
@@ -190,8 +219,9 @@ def recover_trials(optuna_study: Any, tune: Tune) -> list[int]:
             if beat is not None and _alive(beat, tune.grace_s):
                 continue
             started = trial.datetime_start.timestamp() if trial.datetime_start else 0.0
-            if beat is None and time.time() - started <= tune.grace_s:
-                continue  # just started, not beating yet
+            young = time.time() - started <= tune.grace_s
+            if beat is None and young and not _workers_gone(optuna_study):
+                continue  # just started, not beating yet, its process maybe alive
             storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
     trials = optuna_study.get_trials(deepcopy=False)
     retried = {n for t in trials for n in t.system_attrs.get("retry_history", [])}
@@ -347,6 +377,7 @@ def tune_study(
     """Run the study's ``tune:`` search until ``n_trials`` trials have completed or been
     pruned (counting earlier invocations' trials in the same storage)."""
     import optuna
+    from optuna.storages import RDBStorage
     from optuna.trial import TrialState
 
     tune = study.tune
@@ -366,6 +397,8 @@ def tune_study(
         load_if_exists=True,
     )
     stale = recover_trials(optuna_study, tune)
+    if not isinstance(backend, RDBStorage):
+        register_worker(optuna_study)
     tracking = _start_tune_run(study, workspace, storage) if track else None
     ended = (TrialState.COMPLETE, TrialState.PRUNED)
 
