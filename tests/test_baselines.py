@@ -179,6 +179,7 @@ def test_her_relabel_ratio_sets_the_relabelled_fraction(p):
     assert relabelled == pytest.approx(p, abs=0.04)
 
 
+@pytest.mark.slow
 def test_her_trains_checkpoints_without_env_and_evaluates(tmp_path):
     from roughnav.baselines.entry import run_her_training
     from roughnav.baselines.her import her_config
@@ -275,6 +276,7 @@ def test_every_baseline_runs_on_the_continuous_env(method, tmp_path):
     assert len(results) == 2 and (results.steps <= 15).all()
 
 
+@pytest.mark.slow
 def test_cli_trains_and_evaluates_baselines(tmp_path, capsys):
     import json
 

@@ -55,6 +55,7 @@ def _chromium(browser: str, profile: Path, *args: str) -> subprocess.CompletedPr
     return subprocess.run(command, capture_output=True, text=True, timeout=120, check=True)
 
 
+@pytest.mark.slow
 def test_the_smoke_reports_page_loads_every_image_and_shows_its_verdicts(tmp_path, monkeypatch):
     browser = _browser()
     monkeypatch.chdir(tmp_path)

@@ -143,6 +143,7 @@ def test_bf16_stays_within_tolerance_of_float32():
     assert float(fast.detach()) == pytest.approx(float(exact.detach()), rel=0.05)
 
 
+@pytest.mark.slow
 def test_pred_head_learns_a_toy_problem():
     # Toy problem: is the observation the goal, among the panoramas of a small maze?
     torch.manual_seed(0)
@@ -185,6 +186,7 @@ def _tiny_config(**changes):
     return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
 
 
+@pytest.mark.slow
 def test_seeded_training_is_deterministic_and_checkpoints_round_trip(tmp_path):
     mazes = [generate_maze(5, 0)]
     a = train_controller(mazes, _tiny_config(pred=True))

@@ -94,6 +94,7 @@ def test_dataset_round_trips(tmp_path):
     assert back.maze_specs == ds.maze_specs and np.array_equal(back.samples, ds.samples)
 
 
+@pytest.mark.slow
 def test_tiny_cvae_overfits_a_handful_of_views():
     ds = collect_views(((7, 0),), n_views=16, seed=0)
     config = CVAEConfig(lr=2e-3, batch_size=16, epochs=300, beta=0.01)

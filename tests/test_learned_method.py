@@ -40,6 +40,7 @@ def checkpoints(tmp_path_factory):
     return cvae, ctrl
 
 
+@pytest.mark.slow
 def test_entry_points_return_checkpoints_and_metrics(checkpoints):
     cvae, ctrl = checkpoints
     assert {"patch_fidelity", "reference_patch_fidelity", "chance"} <= set(cvae["metrics"])

@@ -125,6 +125,7 @@ def test_a_retrieved_relabel_pool_holds_other_mazes_true_views(retrieval_index):
     assert not np.array_equal(noisy, pool)  # the window is read off a noisy map
 
 
+@pytest.mark.slow
 def test_the_controller_trains_on_a_retrieved_pool_and_a_bad_source_is_refused(retrieval_index):
     from roughnav.errors import RoughnavError
 

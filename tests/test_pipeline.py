@@ -107,6 +107,23 @@ def test_profiles_scale_the_studies():
     )
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no affinity masks here")
+def test_default_threads_follow_the_affinity_mask_not_the_machine():
+    from roughnav.pipeline.runner import _threads, available_cores
+
+    study = resolve_study(ROOT / "studies" / "smoke.yaml")
+    assert study.execution.threads is None
+    mask = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, {min(mask)})  # as `taskset -c 0` or a one-core cgroup would
+        assert available_cores() == 1
+        assert _threads(study, workers=1) == 1 and _threads(study, workers=4) == 1
+    finally:
+        os.sched_setaffinity(0, mask)
+    assert available_cores() == len(mask)
+    assert _threads(study, workers=1) == len(mask)
+
+
 def test_shared_training_is_one_unit():
     study = resolve_study(ROOT / "studies" / "ablation.yaml", "quick")
     counts = unit_counts(expand(study, PIPELINE))
@@ -157,6 +174,7 @@ def test_bad_profiles_and_yaml(tmp_path, capsys):
 
 
 # -- running -----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_tiny_study_runs_and_a_rerun_computes_nothing(finished):
     path, workspace, summary = finished
     assert summary.count("computed") == 9 and not summary.failed
@@ -266,6 +284,7 @@ def test_status_and_list_commands(finished, capsys, monkeypatch):
     assert "seen" in out and "imprecise_map" in out
 
 
+@pytest.mark.slow
 def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monkeypatch):
     module = tmp_path / "user_methods.py"
     module.write_text(
@@ -323,6 +342,7 @@ def _unit_dirs(workspace: Path) -> list[Path]:
     return [p for p in (workspace / "units").glob("*/*") if not p.name.startswith(".tmp")]
 
 
+@pytest.mark.slow
 def test_a_killed_study_resumes_without_lost_or_corrupt_units(tmp_path):
     doc = tiny_with(seeds=[0, 1, 2, 3])
     path = write_study(tmp_path, doc)
@@ -388,6 +408,33 @@ def test_a_new_workspace_store_is_copied_from_the_migrated_template(tmp_path, mo
     assert not prepare_store("http://127.0.0.1:5000", tmp_path / "c")  # a server: untouched
 
 
+def test_an_experiment_another_process_creates_meanwhile_is_reused(tmp_path, monkeypatch):
+    import roughnav.tracking as tracking
+
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    uri = tracking.tracking_uri(tmp_path)
+    real = tracking._client
+
+    class Late:  # the other `roughnav tune` creates it between our lookup and our create
+        def __init__(self, uri):
+            self.client = real(uri)
+            self.first = True
+
+        def get_experiment_by_name(self, name):
+            if self.first:
+                self.first = False
+                real(uri).create_experiment(name)
+                return None
+            return self.client.get_experiment_by_name(name)
+
+        def __getattr__(self, attr):
+            return getattr(self.client, attr)
+
+    monkeypatch.setattr(tracking, "_client", Late)
+    made = tracking.ensure_experiment(uri, "tiny", tmp_path)
+    assert made == real(uri).get_experiment_by_name("tiny").experiment_id
+
+
 # -- real MLflow server and real Dask cluster ----------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:
@@ -411,6 +458,7 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
+@pytest.mark.slow
 def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_store(
     tmp_path, monkeypatch
 ):
@@ -464,6 +512,7 @@ def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_stor
         server.wait(timeout=30)
 
 
+@pytest.mark.slow
 def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
     port = _free_port()
     scheduler = subprocess.Popen(
@@ -793,6 +842,7 @@ def test_the_studys_navigator_and_its_options_reach_the_planning_methods(tmp_pat
         resolve_study(write_study(tmp_path, bad, "bad2.yaml"))
 
 
+@pytest.mark.slow
 def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     path = write_study(tmp_path, TINY)
     args = ["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "--json"]
@@ -808,6 +858,7 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert "--seed 7 is not a seed of tiny (use 0, 1)" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, monkeypatch):
     doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}])
     path = write_study(tmp_path, doc)
@@ -872,6 +923,7 @@ def test_noise_realisations_are_a_unit_each_and_the_first_draw_keeps_its_key(tmp
             resolve_study(path)
 
 
+@pytest.mark.slow
 def test_a_study_with_two_noise_draws_pools_them_and_reports_each(tmp_path):
     from roughnav.report.study import build_report
     from roughnav.tracking import tracking_uri

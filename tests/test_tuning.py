@@ -85,6 +85,7 @@ def warm(tmp_path_factory):
     return folder, workspace
 
 
+@pytest.mark.slow
 def test_a_seeded_tuning_run_gives_the_same_trials_and_values_twice(tmp_path, warm):
     _, workspace = warm
     study = resolve_study(write(tmp_path))
@@ -111,6 +112,7 @@ def test_a_seeded_tuning_run_gives_the_same_trials_and_values_twice(tmp_path, wa
     assert _trials(fresh) == _trials(first)
 
 
+@pytest.mark.slow
 def test_the_grid_sampler_visits_exactly_the_listed_proportions(tmp_path, warm):
     _, workspace = warm
     grid = {
@@ -205,6 +207,7 @@ def _load(journal: Path) -> optuna.Study:
     return optuna.load_study(study_name="tiny_tune-smoke", storage=storage)
 
 
+@pytest.mark.slow
 def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_interrupted(
     tmp_path, warm
 ):
@@ -295,11 +298,13 @@ def test_a_trial_killed_before_its_first_heartbeat_is_retried_once_its_process_i
         assert (retried, states) == ([0], ["FAIL", "WAITING"])
 
 
+@pytest.mark.slow
 def test_two_tuning_processes_on_one_journal_never_share_a_trial_number(tmp_path, warm):
     _, workspace = warm
     path = write(tmp_path, {"n_trials": 4, "seeds_per_trial": 1})
     journal = tmp_path / "shared.journal"
-    # The MLflow store exists already (two processes creating it at once would race).
+    # Both may find no MLflow store and no experiment yet: each is created once (os.link, and
+    # ensure_experiment reuses the one the other process made meanwhile).
     procs = [
         subprocess.Popen(
             _cli(path, workspace.root, "--storage", f"journal:{journal}", "--out", str(tmp_path)),

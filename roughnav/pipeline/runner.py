@@ -86,10 +86,18 @@ def shutdown(pool: cf.Executor, closer: Any) -> None:
         closer.close()
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask: taskset, a cluster's cgroup)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS has no affinity masks
+        return os.cpu_count() or 1
+
+
 def _threads(study: Study, workers: int) -> int:
     if study.execution.threads:
         return study.execution.threads
-    return max(1, (os.cpu_count() or 1) // max(workers, 1))
+    return max(1, available_cores() // max(workers, 1))
 
 
 def _discard(workspace: Workspace, unit: Unit) -> None:

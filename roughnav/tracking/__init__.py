@@ -121,7 +121,15 @@ def ensure_experiment(uri: str, name: str, workspace: str | os.PathLike[str]) ->
     location = None
     if uri.startswith("sqlite:"):
         location = (Path(workspace).resolve() / "mlartifacts" / name).as_uri()
-    return client.create_experiment(name, artifact_location=location)
+    from mlflow.exceptions import MlflowException
+
+    try:
+        return client.create_experiment(name, artifact_location=location)
+    except MlflowException:  # another process (a second `roughnav tune`) made it meanwhile
+        experiment = client.get_experiment_by_name(name)
+        if experiment is None:
+            raise
+        return experiment.experiment_id
 
 
 def base_tags(study: str, profile: str) -> dict[str, str]:
