@@ -37,7 +37,7 @@ browser:
 
 test: lint browser
 	ROUGHNAV_REQUIRE_BROWSER=$$(command -v apt-get >/dev/null 2>&1 && echo 1 || echo 0) \
-	  $(VENV)/bin/python -m pytest -q -n auto --dist worksteal
+	  $(VENV)/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
 
 clean:
 	rm -rf $(VENV) demo .pytest_cache .ruff_cache
