@@ -7,16 +7,19 @@ import tempfile
 
 import pytest
 
-# Under pytest-xdist (`make test` runs `-n auto --dist worksteal`) each worker is pinned to one
-# core before torch is imported: its torch threads, and every study process it spawns (which
-# inherit the mask; roughnav sizes its threads by it), then stay on that core instead of each
-# worker's torch taking every core (measured: -n 2 without pinning was slower than one process).
+# Under pytest-xdist (`make test` runs `-n auto --dist worksteal`) each worker is pinned to its
+# own share of the cores (one core each on 2 cores) before torch is imported: its torch threads,
+# and every study process it spawns (which inherit the mask; roughnav sizes its threads by it),
+# then stay there instead of each worker's torch taking every core (measured: -n 2 without
+# pinning was slower than one process).
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _WORKER.startswith("gw") and hasattr(os, "sched_setaffinity"):
     _cores = sorted(os.sched_getaffinity(0))
     _n = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    if _n <= len(_cores):
-        os.sched_setaffinity(0, {_cores[int(_WORKER[2:]) % len(_cores)]})
+    _share = len(_cores) // _n
+    if _share >= 1:
+        _i = int(_WORKER[2:]) % _n
+        os.sched_setaffinity(0, set(_cores[_i * _share : (_i + 1) * _share]))
 
 _CACHE = tempfile.mkdtemp(prefix="roughnav-test-cache-")
 os.environ["ROUGHNAV_CACHE_DIR"] = _CACHE
