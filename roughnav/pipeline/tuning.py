@@ -166,15 +166,21 @@ def retry_callback(tune: Tune) -> Any:
 
 
 # -- heartbeats for journal storage ---------------------------------------------------------------
+def _exited(beat: dict[str, Any]) -> bool:
+    """Whether the beat's process ran on this host and is gone."""
+    if beat.get("host") != socket.gethostname():
+        return False
+    try:
+        os.kill(int(beat["pid"]), 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, ValueError, KeyError):
+        pass
+    return False
+
+
 def _alive(beat: dict[str, Any], grace_s: float) -> bool:
-    if beat.get("host") == socket.gethostname():
-        try:
-            os.kill(int(beat["pid"]), 0)
-        except ProcessLookupError:
-            return False
-        except (PermissionError, ValueError, KeyError):
-            pass
-    return time.time() - float(beat.get("time", 0)) <= grace_s
+    return not _exited(beat) and time.time() - float(beat.get("time", 0)) <= grace_s
 
 
 def register_worker(optuna_study: Any) -> None:
@@ -188,17 +194,7 @@ def _workers_gone(optuna_study: Any) -> bool:
     host = socket.gethostname()
     me = f"{WORKER}{host}:{os.getpid()}"
     workers = [v for k, v in optuna_study.user_attrs.items() if k.startswith(WORKER) and k != me]
-    if not workers or any(w.get("host") != host for w in workers):
-        return False
-    for worker in workers:
-        try:
-            os.kill(int(worker["pid"]), 0)
-        except ProcessLookupError:
-            continue
-        except (PermissionError, ValueError, KeyError):
-            pass
-        return False
-    return True
+    return bool(workers) and all(_exited(w) for w in workers)
 
 
 def recover_trials(optuna_study: Any, tune: Tune) -> list[int]:
