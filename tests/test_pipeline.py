@@ -475,6 +475,9 @@ def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_stor
             "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1",
         ],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        # MLflow 3's server also starts a job runner with about ten huey consumer processes
+        # (GenAI jobs roughnav never submits): on one core they tripled this test's time.
+        env={**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
     )  # fmt: skip
     try:
         _wait_for_port(port, server, 90)
