@@ -216,9 +216,10 @@ def test_relabelling_needs_a_generator():
 @pytest.mark.slow
 def test_training_on_a_small_maze_learns_one_step_moves():
     mazes = [generate_maze(7, 2)]
-    config = _tiny_config(total_steps=1_500, batch_size=32, eval_every=1_500, eval_tasks=50)
+    config = _tiny_config(total_steps=1_000, batch_size=32, eval_every=1_000, eval_tasks=50)
     result = train_controller(mazes, config)
-    # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35.
+    # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35. Measured
+    # (session 19, float32): 0.98 / 1.00 for seeds 0 / 1 at 1,000 steps, 0.70 / 0.84 at 750.
     assert result.history[-1]["eval/one_step_success_true_goal"] >= 0.6
 
 
