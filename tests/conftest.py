@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
@@ -23,6 +25,8 @@ if _WORKER.startswith("gw") and hasattr(os, "sched_setaffinity"):
 
 _CACHE = tempfile.mkdtemp(prefix="roughnav-test-cache-")
 os.environ["ROUGHNAV_CACHE_DIR"] = _CACHE
+# Removed when this process ends (each xdist worker and the controller make their own).
+atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
