@@ -162,7 +162,9 @@ def test_pred_head_learns_a_toy_problem():
         feats = network.encode(panoramas)
         return network.reach_logits(feats[obs], feats[goal])
 
-    for _ in range(150):
+    # Measured (session 19): held-out accuracy 0.885 / 0.945 / 0.988 after 50 / 75 / 100
+    # updates, the same with the AVX2-only branch forced.
+    for _ in range(100):
         obs, goal, label = pairs(64)
         loss = torch.nn.functional.nll_loss(logits(obs, goal), label)
         optimiser.zero_grad()

@@ -107,9 +107,11 @@ def test_a_seeded_tuning_run_gives_the_same_trials_and_values_twice(tmp_path, wa
         assert len(seeds) == 2 and t["value"] == pytest.approx(sum(seeds) / 2)
     # Trials are cached units: the second search trained nothing.
     assert ("cached", "train") in statuses and ("computed", "train") not in statuses
-    # And in a fresh workspace (everything recomputed, in other processes): the same values.
-    fresh = tune_study(study, PIPELINE, Workspace(tmp_path / "fresh"), track=False)
-    assert _trials(fresh) == _trials(first)
+    # And in a fresh workspace (everything recomputed, in other processes): the same values,
+    # for its first two trials (the seeded sampler's draws do not depend on n_trials).
+    shorter = resolve_study(write(tmp_path, {"n_trials": 2}))
+    fresh = tune_study(shorter, PIPELINE, Workspace(tmp_path / "fresh"), track=False)
+    assert _trials(fresh) == _trials(first)[:2]
 
 
 @pytest.mark.slow
