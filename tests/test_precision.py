@@ -1,5 +1,7 @@
 """Precision chosen by the hardware: bf16 only where the CPU runs it natively."""
 
+import subprocess
+import sys
 import warnings
 
 import pytest
@@ -68,3 +70,20 @@ def test_training_under_auto_runs_at_the_probed_precision(monkeypatch, cpu, expe
     assert result.precision == expected
     assert result.network.bf16 == (expected == "bfloat16")
     assert result.network.q_head[0].bf16 == (expected == "bfloat16")
+
+
+def test_deterministic_kernels_are_set_and_restored_without_importing_the_compiler():
+    # A fresh process: in this one another test may have imported torch._inductor already.
+    code = (
+        "import sys, torch\n"
+        "from roughnav.learned.runtime import deterministic_torch\n"
+        "with deterministic_torch(threads=1):\n"
+        "    assert torch.are_deterministic_algorithms_enabled()\n"
+        "    assert torch.get_num_threads() == 1\n"
+        "    torch.index_add(torch.zeros(3), 0, torch.tensor([0, 0]), torch.ones(2))\n"
+        "assert not torch.are_deterministic_algorithms_enabled()\n"
+        "print('torch._inductor' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"

@@ -2,10 +2,27 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import torch
+
+
+def set_deterministic_algorithms(mode: bool) -> None:
+    """``torch.use_deterministic_algorithms(mode)`` without its import of ``torch._inductor``.
+
+    The public call imports ``torch._inductor.config`` (and with it torch._dynamo) to set the
+    compiler's own flag: 3.3 s of every training or evaluation process here (torch 2.13, this
+    Xeon; torch itself imports in 3.7 s). roughnav never compiles, so that flag has no reader;
+    where inductor is loaded already (someone compiles), the public call sets both.
+    """
+    if "torch._inductor.config" in sys.modules or not hasattr(
+        torch._C, "_set_deterministic_algorithms"
+    ):
+        torch.use_deterministic_algorithms(mode)
+    else:
+        torch._C._set_deterministic_algorithms(mode)
 
 
 @contextmanager
@@ -22,13 +39,13 @@ def deterministic_torch(threads: int | None = None) -> Iterator[None]:
     previous = torch.are_deterministic_algorithms_enabled()
     previous_fill = torch.utils.deterministic.fill_uninitialized_memory
     previous_threads = torch.get_num_threads()
-    torch.use_deterministic_algorithms(True)
+    set_deterministic_algorithms(True)
     torch.utils.deterministic.fill_uninitialized_memory = False
     if threads is not None:
         torch.set_num_threads(threads)
     try:
         yield
     finally:
-        torch.use_deterministic_algorithms(previous)
+        set_deterministic_algorithms(previous)
         torch.utils.deterministic.fill_uninitialized_memory = previous_fill
         torch.set_num_threads(previous_threads)
