@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -21,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
 P = "controller.relabel_proportion"
 
-# A few seconds a training unit: 5x5 maze, 120 env steps, a curve point every 40.
+# A few seconds a training unit: 5x5 maze, 80 env steps (40 updates of 8), a curve point every
+# 40. The tests assert the search's mechanics, not what it finds.
 TINY = {
     "study": {
         "name": "tiny_tune",
@@ -35,12 +37,12 @@ TINY = {
             "controller": {
                 "config": "quick",
                 "changes": {
-                    "total_steps": 120,
+                    "total_steps": 80,
                     "learning_starts": 40,
                     "eval_every": 40,
                     "eval_tasks": 10,
-                    "batch_size": 16,
-                    "pool_refresh": 120,
+                    "batch_size": 8,
+                    "pool_refresh": 80,
                 },
             },
         },
@@ -74,15 +76,29 @@ def _trials(result):
     return [(t["number"], t["state"], t["params"], t["value"]) for t in result.trials]
 
 
-@pytest.fixture(scope="module")
-def warm(tmp_path_factory):
-    """A workspace whose CVAE is trained (shared by the tests that do not count its units)."""
-    folder = tmp_path_factory.mktemp("warm")
-    path = write(folder, {"n_trials": 1, "seeds_per_trial": 1})
-    workspace = Workspace(folder / "ws")
-    warm = f"journal:{folder / 'warm.journal'}"  # the workspace's default journal stays unused
-    tune_study(resolve_study(path), PIPELINE, workspace, warm, track=False)
-    return folder, workspace
+@pytest.fixture(scope="session")
+def warm(tmp_path_factory, worker_id):
+    """A workspace whose CVAE is trained (shared by the tests that do not count its units).
+
+    Under xdist the workers share it: the first to need it builds it under a file lock (about
+    30 s on one core), the others wait for it instead of building their own.
+    """
+    from filelock import FileLock
+
+    root = tmp_path_factory.getbasetemp()
+    root = root if worker_id == "master" else root.parent
+    folder = root / "tuning-warm"
+    with FileLock(str(root / "tuning-warm.lock")):
+        if not (folder / "ready").exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            path = write(folder, {"n_trials": 1, "seeds_per_trial": 1})
+            # The workspace's default journal stays unused here (the kill -9 test takes it).
+            journal = f"journal:{folder / 'warm.journal'}"
+            workspace = Workspace(folder / "ws")
+            tune_study(resolve_study(path), PIPELINE, workspace, journal, track=False)
+            (folder / "ready").touch()
+    return folder, Workspace(folder / "ws")
 
 
 @pytest.mark.slow
