@@ -104,10 +104,13 @@ class HERConfig:
 
 
 HER_CONFIGS: dict[str, HERConfig] = {
+    # Tests and the smoke study: a batch of 8 (an SB3 update of 32 eight-view panoramas took
+    # 1.07 s with the AVX2-only branch forced; the smoke run's 26 updates were 28 of its 37 s).
     "smoke": HERConfig(
         total_steps=150,
         episode_length=10,
         buffer_size=300,
+        batch_size=8,
         learning_starts=50,
         target_update_interval=50,
         log_every=50,
