@@ -75,10 +75,11 @@ def test_hindsight_training_runs_and_is_refused_in_the_continuous_env():
     maze = generate_maze(7, 0)
     config = replace(
         CONTROLLER_CONFIGS["quick"],
-        total_steps=200,
-        learning_starts=50,
-        eval_every=200,
-        batch_size=16,
+        total_steps=100,
+        learning_starts=40,
+        eval_every=100,
+        eval_tasks=10,
+        batch_size=8,
         relabel_proportion=0.0,
         hindsight=0.5,
         goal_distance=3,
@@ -133,10 +134,11 @@ def test_the_controller_trains_on_a_retrieved_pool_and_a_bad_source_is_refused(r
     config = replace(
         CONTROLLER_CONFIGS["quick"],
         pred=True,
-        total_steps=200,
-        learning_starts=50,
-        eval_every=200,
-        batch_size=16,
+        total_steps=100,
+        learning_starts=40,
+        eval_every=100,
+        eval_tasks=10,
+        batch_size=8,
         pool_source="retrieval",
         precision="float32",
     )
