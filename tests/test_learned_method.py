@@ -30,7 +30,7 @@ def checkpoints(tmp_path_factory):
         CONTROLLER_CONFIGS["quick"],
         total_steps=150,
         learning_starts=64,
-        batch_size=16,
+        batch_size=8,
         eval_every=150,
         eval_tasks=5,
         pool_size=2,
