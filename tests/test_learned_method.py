@@ -13,6 +13,17 @@ from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.learned.entry import run_controller_training, run_cvae_training
 from roughnav.maze import generate_maze
 
+CTRL_CFG = with_changes(
+    CONTROLLER_CONFIGS["quick"],
+    total_steps=150,
+    learning_starts=64,
+    batch_size=8,
+    eval_every=150,
+    eval_tasks=5,
+    pool_size=2,
+    pred=True,
+)
+
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
@@ -26,17 +37,7 @@ def checkpoints(tmp_path_factory):
         data_mazes=((5, 0), (7, 0, "paper")),
         held_out=((7, 1, "paper"),),
     )
-    ctrl_cfg = with_changes(
-        CONTROLLER_CONFIGS["quick"],
-        total_steps=150,
-        learning_starts=64,
-        batch_size=8,
-        eval_every=150,
-        eval_tasks=5,
-        pool_size=2,
-        pred=True,
-    )
-    ctrl = run_controller_training(ctrl_cfg, [(7, 0)], out, cvae["checkpoint"])
+    ctrl = run_controller_training(CTRL_CFG, [(7, 0)], out, cvae["checkpoint"])
     return cvae, ctrl
 
 
@@ -55,6 +56,46 @@ def test_our_method_evaluates_from_checkpoints(checkpoints, name):
     result = evaluate(method, [generate_maze(7, 0)], EvaluationConfig(distances=(1, 3), n_tasks=3))
     assert len(result.results) == 6 and set(result.results.method) == {name}
     assert (result.results.steps <= 100).all()
+
+
+@pytest.mark.slow
+def test_an_interrupted_controller_training_resumes_to_the_same_checkpoint(checkpoints, tmp_path):
+    """The study's train stage path: the entry point with a resume file, killed after its
+    state was written at step 100, then rerun: the bits of the uninterrupted fixture."""
+    import torch
+
+    from roughnav.learned.controller import Resume, load_controller
+
+    cvae, ctrl = checkpoints
+
+    class SaveAt100(Resume):
+        def due(self) -> bool:
+            self.calls = getattr(self, "calls", 0) + 1
+            return self.calls == 100
+
+    class Killed(Exception):
+        pass
+
+    def kill_at_120(step: int, total: int, row: dict) -> None:
+        if step == 120:
+            raise Killed
+
+    path = tmp_path / "resume" / "unit.pt"
+    with pytest.raises(Killed):
+        run_controller_training(
+            CTRL_CFG, [(7, 0)], tmp_path, cvae["checkpoint"], kill_at_120, resume=SaveAt100(path)
+        )
+    summary = run_controller_training(CTRL_CFG, [(7, 0)], tmp_path, cvae["checkpoint"], resume=path)
+    assert summary["runtime"]["resumed_from_step"] == 100 and not path.exists()
+    assert ctrl["runtime"]["resumed_from_step"] == 0
+    whole, resumed = load_controller(ctrl["checkpoint"]), load_controller(summary["checkpoint"])
+    untimed = [
+        [{k: v for k, v in row.items() if not k.startswith("time/")} for row in run.history]
+        for run in (whole, resumed)
+    ]
+    assert untimed[0] == untimed[1]
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
 
 
 def test_cli_evaluate_our_oracle(checkpoints, capsys):

@@ -16,6 +16,7 @@ import numpy as np
 from roughnav.errors import RoughnavError
 from roughnav.learned.controller import (
     ControllerConfig,
+    Resume,
     save_controller,
     train_controller,
     train_controller_continuous,
@@ -104,9 +105,14 @@ def run_controller_training(
     name: str = "controller",
     env: str = "discrete",
     pool_index: Any | None = None,
+    resume: str | os.PathLike[str] | Resume | None = None,
+    resume_every_s: float = 600.0,
 ) -> dict[str, Any]:
     """Train the controller on the mazes (relabelling with the CVAE if given, or with the
-    retrieval index ``pool_index`` under ``pool_source: retrieval``); checkpoint it."""
+    retrieval index ``pool_index`` under ``pool_source: retrieval``); checkpoint it.
+
+    ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
+    ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
     mazes = as_mazes(maze_specs)
     if config.pool_source == "retrieval":
         if pool_index is None:
@@ -116,8 +122,13 @@ def run_controller_training(
         generator = load_cvae(cvae_checkpoint).generator(seed=config.seed)
     else:
         generator = None
-    train = train_controller_continuous if env == "continuous" else train_controller
-    result = train(mazes, config, generator=generator, progress=progress)
+    if env == "continuous":
+        result = train_controller_continuous(mazes, config, generator=generator, progress=progress)
+    else:
+        state = resume
+        if resume is not None and not isinstance(resume, Resume):
+            state = Resume(resume, resume_every_s)
+        result = train_controller(mazes, config, generator, progress, resume=state)
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")
     last = result.history[-1] if result.history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float, np.floating))}
@@ -125,5 +136,5 @@ def run_controller_training(
         "checkpoint": str(checkpoint),
         "metrics": metrics,
         "history": result.history,
-        "runtime": runtime_info(result.precision),
+        "runtime": {**runtime_info(result.precision), "resumed_from_step": result.resumed_from},
     }

@@ -4,6 +4,7 @@ Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
     units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
     units/<stage>/.tmp-<key16>-...    a unit in flight (removed on failure, swept on start)
+    resume/<key16>.pt                 a long unit's mid-run state (resumed by the next run)
     failures/<key16>.json             the traceback of a failed unit
     runs/<study>/<profile>.json       per-unit status of the latest invocation
     mlflow.db, mlartifacts/           the embedded MLflow store (default tracking)
@@ -81,6 +82,11 @@ class Workspace:
                 raise
         self.failure_path(unit).unlink(missing_ok=True)
         return final
+
+    def resume_path(self, unit: Unit) -> Path:
+        """Where a running unit keeps its mid-run state (a controller's training), so that a
+        killed run takes up where it stopped; removed once the unit is stored."""
+        return self.root / "resume" / f"{unit.short}.pt"
 
     def progress_path(self, unit: Unit) -> Path:
         """Where a running unit's worker writes its progress record."""

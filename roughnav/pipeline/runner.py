@@ -101,6 +101,7 @@ def _threads(study: Study, workers: int) -> int:
 
 
 def _discard(workspace: Workspace, unit: Unit) -> None:
+    workspace.resume_path(unit).unlink(missing_ok=True)  # forced: start over, not resume
     folder = workspace.unit_dir(unit)
     if folder.exists():
         doomed = folder.with_name(f".tmp-{unit.short}-forced-{os.getpid()}")
@@ -228,6 +229,7 @@ def run_study(
                     },
                     "provenance": provenance,
                     "threads": _threads(study, workers),
+                    "resume_every_s": study.execution.resume_every_s,
                     "tracking": tracking,
                 }
                 stop_path(workspace.progress_path(unit)).unlink(missing_ok=True)

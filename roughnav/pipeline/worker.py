@@ -78,7 +78,13 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
         # The unit's world: renderers, caches and envs built inside use the spec's settings.
         with render_defaults(render_settings_from(unit.spec.get("render"))):
             result = run(
-                unit.spec, inputs, staging, tracking=job.get("tracking"), progress=progress
+                unit.spec,
+                inputs,
+                staging,
+                tracking=job.get("tracking"),
+                progress=progress,
+                resume=workspace.resume_path(unit),
+                resume_every_s=float(job.get("resume_every_s", 600.0)),
             )
         manifest = {
             "key": unit.key,
@@ -100,8 +106,10 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             "finished": time.time(),
         }
         folder = workspace.commit(unit, staging, manifest)
+        workspace.resume_path(unit).unlink(missing_ok=True)
     except StopRequested as error:  # asked to stop (a pruned trial): not a failure
         shutil.rmtree(staging, ignore_errors=True)
+        workspace.resume_path(unit).unlink(missing_ok=True)  # stopped for good
         return {"key": unit.key, "status": "stopped", "error": str(error)}
     except BaseException as error:  # noqa: BLE001 - a unit's failure must not stop the study
         shutil.rmtree(staging, ignore_errors=True)

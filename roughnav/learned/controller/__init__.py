@@ -5,6 +5,7 @@ from roughnav.learned.controller.dqn import double_dqn_targets, hard_update, sof
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.policy import DQNController, load_controller, save_controller
 from roughnav.learned.controller.replay import IndexReplay, PixelReplay
+from roughnav.learned.controller.resume import Resume
 from roughnav.learned.controller.train import (
     ControllerTrainResult,
     evaluate_one_step,
@@ -22,6 +23,7 @@ __all__ = [
     "GoalQNetwork",
     "IndexReplay",
     "PixelReplay",
+    "Resume",
     "double_dqn_targets",
     "evaluate_one_step",
     "generate_pool",

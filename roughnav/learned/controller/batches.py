@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -337,4 +338,21 @@ class Learner:
     def copy_target(self) -> None:
         """Hard target update: copy the online network, forget cached projections."""
         hard_update(self.target, self.network)
+        self.target_q.invalidate()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimiser and update count (for resuming training)."""
+        return {
+            "network": self.network.state_dict(),
+            "target": self.target.state_dict(),
+            "optimiser": self.optimiser.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned; cached target projections are rebuilt."""
+        self.network.load_state_dict(state["network"])
+        self.target.load_state_dict(state["target"])
+        self.optimiser.load_state_dict(state["optimiser"])
+        self.updates = int(state["updates"])
         self.target_q.invalidate()

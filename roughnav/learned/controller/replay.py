@@ -12,6 +12,7 @@ are stored, uint8, each frame once: a transition points at its frame and the nex
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,19 @@ class IndexReplay:
             self._data[name][i] = value
         self._next = (i + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The stored transitions and ring position (for resuming training)."""
+        n = self._size
+        return {"data": {f: a[:n].copy() for f, a in self._data.items()}, "next": self._next}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned."""
+        for name, values in state["data"].items():
+            values = np.asarray(values)
+            self._data[name][: len(values)] = values
+            self._size = len(values)
+        self._next = int(state["next"])
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> IndexBatch:
         """A uniform batch; reward -1, or 0 with done where the next cell is the goal."""

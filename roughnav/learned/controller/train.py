@@ -26,6 +26,7 @@ from roughnav.learned.controller.batches import KeyBatch, Learner, PanoramaSourc
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelReplay
+from roughnav.learned.controller.resume import Resume, rng_state_of, set_rng_state_of
 from roughnav.learned.precision import resolve_precision
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
@@ -135,6 +136,8 @@ class ControllerTrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
     precision: str = "float32"
     """The precision the run used (``config.precision`` resolved on its CPU)."""
+    resumed_from: int = 0
+    """The step a resumed run took up its saved state at (0: it ran from the start)."""
 
 
 def _greedy_actions(
@@ -210,6 +213,15 @@ class CellMemory:
         batch = hindsight_goals(self.replay.sample(n, rng), hindsight, rng)
         return KeyBatch.from_index(batch, relabel_slots(n, p, pool, rng))
 
+    def state_dict(self) -> dict[str, Any]:
+        """The replay and the current cell (for resuming training)."""
+        return {"replay": self.replay.state_dict(), "cell": self.cell}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned."""
+        self.replay.load_state_dict(state["replay"])
+        self.cell = int(state["cell"])
+
 
 def hindsight_goals(batch: IndexBatch, proportion: float, rng: np.random.Generator) -> IndexBatch:
     """A proportion of a batch's moving transitions relabelled with the cell they reached as
@@ -264,16 +276,27 @@ def train_controller(
     generator: Any | None = None,
     progress: Progress | None = None,
     env: str = "discrete",
+    resume: Resume | None = None,
 ) -> ControllerTrainResult:
-    """Train on the mazes' discrete (or continuous) env; returns the network and its curves."""
+    """Train on the mazes' discrete (or continuous) env; returns the network and its curves.
+
+    With ``resume`` (discrete env) the loop's whole state is written to its file every
+    ``resume.every_s`` seconds, and a run that finds the file takes up where it stopped,
+    giving the bits an uninterrupted run gives; the file is removed at the end.
+    """
     if env not in ENVS:
         raise ValueError(f"unknown env {env!r}: use one of {', '.join(ENVS)}")
     if config.relabel_proportion > 0 and generator is None:
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
     if config.hindsight > 0 and env == "continuous":
         raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
+    if resume is not None and env == "continuous":
+        raise ValueError("resuming mid-run is for the discrete env (pybullet state is not saved)")
     with deterministic_torch():
-        return _train(mazes, config, generator, progress, env)
+        result = _train(mazes, config, generator, progress, env, resume)
+    if resume is not None:
+        resume.clear()
+    return result
 
 
 def train_controller_continuous(
@@ -292,6 +315,7 @@ def _train(
     generator: Any | None,
     progress: Progress | None,
     env_kind: str,
+    resume: Resume | None = None,
 ) -> ControllerTrainResult:
     precision = resolve_precision(config.precision)
     rng = np.random.default_rng(config.seed)
@@ -308,7 +332,10 @@ def _train(
     eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
     eval_views: list[np.ndarray | None] = [None] * len(mazes)
 
+    pool_round = [0, None]  # the pools' round and the generator's random state before it
+
     def refresh_pools(round_: int) -> None:
+        pool_round[:] = [round_, rng_state_of(generator)]
         for i, maze in enumerate(mazes):
             pools[i] = generate_pool(
                 generator, maze, config.pool_size, config.seed + round_, config.pool_noise
@@ -356,7 +383,54 @@ def _train(
     maze_i, episode = 0, 0
     obs, goal_i = new_episode(0)
     started = time.perf_counter()
-    for step in range(1, config.total_steps + 1):
+    first = 1
+    identity = {
+        "config": config.to_dict(),
+        "mazes": [m.digest for m in mazes],
+        "env": env_kind,
+        "precision": precision,
+        "generator": generator is not None,
+    }
+    saved = resume.load(identity) if resume is not None else None
+    if saved is not None:
+        # Pools are made again: round 0 above, the saved round from the generator's random
+        # state before it (a CVAE draws its z from its own stream; NOTES in resume.py).
+        done_steps = int(saved["step"])
+        if generator is not None and int(saved["pool_round"]) > 0:
+            set_rng_state_of(generator, saved["pool_rng"])
+            refresh_pools(int(saved["pool_round"]))
+        learner.load_state_dict(saved["learner"])
+        memory.load_state_dict(saved["memory"])
+        for env, (cell, goal, steps) in zip(envs, saved["envs"], strict=True):
+            env.cell, env.goal, env.steps = tuple(cell), tuple(goal), int(steps)
+        maze_i, episode, goal_i = int(saved["maze_i"]), int(saved["episode"]), int(saved["goal_i"])
+        obs = envs[maze_i].panorama(envs[maze_i].cell)
+        history, losses, reach_acc = saved["history"], saved["losses"], saved["reach_acc"]
+        rng.bit_generator.state = saved["rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        started -= float(saved["elapsed_s"])
+        first = done_steps + 1
+
+    def snapshot(step: int) -> dict[str, Any]:
+        return {
+            "step": step,
+            "learner": learner.state_dict(),
+            "memory": memory.state_dict(),
+            "envs": [(list(e.cell), list(e.goal), e.steps) for e in envs],
+            "maze_i": maze_i,
+            "episode": episode,
+            "goal_i": goal_i,
+            "history": history,
+            "losses": losses,
+            "reach_acc": reach_acc,
+            "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "pool_round": pool_round[0],
+            "pool_rng": pool_round[1],
+            "elapsed_s": time.perf_counter() - started,
+        }
+
+    for step in range(first, config.total_steps + 1):
         # Act epsilon-greedily towards the goal's true panorama; store the transition.
         eps = config.epsilon(step)
         if rng.random() < eps:
@@ -404,6 +478,8 @@ def _train(
                 obs, goal_i = new_episode(maze_i)  # the evaluation moved the env
         if progress is not None and (row or step % tick == 0):
             progress(step, config.total_steps, row)
+        if resume is not None and step < config.total_steps and resume.due():
+            resume.save(identity, snapshot(step))
     for env in envs:
         env.close()
     network.eval()
@@ -413,4 +489,5 @@ def _train(
         maze_specs=tuple(m.name for m in mazes),
         history=history,
         precision=precision,
+        resumed_from=first - 1,
     )

@@ -172,6 +172,14 @@ class CVAEGenerator:
         images = self.model.decode(zt, c)
         return (images.permute(0, 2, 3, 1) * 255.0).round().to(torch.uint8).numpy()
 
+    def get_rng_state(self) -> torch.Tensor:
+        """The state of the z draws made without an explicit generator (``panoramas``)."""
+        return self._generator.get_state()
+
+    def set_rng_state(self, state: torch.Tensor) -> None:
+        """Restore a state from ``get_rng_state`` (resuming a controller's training)."""
+        self._generator.set_state(state)
+
     @property
     def deterministic(self) -> bool:
         """Whether a patch always gives the same panorama (decoding at z = 0)."""

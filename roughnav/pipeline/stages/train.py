@@ -35,6 +35,9 @@ def train(
             progress=context.get("progress"),
             env=spec["env"],
             pool_index=retrieval_pool_index(config) if config.pool_source == "retrieval" else None,
+            # A killed run takes up its last state (written every execution.resume_every_s).
+            resume=context.get("resume") if spec["env"] == "discrete" else None,
+            resume_every_s=context.get("resume_every_s", 600.0),
         )
     elif component in ("her", "map-planner"):
         changes.setdefault("env", spec["env"])

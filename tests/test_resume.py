@@ -1,0 +1,146 @@
+"""Resuming a controller's training mid-run gives the bits an uninterrupted run gives."""
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from roughnav.errors import RoughnavError
+from roughnav.learned.controller import CONTROLLER_CONFIGS, train_controller, with_changes
+from roughnav.learned.controller.resume import Resume
+from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+from roughnav.maze import generate_maze
+
+
+class SaveAt(Resume):
+    """Writes the resume state once, after the n-th step it is asked about."""
+
+    def __init__(self, path, at_call: int) -> None:
+        super().__init__(path)
+        self.calls, self.at_call = 0, at_call
+
+    def due(self) -> bool:
+        self.calls += 1
+        return self.calls == self.at_call
+
+
+class Interrupted(Exception):
+    pass
+
+
+def _config(**changes):
+    base = dict(
+        total_steps=150,
+        learning_starts=40,
+        batch_size=8,
+        update_every=2,
+        target_period=30,
+        pool_refresh=50,
+        pool_size=2,
+        eval_every=50,
+        eval_tasks=6,
+        episode_length=5,
+        relabel_proportion=0.5,
+        hindsight=0.5,
+        switch_every=3,
+        pred=True,
+        precision="float32",
+    )
+    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+
+
+def _generator():
+    torch.manual_seed(0)
+    config = replace(CVAE_CONFIGS["default"], decode_at_zero=False)  # z sampled: pools differ
+    return CVAEGenerator(CVAE(config.arch), config)
+
+
+def _untimed(history):
+    return [{k: v for k, v in row.items() if not k.startswith("time/")} for row in history]
+
+
+@pytest.mark.slow
+def test_a_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
+    mazes, config = [generate_maze(5, 0), generate_maze(5, 1)], _config()
+    whole = train_controller(mazes, config, generator=_generator())
+    assert whole.resumed_from == 0
+
+    path = tmp_path / "resume.pt"
+    stop_at = 113  # after a pool refresh (100), a target copy (90) and many updates
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == stop_at:
+            raise Interrupted
+
+    with pytest.raises(Interrupted):
+        train_controller(
+            mazes, config, generator=_generator(), progress=interrupt, resume=SaveAt(path, 107)
+        )
+    assert path.is_file()  # the state of step 107 survived the interruption
+    resumed = train_controller(mazes, config, generator=_generator(), resume=Resume(path))
+    assert resumed.resumed_from == 107
+    assert not path.exists()  # a finished run removes its resume state
+    assert _untimed(resumed.history) == _untimed(whole.history)
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
+
+
+def test_a_resume_file_of_another_run_is_refused_by_name(tmp_path):
+    mazes = [generate_maze(5, 0)]
+    path = tmp_path / "resume.pt"
+    short = _config(total_steps=30, learning_starts=10, relabel_proportion=0.0, hindsight=0.0)
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 20:
+            raise Interrupted
+
+    with pytest.raises(Interrupted):
+        train_controller(mazes, short, progress=interrupt, resume=SaveAt(path, 15))
+    other = with_changes(short, lr=5e-4)
+    with pytest.raises(RoughnavError, match=r"resume\.pt was written by another .*config"):
+        train_controller(mazes, other, resume=Resume(path))
+
+
+def test_resuming_is_refused_for_the_continuous_env(tmp_path):
+    with pytest.raises(ValueError, match="discrete env"):
+        train_controller(
+            [generate_maze(5, 0)],
+            _config(relabel_proportion=0.0, hindsight=0.0),
+            env="continuous",
+            resume=Resume(tmp_path / "r.pt"),
+        )
+
+
+def flaky_stage(spec, inputs, out, resume, **context):
+    """A stage 'killed' on its first run after writing mid-run state, finishing on its next."""
+    if not resume.is_file():
+        resume.parent.mkdir(parents=True, exist_ok=True)
+        resume.write_text(f"state every {context['resume_every_s']} s")
+        raise Interrupted("killed mid-unit")
+    (out / "result.txt").write_text(resume.read_text())
+    return {"outputs": {"result": "result.txt"}, "metrics": {}}
+
+
+def test_the_worker_hands_a_unit_its_resume_file_and_removes_it_once_stored(tmp_path):
+    from roughnav.pipeline.cache import Workspace
+    from roughnav.pipeline.units import Unit, unit_key
+    from roughnav.pipeline.worker import execute, unit_payload
+
+    workspace = Workspace(tmp_path / "ws")
+    unit = Unit("train", "train/flaky", {"x": 1}, (), unit_key("train", {"x": 1}, ()))
+    job = {
+        "unit": unit_payload(unit),
+        "run": "test_resume:flaky_stage",
+        "workspace": str(workspace.root),
+        "inputs": {},
+        "threads": 1,
+        "resume_every_s": 42.0,
+    }
+    first = execute(job)
+    assert first["status"] == "failed" and "killed mid-unit" in first["error"]
+    assert workspace.resume_path(unit).is_file()  # a failed unit keeps its state
+    second = execute(job)
+    assert second["status"] == "computed"
+    stored = workspace.unit_dir(unit) / "result.txt"
+    assert stored.read_text() == "state every 42.0 s"  # the rerun took the state up
+    assert not workspace.resume_path(unit).exists()
