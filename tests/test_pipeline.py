@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -559,6 +560,64 @@ def _keys(study, fingerprint=None) -> dict[str, str]:
     return {u.name: u.key for u in units}
 
 
+def _edited(package):
+    from roughnav.pipeline.fingerprint import code_fingerprint
+
+    def fingerprint(packages, run):
+        digests = code_fingerprint(packages, run)
+        if f"roughnav/{package}" in digests:
+            digests[f"roughnav/{package}"] = "edited"
+        return digests
+
+    return fingerprint
+
+
+def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(finished, tmp_path):
+    from roughnav.pipeline.adopt import adopt
+
+    path, original, _ = finished
+    shutil.copytree(original.root / "units", tmp_path / "ws" / "units")
+    workspace = Workspace(tmp_path / "ws")
+    study, edited = resolve_study(path), _edited("evaluation")
+    before = {u.name: u.key for u in expand(study, PIPELINE)}
+    # Accepting another package's edit adopts nothing and names the edit that blocks.
+    wrong = adopt(study, PIPELINE, workspace, {"roughnav/report"}, fingerprint=edited)
+    assert wrong and not any(a.adopted for a in wrong)
+    assert all("code of roughnav/evaluation changed" in a.reasons for a in wrong)
+    dry = adopt(study, PIPELINE, workspace, {"roughnav/evaluation"}, True, edited)
+    assert all(a.adopted for a in dry) and len(dry) == 7  # six evaluations and the report
+    units = expand(study, PIPELINE, edited)
+    assert all(workspace.manifest(u) is None for u in units if u.stage == "evaluate")
+    done = adopt(study, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited)
+    assert {a.unit for a in done if a.adopted} == {a.unit for a in dry}
+    for unit in units:  # every unit is finished under the edited code's keys
+        manifest = workspace.manifest(unit)
+        old = original.manifest(next(u for u in expand(study, PIPELINE) if u.name == unit.name))
+        assert manifest["metrics"] == old["metrics"] and manifest["key"] == unit.key
+        if unit.stage in ("evaluate", "report"):
+            assert manifest["adopted"]["from"] == before[unit.name] != unit.key
+            assert manifest["adopted"]["accepted"] == ["code of roughnav/evaluation changed"]
+            assert manifest["provenance"] == old["provenance"]  # who computed it, still
+    assert adopt(study, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited) == []
+    # A config change is never adopted.
+    fewer = resolve_study(
+        write_study(
+            tmp_path, tiny_with(evaluation={"distances": [1, 2], "n_tasks": 3, "budget": 10})
+        )
+    )
+    blocked = adopt(fewer, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited)
+    assert blocked and not any(a.adopted for a in blocked if a.unit.startswith("evaluate"))
+    assert any("config evaluation.n_tasks: 4 -> 3" in a.reasons for a in blocked)
+
+
+def test_adopt_names_an_unknown_package(finished, capsys):
+    path, workspace, _ = finished
+    code = main(["study", "adopt", str(path), "--workspace", str(workspace.root), "--code", "nope"])
+    assert code != 0
+    err = capsys.readouterr().err
+    assert "--code 'nope': not a roughnav subpackage or module" in err and "learned" in err
+
+
 def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_only(tmp_path):
     from roughnav.pipeline.fingerprint import code_fingerprint
 
@@ -971,3 +1030,15 @@ def test_code_digests_ignore_comments_docstrings_and_formatting(tmp_path):
     used = 'def f(x):\n    """Twice x."""\n    y = "Twice x."\n    return 2 * x\n'
     assert digest("d", used) != base  # a string the code uses is code
     assert digest("e", "def f(x:\n") != digest("f", "def f(x:\n  ")  # unparsable: the bytes
+
+
+def test_what_changed_compares_a_unit_as_its_manifest_stores_it():
+    from roughnav.pipeline.changes import what_changed
+    from roughnav.pipeline.units import Unit
+
+    deps = {"config": {"net_arch": (64,)}, "files": {}, "code": {}, "libraries": {}}
+    unit = Unit("train", "train/x", {"sizes": (1, 2)}, (), "k", {**deps, "precision": None})
+    stored = json.loads(json.dumps({"spec": unit.spec, "inputs": [], "deps": unit.deps}))
+    assert what_changed(unit, stored, {}) == []  # a tuple is a list in JSON, not a change
+    stored["deps"]["config"]["net_arch"] = [128]
+    assert what_changed(unit, stored, {}) == ["config net_arch: [128] -> [64]"]

@@ -1,4 +1,4 @@
-"""``roughnav study list|show|run|status`` and ``roughnav report``."""
+"""``roughnav study list|show|run|status|adopt`` and ``roughnav report``."""
 
 from __future__ import annotations
 
@@ -229,6 +229,44 @@ def status(
             typer.echo(f"{kind}: {unit}" + (f": {info['error']}" if "error" in info else ""))
             for reason in info.get("why", []):
                 typer.echo(f"    {reason}")
+
+
+@study_app.command("adopt")
+def adopt(
+    name: str = typer.Argument(..., help="A study name or a path to a study file."),
+    code: list[str] = typer.Option(
+        ...,
+        "--code",
+        help="A subpackage (learned) or stage module whose edit changes no number (repeatable).",
+    ),
+    profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
+    workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+    method: list[str] | None = typer.Option(
+        None, "--method", help="Only the units of these methods (repeatable), as run takes."
+    ),
+    seed: list[int] | None = typer.Option(
+        None, "--seed", help="Only the units of these training seeds (repeatable), as run takes."
+    ),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="Say what would be adopted; store nothing."
+    ),
+) -> None:
+    """Keep finished units across an edit of --code that you know changes no number."""
+    from roughnav.pipeline.adopt import adopt as adopt_units
+    from roughnav.pipeline.adopt import code_names
+
+    _, study, pipeline = _load(name, profile)
+    study = narrowed(study, method, seed)
+    accepted = code_names(tuple(code))
+    done = adopt_units(study, pipeline, _workspace(workspace), accepted, dry_run=dry_run)
+    verb = "would adopt" if dry_run else "adopted"
+    for item in done:
+        if item.adopted:
+            typer.echo(f"{verb} {item.unit} (from {item.old_key[:16]}: {'; '.join(item.reasons)})")
+        else:
+            typer.echo(f"pending {item.unit}: {'; '.join(item.reasons)}")
+    n = sum(item.adopted for item in done)
+    typer.echo(f"{study.name} ({study.profile}): {n} {verb}, {len(done) - n} left pending")
 
 
 def report(

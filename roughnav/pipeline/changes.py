@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from roughnav.pipeline.units import Unit
@@ -21,16 +22,23 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+def as_stored(value: Any) -> Any:
+    """A value as a manifest holds it (JSON: tuples become lists)."""
+    return json.loads(json.dumps(value, default=str))
+
+
 def what_changed(unit: Unit, old: dict[str, Any], names: dict[str, str]) -> list[str]:
     """Lines naming each difference between a unit and an older manifest of the same name.
 
-    ``names`` maps input keys to unit names (of the current study).
+    ``names`` maps input keys to unit names (of the current study). The unit's deps and spec
+    are compared as a manifest stores them (a config's tuple is a list there).
     """
     deps = old.get("deps")
     if not deps:
         return ["computed by a roughnav that recorded no dependencies (before keys hashed them)"]
     reasons = []
-    before, now = _flat(deps.get("config", {})), _flat(unit.deps.get("config", {}))
+    current = as_stored({"deps": unit.deps, "spec": unit.spec})
+    before, now = _flat(deps.get("config", {})), _flat(current["deps"].get("config", {}))
     for key in sorted(set(before) | set(now)):
         if key.startswith("trained."):  # input unit keys: named below as changed inputs
             continue
@@ -38,21 +46,21 @@ def what_changed(unit: Unit, old: dict[str, Any], names: dict[str, str]) -> list
             reasons.append(
                 f"config {key}: {_short(before.get(key, '-'))} -> {_short(now.get(key, '-'))}"
             )
-    old_files, new_files = deps.get("files", {}), unit.deps.get("files", {})
+    old_files, new_files = deps.get("files", {}), current["deps"].get("files", {})
     for path in sorted(set(old_files) | set(new_files)):
         if old_files.get(path) != new_files.get(path):
             reasons.append(f"input file {path} changed")
-    old_code, new_code = deps.get("code", {}), unit.deps.get("code", {})
+    old_code, new_code = deps.get("code", {}), current["deps"].get("code", {})
     for package in sorted(set(old_code) | set(new_code)):
         if old_code.get(package) != new_code.get(package):
             reasons.append(f"code of {package} changed")
-    old_libs, new_libs = deps.get("libraries", {}), unit.deps.get("libraries", {})
+    old_libs, new_libs = deps.get("libraries", {}), current["deps"].get("libraries", {})
     for name in sorted(set(old_libs) | set(new_libs)):
         if old_libs.get(name) != new_libs.get(name):
             reasons.append(f"{name} {old_libs.get(name, '-')} -> {new_libs.get(name, '-')}")
-    if deps.get("precision") != unit.deps.get("precision"):
+    if deps.get("precision") != current["deps"].get("precision"):
         reasons.append(f"precision {deps.get('precision')} -> {unit.deps.get('precision')}")
-    if old.get("spec") != unit.spec and not reasons:
+    if old.get("spec") != current["spec"] and not reasons:
         reasons.append("spec changed")
     for key in sorted(set(unit.inputs) - set(old.get("inputs", []))):
         reasons.append(f"input {names.get(key, key[:16])} changed")

@@ -340,6 +340,8 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
         if manifest is not None:
             status = "done" if latest == "computed" else "cached"
             info["provenance"] = manifest.get("provenance", {})
+            if manifest.get("adopted"):
+                info["adopted"] = manifest["adopted"]
         elif failure is not None:
             status = "failed"
             info["error"] = failure["traceback"].strip().splitlines()[-1]

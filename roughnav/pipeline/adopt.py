@@ -1,0 +1,173 @@
+"""Adopting finished units across a code change that leaves their numbers alone.
+
+A unit's key hashes the code of the subpackages its stage declares, so any edit there (a new
+resume feature, a faster path giving the same bits) makes every unit of that stage pending.
+Where the user knows the edit changes no number, ``roughnav study adopt --code PKG`` stores
+each finished unit again under its new key: DVC's ``dvc commit`` and Snakemake's
+``--rerun-triggers`` without ``code``. Only units whose sole differences are code digests of
+the named packages (or modules), and whose inputs are finished or adopted themselves, are
+adopted; config, input files, libraries and precision must all match. The copy (hard links)
+keeps the original manifest's provenance and adds an ``adopted`` record: the old key, the
+differences accepted and the commit that accepted them. ``roughnav study status`` names them.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.cache import MANIFEST, Workspace
+from roughnav.pipeline.changes import as_stored, what_changed
+from roughnav.pipeline.fingerprint import code_fingerprint, git_state, subpackages
+from roughnav.pipeline.graph import Pipeline
+from roughnav.pipeline.study import Study
+from roughnav.pipeline.units import Fingerprint, Unit, expand
+
+
+@dataclass
+class Adoption:
+    """What ``adopt`` did with one unfinished unit."""
+
+    unit: str
+    adopted: bool
+    old_key: str | None = None
+    reasons: list[str] = field(default_factory=list)
+    """The differences accepted (adopted) or the ones that block it (left pending)."""
+
+
+def code_names(packages: tuple[str, ...], modules: tuple[str, ...] = ()) -> set[str]:
+    """The fingerprint names of roughnav subpackages (``learned``) and modules (dotted)."""
+    known = subpackages()
+    names = set()
+    for package in packages:
+        name = package.removeprefix("roughnav/").removeprefix("roughnav.")
+        if "." in name:
+            names.add(f"roughnav.{name}")  # a stage function's module
+        elif name in known:
+            names.add(f"roughnav/{name}")
+        else:
+            allowed = ", ".join(known)
+            raise RoughnavError(
+                f"--code {package!r}: not a roughnav subpackage or module (use one of {allowed}, "
+                "or a dotted module such as roughnav.pipeline.stages.train)"
+            )
+    return names | set(modules)
+
+
+def _accepted_line(reason: str, accepted: set[str]) -> bool:
+    return any(reason == f"code of {name} changed" for name in accepted)
+
+
+def _mapped_spec(spec: Any, mapping: dict[str, str]) -> Any:
+    if isinstance(spec, dict):
+        return {k: _mapped_spec(v, mapping) for k, v in spec.items()}
+    if isinstance(spec, list):
+        return [_mapped_spec(v, mapping) for v in spec]
+    return mapping.get(spec, spec) if isinstance(spec, str) else spec
+
+
+def _blocking(
+    unit: Unit, old: dict[str, Any], mapping: dict[str, str], names: dict[str, str], accepted
+) -> tuple[list[str], list[str]]:
+    """(accepted differences, blocking ones) between a unit and an older manifest."""
+    reasons = what_changed(unit, old, names)
+    code = [r for r in reasons if _accepted_line(r, accepted)]
+    inputs = [r for r in reasons if r.startswith("input ") and not r.startswith("input file ")]
+    other = [r for r in reasons if r not in code and r not in inputs]
+    old_inputs = {mapping.get(k, k) for k in old.get("inputs", [])}
+    if old_inputs != set(unit.inputs):
+        other.append("an input is not finished under its current key (adopt or run it first)")
+    if _mapped_spec(old.get("spec"), mapping) != as_stored(unit.spec) and not other:
+        other.append("spec changed")
+    return code, other
+
+
+def adopt(
+    study: Study,
+    pipeline: Pipeline,
+    workspace: Workspace,
+    accept: set[str],
+    dry_run: bool = False,
+    fingerprint: Fingerprint = code_fingerprint,
+) -> list[Adoption]:
+    """Store again, under their current keys, the finished units that differ from the study's
+    units only in the accepted code digests; what happened to each unfinished unit.
+
+    ``fingerprint`` as ``expand`` takes it (injectable for tests)."""
+    units = expand(study, pipeline, fingerprint)
+    names = {u.key: u.name for u in units}
+    mapping: dict[str, str] = {}  # an older key -> the current key of the same work
+    out: list[Adoption] = []
+    older: dict[str, list[dict[str, Any]]] = {}
+    for unit in units:  # inputs before consumers
+        manifest = workspace.manifest(unit)
+        if manifest is not None:
+            mapping[unit.key] = unit.key
+            if manifest.get("adopted"):
+                mapping[manifest["adopted"]["from"]] = unit.key
+            continue
+        if unit.stage not in older:
+            older[unit.stage] = workspace.manifests(unit.stage)[::-1]  # newest first
+        candidates = [m for m in older[unit.stage] if m.get("name") == unit.name]
+        if not candidates:
+            out.append(Adoption(unit.name, False, reasons=["never computed"]))
+            continue
+        best = None
+        for old in candidates:
+            code, other = _blocking(unit, old, mapping, names, accept)
+            if not other:
+                best = (old, code)
+                break
+        if best is None:
+            _, other = _blocking(unit, candidates[0], mapping, names, accept)
+            out.append(Adoption(unit.name, False, candidates[0].get("key"), other))
+            continue
+        old, code = best
+        mapping[old["key"]] = unit.key
+        if not dry_run:
+            _store(workspace, unit, old, code)
+        out.append(Adoption(unit.name, True, old["key"], code))
+    return out
+
+
+def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list[str]) -> None:
+    source = workspace.root / "units" / unit.stage / old["key"][:16]
+    staging = workspace.staging_dir(unit)
+    try:
+        for path in source.iterdir():
+            if path.name == MANIFEST:
+                continue
+            target = staging / path.name
+            if path.is_dir():
+                shutil.copytree(path, target, copy_function=_link_or_copy)
+            else:
+                _link_or_copy(path, target)
+        manifest = {
+            **old,
+            "key": unit.key,
+            "spec": unit.spec,
+            "inputs": list(unit.inputs),
+            "deps": unit.deps,
+            "adopted": {
+                "from": old["key"],
+                "accepted": accepted,
+                "commit": git_state()["git_commit"],
+                "time": time.time(),
+            },
+        }
+        workspace.commit(unit, staging, manifest)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def _link_or_copy(source: Any, target: Any) -> Any:
+    try:
+        os.link(source, target)
+    except OSError:  # another file system, or links refused
+        shutil.copy2(source, target)
+    return target
