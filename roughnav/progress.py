@@ -44,6 +44,7 @@ class ProgressFile:
         self.min_interval = min_interval
         self.started = time.monotonic()
         self._last = -float("inf")
+        self._first: tuple[int, float] | None = None  # (done, time) at the first call
         self.curve: list[dict[str, float]] = []
         self.stop = stop_path(self.path)
 
@@ -54,6 +55,8 @@ class ProgressFile:
         curve row are always written); raise ``StopRequested`` if the stop file exists."""
         if self.stop.exists():
             raise StopRequested(f"stop requested ({self.stop.name})")
+        if self._first is None:
+            self._first = (int(done), time.monotonic())
         if row:
             self.curve.append({k: float(v) for k, v in row.items()})
         now = time.monotonic()
@@ -61,7 +64,9 @@ class ProgressFile:
             return
         self._last = now
         elapsed = now - self.started
-        rate = done / elapsed if elapsed > 0 else 0.0
+        # The rate counts from the first call: a resumed run starts far past 0.
+        base, since = self._first
+        rate = (done - base) / (now - since) if now > since and done > base else 0.0
         record = {
             "what": what or self.what,
             "done": int(done),

@@ -610,6 +610,29 @@ def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(
     assert any("config evaluation.n_tasks: 4 -> 3" in a.reasons for a in blocked)
 
 
+def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path):
+    from roughnav.pipeline.adopt import adopt
+    from roughnav.pipeline.worker import unit_payload
+
+    study, edited = resolve_study(write_study(tmp_path, TINY)), _edited("baselines")
+    workspace = Workspace(tmp_path / "ws")
+    old = next(u for u in expand(study, PIPELINE) if u.stage == "train")
+    new = next(u for u in expand(study, PIPELINE, edited) if u.name == old.name)
+    assert new.key != old.key
+    workspace.resume_path(old).parent.mkdir(parents=True)
+    workspace.resume_path(old).write_bytes(b"mid-run state")
+    workspace.write_resume_owner(old, unit_payload(old))
+    other = adopt(study, PIPELINE, workspace, {"roughnav/planning"}, fingerprint=edited)
+    assert not any(a.resumed for a in other)  # the edit of baselines is not accepted
+    done = adopt(study, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=edited)
+    moved = [a for a in done if a.resumed]
+    assert [(a.unit, a.old_key) for a in moved] == [(old.name, old.key)]
+    assert moved[0].reasons == ["code of roughnav/baselines changed"]
+    assert workspace.resume_path(new).read_bytes() == b"mid-run state"
+    assert not workspace.resume_path(old).exists()
+    assert [o["key"] for o in workspace.resume_owners()] == [new.key]
+
+
 def test_adopt_names_an_unknown_package(finished, capsys):
     path, workspace, _ = finished
     code = main(["study", "adopt", str(path), "--workspace", str(workspace.root), "--code", "nope"])

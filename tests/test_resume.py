@@ -139,8 +139,23 @@ def test_the_worker_hands_a_unit_its_resume_file_and_removes_it_once_stored(tmp_
     first = execute(job)
     assert first["status"] == "failed" and "killed mid-unit" in first["error"]
     assert workspace.resume_path(unit).is_file()  # a failed unit keeps its state
+    assert [o["key"] for o in workspace.resume_owners()] == [unit.key]  # and whose it is
     second = execute(job)
     assert second["status"] == "computed"
     stored = workspace.unit_dir(unit) / "result.txt"
     assert stored.read_text() == "state every 42.0 s"  # the rerun took the state up
-    assert not workspace.resume_path(unit).exists()
+    assert not list((workspace.root / "resume").iterdir())  # state and owner record gone
+
+
+def test_the_progress_rate_of_a_resumed_run_counts_from_where_it_took_up(tmp_path, monkeypatch):
+    import json
+
+    from roughnav import progress
+
+    clock = iter([100.0, 100.0, 110.0, 110.0])
+    monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
+    record = progress.ProgressFile(tmp_path / "p.json", "steps", min_interval=0)
+    record(5_000, 6_000)  # the first call of a run resumed at step 5,000
+    record(5_020, 6_000)  # 20 steps in 10 s
+    written = json.loads((tmp_path / "p.json").read_text())
+    assert written["rate"] == 2.0 and written["eta_s"] == 490.0

@@ -263,6 +263,12 @@ def adopt(
     for item in done:
         if item.adopted:
             typer.echo(f"{verb} {item.unit} (from {item.old_key[:16]}: {'; '.join(item.reasons)})")
+        elif item.resumed:
+            moved = "would hand on" if dry_run else "handed on"
+            reasons = "; ".join(item.reasons)
+            typer.echo(
+                f"{moved} the mid-run state of {item.unit} (from {item.old_key[:16]}: {reasons})"
+            )
         else:
             typer.echo(f"pending {item.unit}: {'; '.join(item.reasons)}")
     n = sum(item.adopted for item in done)

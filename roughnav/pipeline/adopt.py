@@ -37,6 +37,8 @@ class Adoption:
     old_key: str | None = None
     reasons: list[str] = field(default_factory=list)
     """The differences accepted (adopted) or the ones that block it (left pending)."""
+    resumed: bool = False
+    """A pending unit whose mid-run state (``resume/``) was handed on to its new key."""
 
 
 def code_names(packages: tuple[str, ...], modules: tuple[str, ...] = ()) -> set[str]:
@@ -103,6 +105,7 @@ def adopt(
     mapping: dict[str, str] = {}  # an older key -> the current key of the same work
     out: list[Adoption] = []
     older: dict[str, list[dict[str, Any]]] = {}
+    owners = workspace.resume_owners()
     for unit in units:  # inputs before consumers
         manifest = workspace.manifest(unit)
         if manifest is not None:
@@ -113,9 +116,6 @@ def adopt(
         if unit.stage not in older:
             older[unit.stage] = workspace.manifests(unit.stage)[::-1]  # newest first
         candidates = [m for m in older[unit.stage] if m.get("name") == unit.name]
-        if not candidates:
-            out.append(Adoption(unit.name, False, reasons=["never computed"]))
-            continue
         best = None
         for old in candidates:
             code, other = _blocking(unit, old, mapping, names, accept)
@@ -123,8 +123,14 @@ def adopt(
                 best = (old, code)
                 break
         if best is None:
-            _, other = _blocking(unit, candidates[0], mapping, names, accept)
-            out.append(Adoption(unit.name, False, candidates[0].get("key"), other))
+            moved = _hand_on_resume(workspace, unit, owners, mapping, names, accept, dry_run)
+            if moved is not None:
+                out.append(moved)
+            elif candidates:
+                _, other = _blocking(unit, candidates[0], mapping, names, accept)
+                out.append(Adoption(unit.name, False, candidates[0].get("key"), other))
+            else:
+                out.append(Adoption(unit.name, False, reasons=["never computed"]))
             continue
         old, code = best
         mapping[old["key"]] = unit.key
@@ -132,6 +138,38 @@ def adopt(
             _store(workspace, unit, old, code)
         out.append(Adoption(unit.name, True, old["key"], code))
     return out
+
+
+def _hand_on_resume(
+    workspace: Workspace,
+    unit: Unit,
+    owners: list[dict[str, Any]],
+    mapping: dict[str, str],
+    names: dict[str, str],
+    accept: set[str],
+    dry_run: bool,
+) -> Adoption | None:
+    """Move a killed run's mid-run state of the same unit under an older key to the unit's
+    key, where only accepted code differs (the state's own check still guards its config)."""
+    if workspace.resume_path(unit).is_file():
+        return None
+    for owner in owners:
+        if owner.get("name") != unit.name or owner.get("key") == unit.key:
+            continue
+        code, other = _blocking(unit, owner, mapping, names, accept)
+        if other:
+            continue
+        if not dry_run:
+            old = Unit(unit.stage, unit.name, owner["spec"], (), owner["key"])
+            os.replace(workspace.resume_path(old), workspace.resume_path(unit))
+            workspace.write_resume_owner(
+                unit,
+                {"name": unit.name, "key": unit.key, "stage": unit.stage, "spec": unit.spec}
+                | {"inputs": list(unit.inputs), "deps": unit.deps},
+            )
+            workspace.clear_resume(old)
+        return Adoption(unit.name, False, owner["key"], code, resumed=True)
+    return None
 
 
 def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list[str]) -> None:

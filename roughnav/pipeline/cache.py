@@ -4,7 +4,7 @@ Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
     units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
     units/<stage>/.tmp-<key16>-...    a unit in flight (removed on failure, swept on start)
-    resume/<key16>.pt                 a long unit's mid-run state (resumed by the next run)
+    resume/<key16>.pt, .json          a long unit's mid-run state and whose it is
     failures/<key16>.json             the traceback of a failed unit
     runs/<study>/<profile>.json       per-unit status of the latest invocation
     mlflow.db, mlartifacts/           the embedded MLflow store (default tracking)
@@ -87,6 +87,32 @@ class Workspace:
         """Where a running unit keeps its mid-run state (a controller's training), so that a
         killed run takes up where it stopped; removed once the unit is stored."""
         return self.root / "resume" / f"{unit.short}.pt"
+
+    def write_resume_owner(self, unit: Unit, record: dict[str, Any]) -> None:
+        """Say which unit (name, key, spec, inputs, deps) a resume file belongs to, so that
+        ``study adopt`` can hand it on across a code edit."""
+        path = self.resume_path(unit).with_suffix(".json")
+        atomic_write_text(path, json.dumps(record, indent=1, default=str))
+
+    def resume_owners(self) -> list[dict[str, Any]]:
+        """The owner records of the resume files that exist."""
+        found = []
+        for path in sorted((self.root / "resume").glob("*.json")):
+            if path.with_suffix(".pt").is_file():
+                try:
+                    found.append(json.loads(path.read_text()))
+                except (OSError, ValueError):
+                    continue
+        return found
+
+    def clear_resume(self, unit: Unit, keep_state: bool = False) -> None:
+        """Remove a unit's resume file and its owner record (``keep_state``: the owner record
+        only where no state was written)."""
+        state = self.resume_path(unit)
+        if keep_state and state.is_file():
+            return
+        state.unlink(missing_ok=True)
+        state.with_suffix(".json").unlink(missing_ok=True)
 
     def progress_path(self, unit: Unit) -> Path:
         """Where a running unit's worker writes its progress record."""

@@ -101,7 +101,7 @@ def _threads(study: Study, workers: int) -> int:
 
 
 def _discard(workspace: Workspace, unit: Unit) -> None:
-    workspace.resume_path(unit).unlink(missing_ok=True)  # forced: start over, not resume
+    workspace.clear_resume(unit)  # forced: start over, not resume
     folder = workspace.unit_dir(unit)
     if folder.exists():
         doomed = folder.with_name(f".tmp-{unit.short}-forced-{os.getpid()}")

@@ -67,6 +67,7 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
     if done is not None:
         return {"key": unit.key, "status": "cached", "manifest": done}
     staging = workspace.staging_dir(unit)
+    workspace.write_resume_owner(unit, job["unit"])
     start = time.perf_counter()
     try:
         inputs = {
@@ -106,13 +107,14 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
             "finished": time.time(),
         }
         folder = workspace.commit(unit, staging, manifest)
-        workspace.resume_path(unit).unlink(missing_ok=True)
+        workspace.clear_resume(unit)
     except StopRequested as error:  # asked to stop (a pruned trial): not a failure
         shutil.rmtree(staging, ignore_errors=True)
-        workspace.resume_path(unit).unlink(missing_ok=True)  # stopped for good
+        workspace.clear_resume(unit)  # stopped for good
         return {"key": unit.key, "status": "stopped", "error": str(error)}
     except BaseException as error:  # noqa: BLE001 - a unit's failure must not stop the study
         shutil.rmtree(staging, ignore_errors=True)
+        workspace.clear_resume(unit, keep_state=True)  # a rerun takes up any state written
         text = traceback.format_exc()
         workspace.record_failure(unit, text)
         _track_failure(job, text)
