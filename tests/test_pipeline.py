@@ -26,6 +26,7 @@ from roughnav.pipeline import (
     run_study,
     study_profiles,
     unit_counts,
+    unit_status,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -610,11 +611,12 @@ def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(
     assert any("config evaluation.n_tasks: 4 -> 3" in a.reasons for a in blocked)
 
 
-def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path):
+def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, capsys):
     from roughnav.pipeline.adopt import adopt
     from roughnav.pipeline.worker import unit_payload
 
-    study, edited = resolve_study(write_study(tmp_path, TINY)), _edited("baselines")
+    study_path = write_study(tmp_path, TINY)
+    study, edited = resolve_study(study_path), _edited("baselines")
     workspace = Workspace(tmp_path / "ws")
     old = next(u for u in expand(study, PIPELINE) if u.stage == "train")
     new = next(u for u in expand(study, PIPELINE, edited) if u.name == old.name)
@@ -622,6 +624,9 @@ def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path):
     workspace.resume_path(old).parent.mkdir(parents=True)
     workspace.resume_path(old).write_bytes(b"mid-run state")
     workspace.write_resume_owner(old, unit_payload(old))
+    assert unit_status(study, PIPELINE, workspace)["units"][old.name]["resume"]["bytes"] == 13
+    assert main(["study", "status", str(study_path), "--workspace", str(workspace.root)]) == 0
+    assert "mid-run state saved" in capsys.readouterr().out
     other = adopt(study, PIPELINE, workspace, {"roughnav/planning"}, fingerprint=edited)
     assert not any(a.resumed for a in other)  # the edit of baselines is not accepted
     done = adopt(study, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=edited)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -227,6 +228,9 @@ def status(
         for unit in groups[kind]:
             info = groups["units"][unit]
             typer.echo(f"{kind}: {unit}" + (f": {info['error']}" if "error" in info else ""))
+            if "resume" in info:
+                when = time.strftime("%Y-%m-%d %H:%M", time.localtime(info["resume"]["saved"]))
+                typer.echo(f"    mid-run state saved {when}: the next run takes it up")
             for reason in info.get("why", []):
                 typer.echo(f"    {reason}")
 

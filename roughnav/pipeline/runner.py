@@ -347,6 +347,14 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
             info["error"] = failure["traceback"].strip().splitlines()[-1]
         else:
             status = "pending"
+            state = workspace.resume_path(unit)
+            if state.is_file():  # a killed run's mid-run state: the next run takes it up
+                saved = state.stat()
+                info["resume"] = {
+                    "path": str(state),
+                    "saved": saved.st_mtime,
+                    "bytes": saved.st_size,
+                }
             if unit.stage not in older:
                 older[unit.stage] = {m["name"]: m for m in workspace.manifests(unit.stage)}
             old = older[unit.stage].get(unit.name)

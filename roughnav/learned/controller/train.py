@@ -394,7 +394,7 @@ def _train(
     saved = resume.load(identity) if resume is not None else None
     if saved is not None:
         # Pools are made again: round 0 above, the saved round from the generator's random
-        # state before it (a CVAE draws its z from its own stream; NOTES in resume.py).
+        # state before it (a CVAE draws its z from its own stream; see resume.py).
         done_steps = int(saved["step"])
         if generator is not None and int(saved["pool_round"]) > 0:
             set_rng_state_of(generator, saved["pool_rng"])
