@@ -120,8 +120,11 @@ def library_versions() -> dict[str, str]:
 
 
 def _git(*args: str) -> str | None:
+    # --no-optional-locks: `git status` would otherwise take the index lock to refresh it,
+    # and a git killed by the timeout below would leave that lock behind for the user's git.
+    command = ["git", "--no-optional-locks", *args]
     try:
-        done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10)
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     return done.stdout if done.returncode == 0 else None
