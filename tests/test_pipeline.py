@@ -657,27 +657,18 @@ def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_onl
     study = resolve_study(write_study(tmp_path, doc))
     base = _keys(study)
 
-    def edited(package):
-        def fingerprint(packages, run):
-            digests = code_fingerprint(packages, run)
-            if f"roughnav/{package}" in digests:
-                digests[f"roughnav/{package}"] = "edited"
-            return digests
-
-        return fingerprint
-
-    after_report = _keys(study, edited("report"))
+    after_report = _keys(study, _edited("report"))
     changed = {n for n in base if base[n] != after_report[n]}
     assert changed == {"report/tiny"}  # nothing upstream
-    after_learned = _keys(study, edited("learned"))
+    after_learned = _keys(study, _edited("learned"))
     changed = {n.split("/")[0] for n in base if base[n] != after_learned[n]}
     assert changed == {"collect", "train-cvae", "train", "evaluate", "report"}
     # The train stage declares planning (a retrieval relabel pool uses its index), not the
     # CVAE's stages before it; evaluation declares it too.
-    after_planning = _keys(study, edited("planning"))
+    after_planning = _keys(study, _edited("planning"))
     changed = {n.split("/")[0] for n in base if base[n] != after_planning[n]}
     assert changed == {"train", "evaluate", "report"}
-    after_evaluation = _keys(study, edited("evaluation"))
+    after_evaluation = _keys(study, _edited("evaluation"))
     changed = {n.split("/")[0] for n in base if base[n] != after_evaluation[n]}
     assert changed == {"evaluate", "report"}
 
