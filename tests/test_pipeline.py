@@ -638,6 +638,24 @@ def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, ca
     assert [o["key"] for o in workspace.resume_owners()] == [new.key]
 
 
+def test_units_holding_mid_run_state_start_after_those_that_would_lose_everything(tmp_path):
+    study = resolve_study(write_study(tmp_path, TINY))
+    workspace = Workspace(tmp_path / "ws")
+    trains = [u for u in expand(study, PIPELINE) if u.stage == "train"]
+    assert len(trains) == 2  # map-planner, seeds 0 and 1, in that order
+    workspace.resume_path(trains[0]).parent.mkdir(parents=True)
+    workspace.resume_path(trains[0]).write_bytes(b"mid-run state")
+    started = []
+
+    def hear(kind, unit, finished, total, detail):
+        if kind == "started":
+            started.append(unit.name)
+
+    summary = run_study(study, PIPELINE, workspace, track=False, on_event=hear, targets=("train",))
+    assert not summary.failed
+    assert started == [trains[1].name, trains[0].name]
+
+
 def test_adopt_names_an_unknown_package(finished, capsys):
     path, workspace, _ = finished
     code = main(["study", "adopt", str(path), "--workspace", str(workspace.root), "--code", "nope"])

@@ -53,6 +53,17 @@ class RunSummary:
         return [n for n, s in self.statuses.items() if s == "failed"]
 
 
+def _start_order(units: list[Unit], workspace: Workspace) -> list[Unit]:
+    """Units in the order free slots go to them: those with saved mid-run state last.
+
+    A unit that holds no mid-run state loses all its work if the run is cut short (a session
+    ends, a job's wall time runs out); one that holds it loses at most
+    ``execution.resume_every_s``. Starting the first kind first gives it the longest
+    uninterrupted stretch. Otherwise the expansion order stands (stable sort).
+    """
+    return sorted(units, key=lambda unit: workspace.resume_path(unit).is_file())
+
+
 def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Executor, Any, int]:
     """The executor, whatever must be closed after it, and how many units run at once.
 
@@ -198,7 +209,7 @@ def run_study(
     try:
         while len(done) + len(dead) < total:
             stopping = stop is not None and stop()
-            for unit in units:
+            for unit in _start_order(units, workspace):
                 if unit.key in done or unit.key in dead or unit in running.values():
                     continue
                 if stopping:
