@@ -371,6 +371,38 @@ def test_a_killed_study_resumes_without_lost_or_corrupt_units(tmp_path):
     assert not list((workspace / "units").glob("*/.tmp-*"))
 
 
+def test_sweeping_spares_the_staging_of_a_unit_another_process_is_computing(tmp_path):
+    study = resolve_study(write_study(tmp_path, TINY))
+    workspace = Workspace(tmp_path / "ws")
+    busy, orphan = expand(study, PIPELINE)[:2]
+    live, dead = workspace.staging_dir(busy), workspace.staging_dir(orphan)
+    with workspace.claim(busy.short) as held:  # flock: another open file conflicts, even here
+        assert held
+        with workspace.claim(busy.short, wait=False) as second:
+            assert not second
+        assert workspace.sweep() == 1
+        assert live.is_dir() and not dead.exists()
+    assert workspace.sweep() == 1 and not live.exists()
+
+
+@pytest.mark.slow
+def test_two_runs_in_one_workspace_compute_each_unit_once(tmp_path):
+    path = write_study(tmp_path, TINY)
+    workspace = tmp_path / "ws"
+    cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path), "--json", "-q"]
+    cmd += ["--workspace", str(workspace)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in "ab"]
+    counts = []
+    for proc in procs:
+        out, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err.decode()[-2000:]
+        counts.append(json.loads(out.decode().strip().splitlines()[-1])["units"])
+    total = len(expand(resolve_study(path), PIPELINE))
+    assert [c["failed"] for c in counts] == [0, 0]
+    assert counts[0]["computed"] + counts[1]["computed"] == total
+    assert counts[0]["computed"] + counts[0]["cached"] == total
+
+
 def test_reading_a_report_leaves_the_next_workspace_its_own_store(finished, tmp_path, monkeypatch):
     from roughnav.tracking import latest_parent_run, tracking_uri, unit_runs
 

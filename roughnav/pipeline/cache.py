@@ -4,6 +4,7 @@ Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
     units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
     units/<stage>/.tmp-<key16>-...    a unit in flight (removed on failure, swept on start)
+    claims/<key16>.lock               held (flock) by the process computing the unit
     resume/<key16>.pt, .json          a long unit's mid-run state and whose it is
     failures/<key16>.json             the traceback of a failed unit
     runs/<study>/<profile>.json       per-unit status of the latest invocation
@@ -12,11 +13,14 @@ Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import shutil
 import time
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -133,12 +137,45 @@ class Workspace:
         path = self.failure_path(unit)
         return json.loads(path.read_text()) if path.is_file() else None
 
+    def claim_path(self, short: str) -> Path:
+        """The lock file of the unit whose key starts with ``short``."""
+        return self.root / "claims" / f"{short}.lock"
+
+    @contextlib.contextmanager
+    def claim(self, short: str, wait: bool = True) -> Iterator[bool]:
+        """Hold the unit's claim (an exclusive ``flock``) while computing it: True once held.
+
+        Several processes may run studies or tuning searches in one workspace; the claim
+        makes one of them compute a unit while another waits for it (``wait``) or, without
+        waiting, gets False. The kernel drops the lock of a killed process, so a claim never
+        outlives its holder. The lock files stay: removing one while a process waits on it
+        would let two processes hold the same unit.
+        """
+        path = self.claim_path(short)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                held = True
+            except BlockingIOError:
+                held = wait
+                if wait:
+                    fcntl.flock(fd, fcntl.LOCK_EX)
+            yield held
+        finally:
+            os.close(fd)  # closing the descriptor releases the lock
+
     def sweep(self) -> int:
-        """Remove staging folders left by killed runs; how many."""
+        """Remove staging folders left by killed runs (not those of units another process
+        is computing now: their claim is held); how many."""
         n = 0
         for path in (self.root / "units").glob("*/.tmp-*"):
-            shutil.rmtree(path, ignore_errors=True)
-            n += 1
+            short = path.name.split("-")[1]
+            with self.claim(short, wait=False) as free:
+                if free:
+                    shutil.rmtree(path, ignore_errors=True)
+                    n += 1
         return n
 
     def run_record_path(self, study: str, profile: str) -> Path:

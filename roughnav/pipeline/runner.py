@@ -258,7 +258,9 @@ def run_study(
                     finish(unit, "failed", f"worker crashed: {error!r}")
                     workspace.record_failure(unit, repr(error))
                     continue
-                status = "computed" if outcome["status"] == "computed" else outcome["status"]
+                status = outcome["status"]
+                if status == "cached" and tracking:  # another process stored it meanwhile
+                    _track_cached(tracking, unit, outcome["manifest"], workspace)
                 finish(unit, status, outcome.get("error"), outcome.get("manifest"))
     finally:
         for future in running:

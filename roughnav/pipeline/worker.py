@@ -66,6 +66,16 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
     done = workspace.manifest(unit)
     if done is not None:
         return {"key": unit.key, "status": "cached", "manifest": done}
+    # Another process (a second study run or tuning search in this workspace) may be
+    # computing this unit: wait for it, then read what it stored.
+    with workspace.claim(unit.short):
+        done = workspace.manifest(unit)
+        if done is not None:
+            return {"key": unit.key, "status": "cached", "manifest": done}
+        return _compute(job, workspace, unit)
+
+
+def _compute(job: dict[str, Any], workspace: Workspace, unit: Unit) -> dict[str, Any]:
     staging = workspace.staging_dir(unit)
     workspace.write_resume_owner(unit, job["unit"])
     start = time.perf_counter()
