@@ -385,6 +385,26 @@ def test_sweeping_spares_the_staging_of_a_unit_another_process_is_computing(tmp_
     assert workspace.sweep() == 1 and not live.exists()
 
 
+def test_status_names_the_process_computing_a_unit_and_its_progress(tmp_path, capsys):
+    from roughnav.progress import ProgressFile
+
+    path = write_study(tmp_path, TINY)
+    study = resolve_study(path)
+    workspace = Workspace(tmp_path / "ws")
+    unit = next(u for u in expand(study, PIPELINE) if u.stage == "train")
+    with workspace.claim(unit.short):
+        ProgressFile(workspace.progress_path(unit), "steps")(30, 300)
+        groups = unit_status(study, PIPELINE, workspace)
+        assert main(["study", "status", str(path), "--workspace", str(workspace.root)]) == 0
+    assert groups["running"] == [unit.name] and unit.name not in groups["pending"]
+    info = groups["units"][unit.name]
+    assert info["running"]["pid"] == os.getpid() and info["progress"]["done"] == 30
+    out = capsys.readouterr().out
+    assert f"running: {unit.name}\n    pid {os.getpid()} on " in out and "30/300 steps" in out
+    after = unit_status(study, PIPELINE, workspace)  # the claim is free again
+    assert not after["running"] and unit.name in after["pending"]
+
+
 @pytest.mark.slow
 def test_two_runs_in_one_workspace_compute_each_unit_once(tmp_path):
     path = write_study(tmp_path, TINY)

@@ -220,19 +220,34 @@ def status(
     if as_json:
         typer.echo(json.dumps(groups))
         return
-    kinds = ("done", "cached", "failed", "pending")
+    kinds = ("done", "cached", "failed", "running", "pending")
     typer.echo(
         f"{study.name} ({study.profile}): " + ", ".join(f"{len(groups[k])} {k}" for k in kinds)
     )
-    for kind in ("failed", "pending"):
+    for kind in ("failed", "running", "pending"):
         for unit in groups[kind]:
             info = groups["units"][unit]
             typer.echo(f"{kind}: {unit}" + (f": {info['error']}" if "error" in info else ""))
+            if "running" in info:
+                typer.echo("    " + _running_line(info))
             if "resume" in info:
                 when = time.strftime("%Y-%m-%d %H:%M", time.localtime(info["resume"]["saved"]))
                 typer.echo(f"    mid-run state saved {when}: the next run takes it up")
             for reason in info.get("why", []):
                 typer.echo(f"    {reason}")
+
+
+def _running_line(info: dict[str, Any]) -> str:
+    """'pid 123 on host since 07:30: 300/600 steps, 0.7/s, ETA 7 min' for a running unit."""
+    from roughnav.progress import describe
+
+    holder = info["running"]
+    since = holder.get("since")
+    text = f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}"
+    if since:
+        text += " since " + time.strftime("%Y-%m-%d %H:%M", time.localtime(since))
+    progress = info.get("progress")
+    return text + (f": {describe(progress)}" if progress else "")
 
 
 @study_app.command("adopt")

@@ -17,6 +17,7 @@ import contextlib
 import fcntl
 import json
 import os
+import platform
 import shutil
 import time
 import uuid
@@ -162,9 +163,31 @@ class Workspace:
                 held = wait
                 if wait:
                     fcntl.flock(fd, fcntl.LOCK_EX)
+            if held:  # who holds it, for `study status` (read only while the lock is held)
+                holder = {"host": platform.node(), "pid": os.getpid(), "since": time.time()}
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, json.dumps(holder).encode(), 0)
             yield held
         finally:
             os.close(fd)  # closing the descriptor releases the lock
+
+    def claim_holder(self, short: str) -> dict[str, Any] | None:
+        """Who computes the unit now (host, pid, since), or None when no process does."""
+        path = self.claim_path(short)
+        if not path.is_file():
+            return None
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:  # held: the record is its holder's
+                try:
+                    return json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+                except ValueError:
+                    return {}
+            return None
+        finally:
+            os.close(fd)
 
     def sweep(self) -> int:
         """Remove staging folders left by killed runs (not those of units another process

@@ -334,13 +334,14 @@ def _write_record(ws: Workspace, study: Study, summary: RunSummary, units: list[
 
 
 def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, Any]:
-    """Units grouped as done (computed by the latest run), cached, failed and pending; and per
-    unit its status, key, provenance (finished units) and, for a pending unit computed before
-    under another key, what changed (``why``)."""
+    """Units grouped as done (computed by the latest run), cached, failed, running (a process
+    holds its claim) and pending; and per unit its status, key, provenance (finished units),
+    who runs it and its progress (running units) and, for a unit computed before under another
+    key, what changed (``why``)."""
     from roughnav.pipeline.changes import what_changed
 
     record = workspace.run_record(study.name, study.profile) or {"statuses": {}}
-    groups: dict[str, Any] = {"done": [], "cached": [], "failed": [], "pending": []}
+    groups: dict[str, Any] = {"done": [], "cached": [], "failed": [], "running": [], "pending": []}
     details: dict[str, dict[str, Any]] = {}
     units = expand(study, pipeline)
     names = {u.key: u.name for u in units}
@@ -360,6 +361,13 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
             info["error"] = failure["traceback"].strip().splitlines()[-1]
         else:
             status = "pending"
+            holder = workspace.claim_holder(unit.short)
+            if holder is not None:  # a process computes it now (this or another study run)
+                status = "running"
+                info["running"] = holder
+                progress = read_progress(workspace.progress_path(unit))
+                if progress is not None:
+                    info["progress"] = progress
             state = workspace.resume_path(unit)
             if state.is_file():  # a killed run's mid-run state: the next run takes it up
                 saved = state.stat()
