@@ -2,6 +2,7 @@
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 
@@ -109,6 +110,51 @@ def test_resuming_is_refused_for_the_continuous_env(tmp_path):
             env="continuous",
             resume=Resume(tmp_path / "r.pt"),
         )
+
+
+def _her_config(**changes):
+    from roughnav.baselines.her import her_config
+
+    base = dict(total_steps=120, learning_starts=40, target_update_interval=30, log_every=20)
+    return her_config("smoke", **{**base, "precision": "float32", **changes})
+
+
+@pytest.mark.slow
+def test_a_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
+    from roughnav.baselines.entry import run_her_training
+    from roughnav.baselines.her import load_her, train_her
+
+    # Two mazes alternating every 2 episodes of 10 steps: the rotation is state too.
+    mazes, config = [generate_maze(5, 0), generate_maze(5, 1)], _her_config(switch_every=2)
+    whole = train_her(mazes, config)
+    assert whole.resumed_from == 0
+    path = tmp_path / "her-resume.pt"  # beside the checkpoint her.pt
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 87:
+            raise Interrupted
+
+    # SB3 asks at each rollout's start (every train_freq = 4 steps): call 20 is at step 76,
+    # mid-episode, after updates (from 40) and target copies (every 30 calls).
+    with pytest.raises(Interrupted):
+        train_her(mazes, config, progress=interrupt, resume=SaveAt(path, 20))
+    assert path.is_file()
+    # Taken up through the entry point the train stage calls, with the file's path.
+    summary = run_her_training(config, mazes, tmp_path, resume=path)
+    assert summary["runtime"]["resumed_from_step"] == 76
+    assert not path.exists()
+    resumed = load_her(summary["checkpoint"])
+    np.testing.assert_equal(resumed.history, whole.history)  # NaN losses before updates
+    ours, theirs = resumed.policy.state_dict(), whole.policy.state_dict()
+    for name, tensor in theirs.items():
+        assert torch.equal(tensor, ours[name]), name
+
+
+def test_resuming_her_is_refused_for_the_continuous_env(tmp_path):
+    from roughnav.baselines.her import train_her
+
+    with pytest.raises(RoughnavError, match="discrete env"):
+        train_her([generate_maze(5, 0)], _her_config(env="continuous"), resume=Resume(tmp_path))
 
 
 def flaky_stage(spec, inputs, out, resume, **context):

@@ -12,6 +12,7 @@ from typing import Any
 
 from roughnav.baselines.her import HERConfig, save_her, train_her
 from roughnav.baselines.mapplanner import MapPlannerConfig, save_map_planner, train_map_planner
+from roughnav.learned.controller.resume import Resume
 from roughnav.learned.precision import runtime_info
 from roughnav.maze.specs import as_mazes
 
@@ -35,12 +36,22 @@ def run_her_training(
     out_dir: str | os.PathLike[str],
     progress: Progress | None = None,
     name: str = "her",
+    resume: str | os.PathLike[str] | Resume | None = None,
+    resume_every_s: float = 600.0,
 ) -> dict[str, Any]:
-    """Train SB3 DQN + HER on the mazes; write ``name``.pt."""
+    """Train SB3 DQN + HER on the mazes; write ``name``.pt.
+
+    ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
+    ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
     mazes = as_mazes(maze_specs)
-    result = train_her(mazes, config, progress=progress)
+    state = (
+        resume if resume is None or isinstance(resume, Resume) else Resume(resume, resume_every_s)
+    )
+    result = train_her(mazes, config, progress=progress, resume=state)
     checkpoint = save_her(result, Path(out_dir) / f"{name}.pt")
-    return _summary(checkpoint, result.history, result.precision)
+    summary = _summary(checkpoint, result.history, result.precision)
+    summary["runtime"]["resumed_from_step"] = result.resumed_from
+    return summary
 
 
 def run_map_planner_training(

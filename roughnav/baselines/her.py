@@ -21,8 +21,10 @@ from gymnasium import spaces
 
 from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
+from roughnav.baselines.her_resume import model_state, set_model_state
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
+from roughnav.learned.controller.resume import Resume
 from roughnav.learned.precision import check_precision, resolve_precision
 from roughnav.maze import Maze
 from roughnav.sim.settings import check_world, world_record
@@ -210,19 +212,49 @@ class HERTrainResult:
     mazes: list[str]
     precision: str = "float32"
     """The precision the run used (``config.precision`` resolved on its CPU)."""
+    resumed_from: int = 0
+    """The step a resumed run took up its saved state at (0: it ran from the start)."""
 
 
 def train_her(
-    mazes: Sequence[Maze], config: HERConfig, progress: Progress | None = None
+    mazes: Sequence[Maze],
+    config: HERConfig,
+    progress: Progress | None = None,
+    resume: Resume | None = None,
 ) -> HERTrainResult:
-    """Train SB3 DQN + HER; the curve logs success_rate, epsilon and the TD loss."""
+    """Train SB3 DQN + HER; the curve logs success_rate, epsilon and the TD loss.
+
+    With ``resume`` (discrete env) the whole training state is written to its file every
+    ``resume.every_s`` seconds at a rollout's start, and a run that finds the file takes up
+    where it stopped with the bits an uninterrupted run gives (``her_resume``); the file is
+    removed at the end.
+    """
     from stable_baselines3.common.callbacks import BaseCallback
 
+    if resume is not None and config.env == "continuous":
+        raise RoughnavError("resuming HER mid-run is for the discrete env (pybullet state)")
     model = make_her_model(mazes, config)
     history: list[dict[str, float]] = []
     tick = max(1, config.total_steps // 200)
+    identity = {
+        "trainer": "sb3-dqn-her",
+        "config": config.to_dict(),
+        "mazes": [m.digest for m in mazes],
+        "precision": resolve_precision(config.precision),
+    }
+    saved = resume.load(identity) if resume is not None else None
+    resumed_from = 0
+    if saved is not None:
+        set_model_state(model, saved["model"])
+        history.extend(saved["history"])
+        resumed_from = int(model.num_timesteps)
 
     class _Curve(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            # Here the previous rollout's gradient steps are done and no action is drawn.
+            if resume is not None and resume.due():
+                resume.save(identity, {"model": model_state(self.model), "history": history})
+
         def _on_step(self) -> bool:
             step = self.num_timesteps
             if step % config.log_every == 0 or step == config.total_steps:
@@ -241,10 +273,21 @@ def train_her(
                 progress(step, config.total_steps, {})
             return True
 
-    model.learn(total_timesteps=config.total_steps, callback=_Curve())
+    model.learn(
+        total_timesteps=config.total_steps - resumed_from,
+        callback=_Curve(),
+        reset_num_timesteps=saved is None,
+    )
     model.get_env().close()
+    if resume is not None:
+        resume.clear()
     return HERTrainResult(
-        model.policy, config, history, [m.name for m in mazes], resolve_precision(config.precision)
+        model.policy,
+        config,
+        history,
+        [m.name for m in mazes],
+        resolve_precision(config.precision),
+        resumed_from,
     )
 
 
