@@ -407,7 +407,7 @@ def test_status_names_the_process_computing_a_unit_and_its_progress(tmp_path, ca
 
 @pytest.mark.slow
 def test_two_runs_in_one_workspace_compute_each_unit_once(tmp_path):
-    path = write_study(tmp_path, TINY)
+    path = write_study(tmp_path, tiny_with(seeds=[0]))
     workspace = tmp_path / "ws"
     cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path), "--json", "-q"]
     cmd += ["--workspace", str(workspace)]
