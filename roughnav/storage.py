@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -22,21 +25,29 @@ def cache_dir(override: str | os.PathLike[str] | None = None) -> Path:
     return Path.home() / ".cache" / "roughnav"
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write bytes to path via a temporary file in the same folder and an atomic rename."""
+@contextlib.contextmanager
+def atomic_writer(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
+    """A binary file that replaces ``path`` in one rename once the block ends without error
+    (a temporary file in the same folder, synced first; removed if the block fails)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
+            yield handle
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write bytes to path via a temporary file in the same folder and an atomic rename."""
+    with atomic_writer(path) as handle:
+        handle.write(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
@@ -52,12 +63,13 @@ def atomic_save_npy(path: str | os.PathLike[str], array: np.ndarray) -> Path:
 
 
 def atomic_torch_save(obj: object, path: str | os.PathLike[str]) -> Path:
-    """torch.save into memory, then one atomic write."""
+    """torch.save straight into a temporary file, then one atomic rename (no copy of the
+    whole file in memory: a HER resume state holds a replay buffer of hundreds of MB)."""
     import torch
 
-    buffer = io.BytesIO()
-    torch.save(plain(obj), buffer)
-    return atomic_write_bytes(path, buffer.getvalue())
+    with atomic_writer(path) as handle:
+        torch.save(plain(obj), handle)
+    return Path(path)
 
 
 def plain(obj: object) -> object:

@@ -62,3 +62,11 @@ def test_a_checkpoint_remembers_its_world_and_refuses_another(tmp_path):
     del data["render"]
     old = atomic_torch_save(data, tmp_path / "old.pt")
     assert load_controller(old).maze_specs == ("7:0",)
+
+
+def test_a_save_that_fails_midway_leaves_the_old_file_and_no_temporary(tmp_path):
+    path = atomic_torch_save({"kind": "her", "w": torch.ones(3)}, tmp_path / "state.pt")
+    with pytest.raises(Exception, match="lambda"):  # torch.save fails inside the writer
+        atomic_torch_save({"kind": "her", "w": torch.zeros(3), "f": lambda: 0}, path)
+    assert torch.equal(load_checkpoint(path, "her", "HER")["w"], torch.ones(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["state.pt"]
