@@ -12,8 +12,8 @@ states (python, numpy, torch and the action space's) and each env's state (Monit
 accumulators, the maze rotation, each maze's cell, goal, step count and generator). The
 resumed ``learn`` (``reset_num_timesteps=False``) then takes the same steps to the bit
 (``tests/test_resume.py``). Discrete env only: the continuous env's pybullet state is not
-saved. The file is as large as the buffer (about 147 KB a transition: 735 MB for quick's
-5,000), so the state is written every ``execution.resume_every_s`` seconds, not more often.
+saved. The file is as large as the buffer (about 147 KB a transition: 805 MB with the
+networks for quick's 5,000), so it is written every ``execution.resume_every_s`` seconds.
 """
 
 from __future__ import annotations
