@@ -123,6 +123,7 @@ def _her_config(**changes):
 def test_a_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
     from roughnav.baselines.entry import run_her_training
     from roughnav.baselines.her import load_her, train_her
+    from roughnav.baselines.her_resume import KIND as HER_KIND
 
     # Two mazes alternating every 2 episodes of 10 steps: the rotation is state too.
     mazes, config = [generate_maze(5, 0), generate_maze(5, 1)], _her_config(switch_every=2)
@@ -136,8 +137,10 @@ def test_a_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_pat
 
     # SB3 asks at each rollout's start (every train_freq = 4 steps): call 20 is at step 76,
     # mid-episode, after updates (from 40) and target copies (every 30 calls).
+    saver = SaveAt(path, 20)
+    saver.kind = HER_KIND  # the kind the entry point's Resume reads
     with pytest.raises(Interrupted):
-        train_her(mazes, config, progress=interrupt, resume=SaveAt(path, 20))
+        train_her(mazes, config, progress=interrupt, resume=saver)
     assert path.is_file()
     # Taken up through the entry point the train stage calls, with the file's path.
     summary = run_her_training(config, mazes, tmp_path, resume=path)
@@ -155,6 +158,39 @@ def test_resuming_her_is_refused_for_the_continuous_env(tmp_path):
 
     with pytest.raises(RoughnavError, match="discrete env"):
         train_her([generate_maze(5, 0)], _her_config(env="continuous"), resume=Resume(tmp_path))
+
+
+def _untimed_cvae(history):
+    return [{k: v for k, v in row.items() if k != "train/epoch_s"} for row in history]
+
+
+@pytest.mark.slow
+def test_a_cvae_run_resumed_mid_epoch_gives_the_uninterrupted_runs_bits(tmp_path):
+    from roughnav.learned.cvae import collect_views, train_cvae
+    from roughnav.learned.cvae.train import RESUME_KIND
+
+    data = collect_views(((5, 0),), n_views=48, seed=0)
+    # Batches of 8: 6 updates an epoch over 3 epochs, noisy patches drawn from the loop's rng.
+    config = replace(CVAE_CONFIGS["default"], batch_size=8, epochs=3, patch_noise=0.2)
+    whole = train_cvae(data, config)
+    path = tmp_path / "cvae-resume.pt"
+
+    def interrupt(done: int, total: int) -> None:
+        if done == 12:
+            raise Interrupted
+
+    saver = SaveAt(path, 9)  # after update 9: mid-epoch 1 (of 0, 1, 2)
+    saver.kind = RESUME_KIND
+    with pytest.raises(Interrupted):
+        train_cvae(data, config, progress=interrupt, resume=saver)
+    resumed = train_cvae(data, config, resume=Resume(path, kind=RESUME_KIND))
+    assert resumed.resumed_from == 9 and not path.exists()
+    assert _untimed_cvae(resumed.history) == _untimed_cvae(whole.history)
+    for name, tensor in whole.model.state_dict().items():
+        assert torch.equal(tensor, resumed.model.state_dict()[name]), name
+    with pytest.raises(RoughnavError, match="not a resume checkpoint"):  # another kind's file
+        saver.save({}, {})
+        train_cvae(data, config, resume=Resume(path))
 
 
 def flaky_stage(spec, inputs, out, resume, **context):

@@ -11,9 +11,10 @@ from pathlib import Path
 from typing import Any
 
 from roughnav.baselines.her import HERConfig, save_her, train_her
+from roughnav.baselines.her_resume import KIND as HER_RESUME_KIND
 from roughnav.baselines.mapplanner import MapPlannerConfig, save_map_planner, train_map_planner
-from roughnav.learned.controller.resume import Resume
 from roughnav.learned.precision import runtime_info
+from roughnav.learned.resume import Resume
 from roughnav.maze.specs import as_mazes
 
 Progress = Callable[[int, int, dict[str, float]], None]
@@ -44,9 +45,9 @@ def run_her_training(
     ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
     ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
     mazes = as_mazes(maze_specs)
-    state = (
-        resume if resume is None or isinstance(resume, Resume) else Resume(resume, resume_every_s)
-    )
+    state = resume
+    if resume is not None and not isinstance(resume, Resume):
+        state = Resume(resume, resume_every_s, kind=HER_RESUME_KIND)
     result = train_her(mazes, config, progress=progress, resume=state)
     checkpoint = save_her(result, Path(out_dir) / f"{name}.pt")
     summary = _summary(checkpoint, result.history, result.precision)

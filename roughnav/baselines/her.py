@@ -24,8 +24,8 @@ from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
 from roughnav.baselines.her_resume import model_state, set_model_state
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
-from roughnav.learned.controller.resume import Resume
 from roughnav.learned.precision import check_precision, resolve_precision
+from roughnav.learned.resume import Resume
 from roughnav.maze import Maze
 from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint

@@ -27,6 +27,9 @@ import torch
 
 from roughnav.envs import AlternatingGoalEnv
 
+#: The kind HER resume files carry (``roughnav.learned.resume.Resume``).
+KIND = "her-resume"
+
 #: What SB3 keeps on the model between rollouts and ``learn`` does not reset when resumed.
 MODEL_ATTRS = (
     "num_timesteps",

@@ -34,6 +34,7 @@ from roughnav.learned.cvae import (
     save_cvae,
     train_cvae,
 )
+from roughnav.learned.cvae.train import RESUME_KIND as CVAE_RESUME_KIND
 from roughnav.learned.precision import runtime_info
 from roughnav.maze import CVAE_SEEDS, CVAE_SIZES, maze_from_spec
 from roughnav.maze.specs import as_mazes
@@ -55,8 +56,13 @@ def run_cvae_training(
     held_out: Sequence[tuple] = HELD_OUT_MAZES,
     progress: Callable[[int, int], None] | None = None,
     dataset_path: str | os.PathLike[str] | None = None,
+    resume: str | os.PathLike[str] | Resume | None = None,
+    resume_every_s: float = 600.0,
 ) -> dict[str, Any]:
-    """Collect data (or read ``dataset_path``), train, measure quality; write the checkpoint."""
+    """Collect data (or read ``dataset_path``), train, measure quality; write the checkpoint.
+
+    ``resume``: a file (or a ``Resume``) for the training's mid-run state, written every
+    ``resume_every_s`` seconds, taken up by a rerun, removed at the end."""
     out = Path(out_dir)
     if dataset_path is not None:
         dataset = ViewDataset.load(dataset_path)
@@ -74,7 +80,10 @@ def run_cvae_training(
             "eval/reconstruction": reconstruction_error(model, held_views),
         }
 
-    result = train_cvae(dataset, config, evaluate=evaluate, progress=progress)
+    state = resume
+    if resume is not None and not isinstance(resume, Resume):
+        state = Resume(resume, resume_every_s, kind=CVAE_RESUME_KIND)
+    result = train_cvae(dataset, config, evaluate=evaluate, progress=progress, resume=state)
     checkpoint = save_cvae(result, out / "cvae.pt")
     generator = result.generator()
     final = patch_fidelity(generator.panorama, held_mazes)
@@ -92,7 +101,7 @@ def run_cvae_training(
         "dataset": str(data_path),
         "metrics": metrics,
         "history": result.history,
-        "runtime": runtime_info("float32"),
+        "runtime": {**runtime_info("float32"), "resumed_from_step": result.resumed_from},
     }
 
 

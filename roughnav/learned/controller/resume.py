@@ -18,17 +18,11 @@ function of its seed. Discrete env only: the continuous env's pybullet state is 
 
 from __future__ import annotations
 
-import os
-import time
-from pathlib import Path
 from typing import Any
 
-from roughnav.errors import RoughnavError
-from roughnav.storage import atomic_torch_save, load_checkpoint
+from roughnav.learned.resume import DEFAULT_EVERY_S, KIND, Resume
 
-KIND = "controller-resume"
-#: Seconds between resume-state writes by default (a write takes well under a second).
-DEFAULT_EVERY_S = 600.0
+__all__ = ["DEFAULT_EVERY_S", "KIND", "Resume", "rng_state_of", "set_rng_state_of"]
 
 
 def rng_state_of(generator: Any) -> Any:
@@ -41,44 +35,3 @@ def set_rng_state_of(generator: Any, state: Any) -> None:
     """Restore what ``rng_state_of`` returned (nothing to do for None)."""
     if state is not None:
         generator.set_rng_state(state)
-
-
-class Resume:
-    """Where one training run keeps its resume state, and how often it writes it."""
-
-    def __init__(self, path: str | os.PathLike[str], every_s: float = DEFAULT_EVERY_S) -> None:
-        if every_s < 0:
-            raise ValueError(f"resume every_s {every_s}: use 0 (every step) or more seconds")
-        self.path = Path(path)
-        self.every_s = float(every_s)
-        self._last = time.monotonic()
-
-    def due(self) -> bool:
-        """Whether ``every_s`` seconds have passed since the last write (or the start)."""
-        return time.monotonic() - self._last >= self.every_s
-
-    def save(self, identity: dict[str, Any], state: dict[str, Any]) -> None:
-        """Write the state atomically (a reader sees the old file or the new one)."""
-        atomic_torch_save({"kind": KIND, "format": 1, "identity": identity, **state}, self.path)
-        self._last = time.monotonic()
-
-    def load(self, identity: dict[str, Any]) -> dict[str, Any] | None:
-        """The saved state of this run, None if there is none; an error if the file was
-        written by a run with another config, mazes or env."""
-        if not self.path.is_file():
-            return None
-        data = load_checkpoint(self.path, KIND, "controller resume")
-        saved = data.get("identity", {})
-        if saved != identity:
-            differs = sorted(
-                k for k in set(saved) | set(identity) if saved.get(k) != identity.get(k)
-            )
-            raise RoughnavError(
-                f"resume file {self.path} was written by another training run (its "
-                f"{', '.join(differs)} differ); delete it to start this run over"
-            )
-        return data
-
-    def clear(self) -> None:
-        """Remove the state (the run finished and its result is stored)."""
-        self.path.unlink(missing_ok=True)

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from roughnav.learned.cvae.data import ViewDataset
 from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_terms
 from roughnav.learned.encoder import views_to_tensor
+from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
 from roughnav.sim.settings import check_world, world_record
@@ -226,6 +227,8 @@ class CVAETrainResult:
     model: CVAE
     config: CVAEConfig
     history: list[dict[str, float]]
+    resumed_from: int = 0
+    """The update a resumed run took up its saved state after (0: it ran from the start)."""
 
     def generator(self, seed: int = 0) -> CVAEGenerator:
         """The trained decoder as a generator."""
@@ -251,15 +254,29 @@ def reconstruction_error(model: CVAE, dataset: ViewDataset, batch: int = 512) ->
     return total / n
 
 
+#: The kind CVAE resume files carry (``roughnav.learned.resume.Resume``).
+RESUME_KIND = "cvae-resume"
+
+
 def train_cvae(
     dataset: ViewDataset,
     config: CVAEConfig,
     evaluate: Callable[[CVAE, int], dict[str, float]] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    resume: Resume | None = None,
 ) -> CVAETrainResult:
-    """Train with Adam on the negative ELBO; ``evaluate(model, epoch)`` adds metrics per epoch."""
+    """Train with Adam on the negative ELBO; ``evaluate(model, epoch)`` adds metrics per epoch.
+
+    With ``resume`` the loop's state (CVAE, Adam, random states, the epoch's batch order and
+    sums, the curve) is written every ``resume.every_s`` seconds after an update, and a run
+    that finds the file takes up after that update with the bits an uninterrupted run gives;
+    the file is removed at the end.
+    """
     with deterministic_torch():
-        return _train_cvae(dataset, config, evaluate, progress)
+        result = _train_cvae(dataset, config, evaluate, progress, resume)
+    if resume is not None:
+        resume.clear()
+    return result
 
 
 def _train_cvae(
@@ -267,6 +284,7 @@ def _train_cvae(
     config: CVAEConfig,
     evaluate: Callable[[CVAE, int], dict[str, float]] | None,
     progress: Callable[[int, int], None] | None,
+    resume: Resume | None = None,
 ) -> CVAETrainResult:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -279,12 +297,27 @@ def _train_cvae(
     total = per_epoch * config.epochs
     if config.max_updates is not None:
         total = min(total, config.max_updates)
-    for epoch in range(config.epochs):
+    identity = {"trainer": "cvae", "config": config.to_dict(), "views": len(dataset)}
+    saved = resume.load(identity) if resume is not None else None
+    first_epoch, first_batch = 0, 0
+    if saved is not None:
+        model.load_state_dict(saved["model"])
+        optimiser.load_state_dict(saved["optimiser"])
+        rng.bit_generator.state = saved["rng"]
+        sample_gen.set_state(saved["sample_gen"])
+        torch.set_rng_state(saved["torch_rng"])
+        history, updates = list(saved["history"]), int(saved["updates"])
+        first_epoch, first_batch = int(saved["epoch"]), int(saved["batch"]) + 1
+    for epoch in range(first_epoch, config.epochs):
         start = time.perf_counter()
-        order = rng.permutation(len(dataset))
-        sums = {"rec": 0.0, "kl": 0.0}
-        batches = 0
-        for b in range(per_epoch):
+        if saved is not None and epoch == first_epoch:  # the interrupted epoch, taken up
+            order = saved["order"].numpy()
+            sums, batches = dict(saved["sums"]), int(saved["batches"])
+        else:
+            order = rng.permutation(len(dataset))
+            sums = {"rec": 0.0, "kl": 0.0}
+            batches = 0
+        for b in range(first_batch if epoch == first_epoch else 0, per_epoch):
             if config.max_updates is not None and updates >= config.max_updates:
                 break
             idx = order[b * config.batch_size : (b + 1) * config.batch_size]
@@ -306,6 +339,22 @@ def _train_cvae(
             sums["kl"] += float(kl.detach())
             batches += 1
             updates += 1
+            if resume is not None and updates < total and resume.due():
+                state = {
+                    "model": model.state_dict(),
+                    "optimiser": optimiser.state_dict(),
+                    "rng": rng.bit_generator.state,
+                    "sample_gen": sample_gen.get_state(),
+                    "torch_rng": torch.get_rng_state(),
+                    "history": history,
+                    "updates": updates,
+                    "epoch": epoch,
+                    "batch": b,
+                    "order": order,
+                    "sums": sums,
+                    "batches": batches,
+                }
+                resume.save(identity, state)
             if progress is not None:
                 progress(updates, total)
         if batches == 0:
@@ -323,7 +372,8 @@ def _train_cvae(
             model.train()
         history.append(row)
     model.eval()
-    return CVAETrainResult(model=model, config=config, history=history)
+    resumed_from = int(saved["updates"]) if saved is not None else 0
+    return CVAETrainResult(model=model, config=config, history=history, resumed_from=resumed_from)
 
 
 def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:

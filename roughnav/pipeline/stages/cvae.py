@@ -24,5 +24,8 @@ def train_cvae(
         held_out=cvae_maze_specs(spec["held_out"]),
         dataset_path=data.output("dataset"),
         progress=progress and (lambda n, t: progress(n, t, None, "updates")),
+        # A killed run takes up its last state (written every execution.resume_every_s).
+        resume=context.get("resume"),
+        resume_every_s=context.get("resume_every_s", 600.0),
     )
     return trained_result(summary)
