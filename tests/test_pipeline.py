@@ -613,13 +613,14 @@ def _keys(study, fingerprint=None) -> dict[str, str]:
     return {u.name: u.key for u in units}
 
 
-def _edited(package):
+def _edited(*edited):
     from roughnav.pipeline.fingerprint import code_fingerprint
 
     def fingerprint(packages, run):
         digests = code_fingerprint(packages, run)
-        if f"roughnav/{package}" in digests:
-            digests[f"roughnav/{package}"] = "edited"
+        for package in edited:
+            if f"roughnav/{package}" in digests:
+                digests[f"roughnav/{package}"] = "edited"
         return digests
 
     return fingerprint
@@ -661,6 +662,31 @@ def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(
     blocked = adopt(fewer, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited)
     assert blocked and not any(a.adopted for a in blocked if a.unit.startswith("evaluate"))
     assert any("config evaluation.n_tasks: 4 -> 3" in a.reasons for a in blocked)
+
+
+def test_a_second_adoption_follows_the_keys_of_the_first(finished, tmp_path):
+    from roughnav.pipeline.adopt import adopt
+
+    path, original, _ = finished
+    shutil.copytree(original.root / "units", tmp_path / "ws" / "units")
+    workspace, study = Workspace(tmp_path / "ws"), resolve_study(path)
+    first, second = _edited("baselines"), _edited("baselines", "planning")
+    units = expand(study, PIPELINE)
+    done = adopt(study, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=first)
+    assert done and all(a.adopted for a in done)
+    # As in a real workspace: the evaluations exist only under the adopted keys (computed
+    # after the first adoption), and the original training manifests sort as the newest.
+    for unit in units:
+        if unit.stage in ("evaluate", "report"):
+            shutil.rmtree(workspace.unit_dir(unit))
+        elif unit.stage == "train":
+            manifest_path = workspace.unit_dir(unit) / "unit.json"
+            manifest = json.loads(manifest_path.read_text())
+            manifest_path.write_text(json.dumps({**manifest, "finished": time.time() + 60}))
+    accept = {"roughnav/baselines", "roughnav/planning"}
+    again = adopt(study, PIPELINE, workspace, accept, fingerprint=second)
+    assert all(a.adopted for a in again), [(a.unit, a.reasons) for a in again if not a.adopted]
+    assert all(workspace.manifest(u) is not None for u in expand(study, PIPELINE, second))
 
 
 def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, capsys):

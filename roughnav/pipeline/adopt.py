@@ -108,14 +108,13 @@ def adopt(
     owners = workspace.resume_owners()
     for unit in units:  # inputs before consumers
         manifest = workspace.manifest(unit)
-        if manifest is not None:
-            mapping[unit.key] = unit.key
-            if manifest.get("adopted"):
-                mapping[manifest["adopted"]["from"]] = unit.key
-            continue
         if unit.stage not in older:
             older[unit.stage] = workspace.manifests(unit.stage)[::-1]  # newest first
         candidates = [m for m in older[unit.stage] if m.get("name") == unit.name]
+        if manifest is not None:
+            for key in _same_work(manifest, candidates):
+                mapping[key] = unit.key
+            continue
         best = None
         for old in candidates:
             code, other = _blocking(unit, old, mapping, names, accept)
@@ -133,11 +132,33 @@ def adopt(
                 out.append(Adoption(unit.name, False, reasons=["never computed"]))
             continue
         old, code = best
-        mapping[old["key"]] = unit.key
+        for key in _same_work(old, candidates):  # consumers may name any key of the chain
+            mapping[key] = unit.key
         if not dry_run:
             _store(workspace, unit, old, code)
         out.append(Adoption(unit.name, True, old["key"], code))
     return out
+
+
+def _same_work(manifest: dict[str, Any], candidates: list[dict[str, Any]]) -> set[str]:
+    """The keys joined to a manifest's by earlier adoptions (``adopted.from`` links, both
+    ways, through every manifest of the unit's name): one piece of work under several keys.
+
+    A consumer computed after one adoption names the adopted key, an older one the original
+    key; the next adoption must map both to the current key."""
+    links: dict[str, set[str]] = {}
+    for m in [manifest, *candidates]:
+        source = (m.get("adopted") or {}).get("from")
+        if source:
+            links.setdefault(m["key"], set()).add(source)
+            links.setdefault(source, set()).add(m["key"])
+    found, frontier = {manifest["key"]}, [manifest["key"]]
+    while frontier:
+        for key in links.get(frontier.pop(), ()):
+            if key not in found:
+                found.add(key)
+                frontier.append(key)
+    return found
 
 
 def _hand_on_resume(
