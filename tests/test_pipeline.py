@@ -707,6 +707,10 @@ def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, ca
     assert "mid-run state saved" in capsys.readouterr().out
     other = adopt(study, PIPELINE, workspace, {"roughnav/planning"}, fingerprint=edited)
     assert not any(a.resumed for a in other)  # the edit of baselines is not accepted
+    with workspace.claim(old.short):  # its run goes on: the state stays where it writes it
+        busy = adopt(study, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=edited)
+    assert not any(a.resumed for a in busy) and workspace.resume_path(old).is_file()
+    assert any(r.startswith("running now (pid ") for a in busy for r in a.reasons)
     done = adopt(study, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=edited)
     moved = [a for a in done if a.resumed]
     assert [(a.unit, a.old_key) for a in moved] == [(old.name, old.key)]

@@ -180,6 +180,10 @@ def _hand_on_resume(
         code, other = _blocking(unit, owner, mapping, names, accept)
         if other:
             continue
+        holder = workspace.claim_holder(owner["key"][:16])
+        if holder is not None:  # its run goes on and keeps writing the state: leave it
+            where = f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}"
+            return Adoption(unit.name, False, owner["key"], [f"running now ({where})"])
         if not dry_run:
             old = Unit(unit.stage, unit.name, owner["spec"], (), owner["key"])
             os.replace(workspace.resume_path(old), workspace.resume_path(unit))
