@@ -738,6 +738,28 @@ def test_units_holding_mid_run_state_start_after_those_that_would_lose_everythin
     assert started == [trains[1].name, trains[0].name]
 
 
+def test_a_ready_evaluation_starts_before_a_new_training(tmp_path):
+    study = resolve_study(write_study(tmp_path, TINY))
+    units = expand(study, PIPELINE)
+    first_train, second_train = [u for u in units if u.stage == "train"]
+    after_first = [u.name for u in units if first_train.key in u.inputs]
+    assert after_first and units.index(second_train) < min(
+        i for i, u in enumerate(units) if u.name in after_first
+    )  # expansion order would train both first
+    started = []
+
+    def hear(kind, unit, finished, total, detail):
+        if kind == "started":
+            started.append(unit.name)
+
+    workspace = Workspace(tmp_path / "ws")
+    summary = run_study(
+        study, PIPELINE, workspace, track=False, on_event=hear, targets=("evaluate",)
+    )
+    assert not summary.failed
+    assert max(started.index(n) for n in after_first) < started.index(second_train.name)
+
+
 def test_adopt_names_an_unknown_package(finished, capsys):
     path, workspace, _ = finished
     code = main(["study", "adopt", str(path), "--workspace", str(workspace.root), "--code", "nope"])

@@ -54,14 +54,34 @@ class RunSummary:
 
 
 def _start_order(units: list[Unit], workspace: Workspace) -> list[Unit]:
-    """Units in the order free slots go to them: those with saved mid-run state last.
+    """Units in the order free slots go to them: nearer a result first, mid-run state last.
 
     A unit that holds no mid-run state loses all its work if the run is cut short (a session
     ends, a job's wall time runs out); one that holds it loses at most
     ``execution.resume_every_s``. Starting the first kind first gives it the longest
-    uninterrupted stretch. Otherwise the expansion order stands (stable sort).
+    uninterrupted stretch. Among those, a unit deeper in the graph (an evaluation whose
+    controller is stored) goes before a shallower one (a new training), as Dask's ordering
+    finishes a branch before it opens another: a result lands as soon as its inputs allow.
+    Otherwise the expansion order stands (stable sort).
     """
-    return sorted(units, key=lambda unit: workspace.resume_path(unit).is_file())
+    depth = _depths(units)
+    return sorted(units, key=lambda unit: (workspace.resume_path(unit).is_file(), -depth[unit.key]))
+
+
+def _depths(units: list[Unit]) -> dict[str, int]:
+    """Each unit's depth: 0 without inputs among ``units``, else one more than its deepest."""
+    by_key = {unit.key: unit for unit in units}
+    depth: dict[str, int] = {}
+
+    def of(key: str) -> int:
+        if key not in depth:
+            inputs = [k for k in by_key[key].inputs if k in by_key]
+            depth[key] = 1 + max(map(of, inputs)) if inputs else 0
+        return depth[key]
+
+    for unit in units:
+        of(unit.key)
+    return depth
 
 
 def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Executor, Any, int]:
