@@ -738,7 +738,8 @@ def test_units_holding_mid_run_state_start_after_those_that_would_lose_everythin
     assert started == [trains[1].name, trains[0].name]
 
 
-def test_a_ready_evaluation_starts_before_a_new_training(tmp_path):
+@pytest.mark.parametrize("stored", [False, True])
+def test_a_ready_evaluation_starts_before_a_new_training(tmp_path, stored):
     study = resolve_study(write_study(tmp_path, TINY))
     units = expand(study, PIPELINE)
     first_train, second_train = [u for u in units if u.stage == "train"]
@@ -746,18 +747,23 @@ def test_a_ready_evaluation_starts_before_a_new_training(tmp_path):
     assert after_first and units.index(second_train) < min(
         i for i, u in enumerate(units) if u.name in after_first
     )  # expansion order would train both first
+    workspace = Workspace(tmp_path / "ws")
+    if stored:  # the first controller found in the cache readies its evaluations at once
+        run_study(study, PIPELINE, workspace, track=False, targets=("train",))
+        shutil.rmtree(workspace.unit_dir(second_train))
     started = []
 
     def hear(kind, unit, finished, total, detail):
         if kind == "started":
             started.append(unit.name)
 
-    workspace = Workspace(tmp_path / "ws")
     summary = run_study(
         study, PIPELINE, workspace, track=False, on_event=hear, targets=("evaluate",)
     )
     assert not summary.failed
-    assert max(started.index(n) for n in after_first) < started.index(second_train.name)
+    assert second_train.name in started and (first_train.name in started) is not stored
+    ahead = [n for n in after_first if n in started]
+    assert ahead and max(started.index(n) for n in ahead) < started.index(second_train.name)
 
 
 def test_adopt_names_an_unknown_package(finished, capsys):

@@ -226,28 +226,42 @@ def run_study(
                 seen_progress[unit.key] = record["time"]
                 event("progress", unit, record)
 
-    try:
-        while len(done) + len(dead) < total:
-            stopping = stop is not None and stop()
-            for unit in _start_order(units, workspace):
-                if unit.key in done or unit.key in dead or unit in running.values():
-                    continue
-                if stopping:
-                    finish(unit, "skipped", "the run was stopped")
+    def pending(unit: Unit) -> bool:
+        return unit.key not in done and unit.key not in dead and unit not in running.values()
+
+    def ready(unit: Unit) -> bool:
+        tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
+        return all(k in done or (tolerant and k in dead) for k in unit.inputs)
+
+    def settle(stopping: bool) -> None:
+        """Skip, block and take from the cache every unit it applies to, until none is left:
+        a cached unit readies its consumers before any slot is handed out."""
+        changed = True
+        while changed:
+            changed = False
+            for unit in units:
+                if not pending(unit):
                     continue
                 tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
-                if not tolerant and any(k in dead for k in unit.inputs):
+                if stopping:
+                    finish(unit, "skipped", "the run was stopped")
+                elif not tolerant and any(k in dead for k in unit.inputs):
                     finish(unit, "blocked", "an input unit failed")
-                    continue
-                if not all(k in done or (tolerant and k in dead) for k in unit.inputs):
-                    continue
-                manifest = workspace.manifest(unit)
-                if manifest is None and len(running) >= slots:
-                    continue
-                if manifest is not None:
+                elif ready(unit) and (manifest := workspace.manifest(unit)) is not None:
                     if tracking:
                         _track_cached(tracking, unit, manifest, workspace)
                     finish(unit, "cached", manifest=manifest)
+                else:
+                    continue
+                changed = True
+
+    try:
+        while len(done) + len(dead) < total:
+            settle(stop is not None and stop())
+            for unit in _start_order(units, workspace):
+                if len(running) >= slots:
+                    break
+                if not pending(unit) or not ready(unit):
                     continue
                 job = {
                     "unit": unit_payload(unit),
