@@ -53,7 +53,7 @@ class RunSummary:
         return [n for n, s in self.statuses.items() if s == "failed"]
 
 
-def _start_order(units: list[Unit], workspace: Workspace) -> list[Unit]:
+def _start_order(units: list[Unit], workspace: Workspace, depth: dict[str, int]) -> list[Unit]:
     """Units in the order free slots go to them: nearer a result first, mid-run state last.
 
     A unit that holds no mid-run state loses all its work if the run is cut short (a session
@@ -62,9 +62,8 @@ def _start_order(units: list[Unit], workspace: Workspace) -> list[Unit]:
     uninterrupted stretch. Among those, a unit deeper in the graph (an evaluation whose
     controller is stored) goes before a shallower one (a new training), as Dask's ordering
     finishes a branch before it opens another: a result lands as soon as its inputs allow.
-    Otherwise the expansion order stands (stable sort).
+    Otherwise the expansion order stands (stable sort). ``depth`` is ``_depths(units)``.
     """
-    depth = _depths(units)
     return sorted(units, key=lambda unit: (workspace.resume_path(unit).is_file(), -depth[unit.key]))
 
 
@@ -226,6 +225,8 @@ def run_study(
                 seen_progress[unit.key] = record["time"]
                 event("progress", unit, record)
 
+    depth = _depths(units)  # the graph is fixed for the run: computed once, not every pass
+
     def pending(unit: Unit) -> bool:
         return unit.key not in done and unit.key not in dead and unit not in running.values()
 
@@ -242,10 +243,11 @@ def run_study(
             for unit in units:
                 if not pending(unit):
                     continue
-                tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
                 if stopping:
                     finish(unit, "skipped", "the run was stopped")
-                elif not tolerant and any(k in dead for k in unit.inputs):
+                elif not pipeline.stage(unit.stage).tolerates_failed_inputs and any(
+                    k in dead for k in unit.inputs
+                ):
                     finish(unit, "blocked", "an input unit failed")
                 elif ready(unit) and (manifest := workspace.manifest(unit)) is not None:
                     if tracking:
@@ -258,7 +260,7 @@ def run_study(
     try:
         while len(done) + len(dead) < total:
             settle(stop is not None and stop())
-            for unit in _start_order(units, workspace):
+            for unit in _start_order(units, workspace, depth):
                 if len(running) >= slots:
                     break
                 if not pending(unit) or not ready(unit):
