@@ -59,3 +59,11 @@ def train(
     check_size(size)
     result = bench_train(quick=quick, precision=precision, size=size)
     print_result("roughnav bench train", result, as_json)
+
+
+@bench_app.command("bits")
+def bits(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """Parameter digests of short seeded HER and controller trainings, with the kernel ISA."""
+    from roughnav.bench.bits import bench_bits
+
+    print_result("roughnav bench bits", bench_bits(), as_json)
