@@ -16,7 +16,7 @@ CODE = (
 )
 
 
-def _in_process(**env: str) -> dict:
+def _in_another_process(**env: str) -> dict:
     done = subprocess.run(
         [sys.executable, "-c", CODE],
         capture_output=True,
@@ -41,9 +41,9 @@ def test_the_digest_names_every_tensor_and_its_bits():
 def test_a_seeded_training_gives_the_same_bits_in_another_process_and_other_bits_on_other_kernels():
     here = bench_bits(("her",))
     assert set(here) >= {"her_sha", "cpu_capability", "ATEN_CPU_CAPABILITY"}
-    assert _in_process()["her_sha"] == here["her_sha"]
+    assert _in_another_process()["her_sha"] == here["her_sha"]
     if here["cpu_capability"] == "DEFAULT":
         pytest.skip("torch runs its unvectorised kernels here already")
-    other = _in_process(ATEN_CPU_CAPABILITY="default")
+    other = _in_another_process(ATEN_CPU_CAPABILITY="default")
     assert other["cpu_capability"] == "DEFAULT"
     assert other["her_sha"] != here["her_sha"]  # only the kernels changed
