@@ -385,6 +385,26 @@ def test_sweeping_spares_the_staging_of_a_unit_another_process_is_computing(tmp_
     assert workspace.sweep() == 1 and not live.exists()
 
 
+def test_staging_still_claimed_when_a_run_starts_is_swept_when_it_ends(finished):
+    """A killed run's worker may still be dying (its claim held) when the next run sweeps."""
+    import contextlib
+
+    path, workspace, _ = finished
+    stale = workspace.root / "units" / "evaluate" / ".tmp-00dead00beef0000-1-0badcafe"
+    stale.mkdir(parents=True)
+    dying = contextlib.ExitStack()
+    assert dying.enter_context(workspace.claim("00dead00beef0000"))
+    seen = []
+
+    def on_event(kind, unit, *rest):
+        seen.append(stale.is_dir())  # the start's sweep spared it: its claim was held
+        dying.close()  # the dying worker is gone now
+
+    summary = run_study(resolve_study(path), PIPELINE, workspace, on_event=on_event)
+    assert seen and seen[0] and summary.count("cached") == 9
+    assert not stale.exists()
+
+
 def test_status_names_the_process_computing_a_unit_and_its_progress(tmp_path, capsys):
     from roughnav.progress import ProgressFile
 

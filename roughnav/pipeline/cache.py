@@ -3,7 +3,7 @@
 Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
     units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
-    units/<stage>/.tmp-<key16>-...    a unit in flight (removed on failure, swept on start)
+    units/<stage>/.tmp-<key16>-...    in flight (removed on failure; swept as runs start, end)
     claims/<key16>.lock               held (flock) by the process computing the unit
     resume/<key16>.pt, .json          a long unit's mid-run state and whose it is
     failures/<key16>.json             the traceback of a failed unit

@@ -303,6 +303,9 @@ def run_study(
             future.cancel()
         if own_pool:
             shutdown(pool, closer)
+        # again at the end: a killed run's dying workers may still have held their claims at
+        # the start, and the staging they left would otherwise stay until the next run
+        workspace.sweep()
         summary.seconds = time.perf_counter() - start
         if tracking and own_tracking:
             from roughnav.tracking import end_run
