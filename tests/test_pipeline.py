@@ -1087,6 +1087,23 @@ def test_study_run_can_be_restricted_to_some_methods(tmp_path, capsys):
     assert "--seed 7 is not a seed of tiny (use 0, 1)" in capsys.readouterr().err
 
 
+def test_study_run_threads_sets_each_units_threads_and_keeps_its_key(tmp_path, capsys):
+    path = write_study(tmp_path, TINY)
+    workspace = tmp_path / "ws"
+    args = ["study", "run", str(path), "--workspace", str(workspace), "--json"]
+    assert main([*args, "--method", "random", "--seed", "0", "--threads", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["units"]["computed"] == 2
+    study = resolve_study(path)
+    unit = next(u for u in expand(study, PIPELINE) if u.name.startswith("evaluate/random"))
+    assert Workspace(workspace).manifest(unit)["provenance"]["threads"] == 1
+    assert main([*args, "--method", "random", "--seed", "0", "--threads", "2"]) == 0
+    assert json.loads(capsys.readouterr().out)["units"]["cached"] == 2  # threads: not in keys
+    assert main([*args, "--threads", "0"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--threads" in err
+    assert "greater than or equal to 1" in err
+
+
 @pytest.mark.slow
 def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, monkeypatch):
     doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}])

@@ -112,6 +112,13 @@ def run(
     profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     executor: str = typer.Option("local", "--executor", help="local | dask."),
     workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    threads: int | None = typer.Option(
+        None,
+        "--threads",
+        min=1,
+        help="torch threads per unit (default: the study's execution.threads, else the cores"
+        " this process may use / workers); does not change results' keys.",
+    ),
     address: str | None = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT."),
     force: list[str] | None = typer.Option(
         None, "--force", help="Recompute a stage (and the stages after it); repeatable."
@@ -135,7 +142,7 @@ def run(
     from roughnav.pipeline import run_study
 
     path, study, pipeline = _load(name, profile)
-    study = narrowed(study, method, seed)
+    study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
         summary = run_study(
@@ -167,6 +174,14 @@ def run(
             typer.echo(f"{summary.statuses[unit]}: {unit}: {last}")
     if summary.failed or counts["blocked"]:
         raise typer.Exit(1)
+
+
+def with_threads(study: Any, threads: int | None) -> Any:
+    """The study with its torch threads per unit set by --threads, where given."""
+    if threads is None:
+        return study
+    execution = study.execution.model_copy(update={"threads": threads})
+    return study.model_copy(update={"execution": execution})
 
 
 def narrowed(study: Any, methods: list[str] | None, seeds: list[int] | None) -> Any:
