@@ -253,7 +253,11 @@ def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_inter
         deadline = time.time() + 300
         while time.time() < deadline:  # one trial done, the next one training
             if journal.exists():
-                trials = _load(journal).trials
+                try:
+                    trials = _load(journal).trials
+                except KeyError:  # the file is there, the study's record not yet (CI, s25)
+                    time.sleep(0.2)
+                    continue
                 states = [t.state.name for t in trials]
                 # Training: its params are suggested (a trial is RUNNING a moment before).
                 training = any(t.state.name == "RUNNING" and t.params for t in trials)
