@@ -126,6 +126,42 @@ def test_default_threads_follow_the_affinity_mask_not_the_machine():
     assert _threads(study, workers=1) == len(mask)
 
 
+def test_a_busy_machine_gets_a_threads_hint_unless_the_threads_fit_or_were_chosen(monkeypatch):
+    from roughnav.pipeline import runner
+
+    study = resolve_study(ROOT / "studies" / "smoke.yaml")
+    monkeypatch.setattr(runner, "available_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.1, 2.0, 2.0))  # another study's 2 units
+    hint = runner.oversubscription_warning(study, workers=1)
+    assert hint and "load average 2.1 on 2 cores" in hint and "--threads 1" in hint
+    assert runner.oversubscription_warning(study, workers=2) is None  # 1 thread a unit
+    chosen = study.model_copy(
+        update={"execution": study.execution.model_copy(update={"threads": 2})}
+    )
+    assert runner.oversubscription_warning(chosen, workers=1) is None
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.5, 0.5))  # an idle machine
+    assert runner.oversubscription_warning(study, workers=1) is None
+
+
+def test_study_run_says_the_threads_hint_once_and_only_when_a_unit_computes(
+    tmp_path, capsys, monkeypatch
+):
+    from roughnav.pipeline import runner
+
+    monkeypatch.setattr(runner, "available_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.1, 2.0, 2.0))
+    doc = tiny_with(methods=[{"name": "random"}], seeds=[0, 1], execution={})  # default threads
+    path = write_study(tmp_path, doc)
+    args = ["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "--quiet"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert err.count("roughnav: warning: load average 2.1 on 2 cores") == 1
+    assert main(args) == 0  # every unit cached: nothing to oversubscribe
+    assert "warning" not in capsys.readouterr().err
+    assert main([*args, "--threads", "1", "--force", "evaluate"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
 def test_shared_training_is_one_unit():
     study = resolve_study(ROOT / "studies" / "ablation.yaml", "quick")
     counts = unit_counts(expand(study, PIPELINE))
@@ -260,8 +296,10 @@ def test_a_study_run_without_a_tty_prints_plain_lines_per_unit(tmp_path, capsys,
     )
     starts = [line for line in err.splitlines() if " started " in line]
     assert len(starts) == (0 if quiet else len(units))
-    if quiet:
-        assert len(err.strip().splitlines()) == len(units)
+    if quiet:  # a busy machine's threads hint is a line of its own, said at most once
+        lines = err.strip().splitlines()
+        hints = [line for line in lines if line.startswith("roughnav: warning: load average")]
+        assert len(hints) <= 1 and len(lines) - len(hints) == len(units)
     # Library chatter stays out of the way.
     assert "pybullet build time" not in err and "Creating initial MLflow" not in err
 

@@ -140,13 +140,24 @@ def run(
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
     from roughnav.cli.display import make_display
     from roughnav.pipeline import run_study
+    from roughnav.pipeline.runner import oversubscription_warning
 
     path, study, pipeline = _load(name, profile)
     study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
+    # Said once a unit starts computing: a run whose units are all cached needs no threads.
+    hint = oversubscription_warning(study, workers) if executor == "local" else None
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
+
+        def on_event(kind: str, unit: Any, *rest: Any) -> None:
+            nonlocal hint
+            if kind == "started" and hint:
+                display.message(f"roughnav: warning: {hint}")
+                hint = None
+            display(kind, unit, *rest)
+
         summary = run_study(
-            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=display
+            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=on_event
         )
     counts = {s: summary.count(s) for s in ("computed", "cached", "failed", "blocked")}
     if as_json:

@@ -130,6 +130,27 @@ def _threads(study: Study, workers: int) -> int:
     return max(1, available_cores() // max(workers, 1))
 
 
+def oversubscription_warning(study: Study, workers: int) -> str | None:
+    """A hint when other processes already keep this machine's cores busy and the default
+    torch threads per unit would oversubscribe them (None when they would not, or when the
+    threads were chosen)."""
+    threads = _threads(study, workers)
+    if study.execution.threads or threads == 1:
+        return None
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average on this platform
+        return None
+    cores = available_cores()
+    if load < 1.0 or load + workers * threads <= cores + 0.5:
+        return None
+    return (
+        f"load average {load:.1f} on {cores} cores: {workers} worker(s) x {threads} torch "
+        "threads would oversubscribe them, and oversubscribed torch threads wait on each "
+        "other (README, Executors); pass --threads 1"
+    )
+
+
 def _discard(workspace: Workspace, unit: Unit) -> None:
     workspace.clear_resume(unit)  # forced: start over, not resume
     folder = workspace.unit_dir(unit)
