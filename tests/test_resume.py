@@ -160,6 +160,53 @@ def test_resuming_her_is_refused_for_the_continuous_env(tmp_path):
         train_her([generate_maze(5, 0)], _her_config(env="continuous"), resume=Resume(tmp_path))
 
 
+@pytest.mark.slow
+def test_a_map_planner_run_resumed_mid_run_gives_the_uninterrupted_runs_bits(tmp_path):
+    from roughnav.baselines.entry import run_map_planner_training
+    from roughnav.baselines.mapplanner import load_map_planner, map_planner_config
+    from roughnav.baselines.mapplanner import train_map_planner as train
+    from roughnav.baselines.mapplanner.train import RESUME_KIND
+
+    # Smoke: 600 steps of 20-step episodes, updates from step 100, two mazes every 2 episodes.
+    mazes = [generate_maze(5, 0), generate_maze(5, 1)]
+    config = map_planner_config("smoke", switch_every=2)
+    whole = train(mazes, config)
+    path = tmp_path / "map-planner-resume.pt"
+
+    def interrupt(step: int, total: int, row: dict, at: int = 450) -> None:
+        if step == at:
+            raise Interrupted
+
+    saver = SaveAt(path, 15)  # asked at each episode's end: the 15th ends at step 300
+    saver.kind = RESUME_KIND
+    with pytest.raises(Interrupted):
+        train(mazes, config, progress=interrupt, resume=saver)
+    assert path.is_file()
+    summary = run_map_planner_training(config, mazes, tmp_path, resume=path)
+    assert summary["runtime"]["resumed_from_step"] == 300 and not path.exists()
+    resumed = load_map_planner(summary["checkpoint"])
+    np.testing.assert_equal(resumed.history, whole.history)  # NaN losses before updates
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
+    for key, pool in whole.pools.items():  # the landmark buffer is drawn from the replay
+        np.testing.assert_array_equal(pool, resumed.pools[key])
+    saver = SaveAt(path, 1)  # a file of this run, taken up by a run with another lr
+    saver.kind = RESUME_KIND
+    with pytest.raises(Interrupted):
+        train(mazes, config, progress=lambda *a: interrupt(*a, at=30), resume=saver)
+    other = map_planner_config("smoke", switch_every=2, lr=5e-4)
+    with pytest.raises(RoughnavError, match="written by another training run .*config"):
+        train(mazes, other, resume=Resume(path, kind=RESUME_KIND))
+
+
+def test_resuming_map_planner_is_refused_for_the_continuous_env(tmp_path):
+    from roughnav.baselines.mapplanner import map_planner_config, train_map_planner
+
+    config = map_planner_config("smoke", env="continuous")
+    with pytest.raises(RoughnavError, match="discrete env"):
+        train_map_planner([generate_maze(5, 0)], config, resume=Resume(tmp_path / "r.pt"))
+
+
 def _untimed_cvae(history):
     return [{k: v for k, v in row.items() if k != "train/epoch_s"} for row in history]
 

@@ -13,6 +13,7 @@ from typing import Any
 from roughnav.baselines.her import HERConfig, save_her, train_her
 from roughnav.baselines.her_resume import KIND as HER_RESUME_KIND
 from roughnav.baselines.mapplanner import MapPlannerConfig, save_map_planner, train_map_planner
+from roughnav.baselines.mapplanner.train import RESUME_KIND as MAP_PLANNER_RESUME_KIND
 from roughnav.learned.precision import runtime_info
 from roughnav.learned.resume import Resume
 from roughnav.maze.specs import as_mazes
@@ -61,10 +62,19 @@ def run_map_planner_training(
     out_dir: str | os.PathLike[str],
     progress: Progress | None = None,
     name: str = "map-planner",
+    resume: str | os.PathLike[str] | Resume | None = None,
+    resume_every_s: float = 600.0,
 ) -> dict[str, Any]:
-    """Train Map Planner's UVFA with HER on the mazes' true states; write ``name``.pt."""
+    """Train Map Planner's UVFA with HER on the mazes' true states; write ``name``.pt.
+
+    ``resume``: as for ``run_her_training`` (discrete env only)."""
     mazes = as_mazes(maze_specs)
-    result = train_map_planner(mazes, config, progress=progress)
+    state = resume
+    if resume is not None and not isinstance(resume, Resume):
+        state = Resume(resume, resume_every_s, kind=MAP_PLANNER_RESUME_KIND)
+    result = train_map_planner(mazes, config, progress=progress, resume=state)
     # Map Planner's UVFA is a small MLP on true states: float32 everywhere.
     checkpoint = save_map_planner(result, Path(out_dir) / f"{name}.pt")
-    return _summary(checkpoint, result.history, "float32")
+    summary = _summary(checkpoint, result.history, "float32")
+    summary["runtime"]["resumed_from_step"] = result.resumed_from
+    return summary

@@ -159,8 +159,9 @@ class Execution(Strict):
     threads: Annotated[int, Field(gt=0)] | None = None
     """torch threads per unit (default: the machine's cores / workers)."""
     resume_every_s: Annotated[float, Field(gt=0)] = 600.0
-    """Seconds between a long unit's mid-run state writes (a controller's or HER's training,
-    discrete env): a killed run takes up its last state instead of starting over."""
+    """Seconds between a long unit's mid-run state writes (a controller's, HER's, Map
+    Planner's or the CVAE's training, discrete env): a killed run takes up its last state
+    instead of starting over."""
 
 
 class SearchParam(Strict):

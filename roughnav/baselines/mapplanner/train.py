@@ -5,6 +5,11 @@ episodes; a sampled transition's goal is, with proportion k/(k+1), a state achie
 the same episode ('future'). Reward -1 unless the next achieved state is within the threshold
 of the goal (then 0 and terminal). Double-DQN targets are clipped to [-1/(1-gamma), 0].
 The checkpoint keeps a pool of achieved goals per training maze: the landmark buffer.
+
+A ``Resume`` (discrete env) takes the run's whole state at an episode's end every so often:
+the UVFA, its target, Adam, the replay, the generator and the counters; a rerun that finds
+it takes up from there to the bit (``tests/test_resume.py``). The tile world holds nothing
+between episodes; the continuous env's pybullet state is not saved.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ import torch.nn.functional as F
 
 from roughnav.baselines.mapplanner.config import MapPlannerConfig
 from roughnav.baselines.mapplanner.uvfa import UVFA, normalise
+from roughnav.errors import RoughnavError
 from roughnav.learned.controller.dqn import double_dqn_targets, soft_update
+from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
 from roughnav.maze.core import Cell
@@ -31,6 +38,11 @@ from roughnav.sim.renderer import cell_centre
 from roughnav.storage import atomic_torch_save, load_checkpoint
 
 Progress = Callable[[int, int, dict[str, float]], None]
+
+#: The kind Map Planner resume files carry (``roughnav.learned.resume.Resume``).
+RESUME_KIND = "map-planner-resume"
+#: The replay's arrays and counters a resume file keeps.
+REPLAY_FIELDS = ("states", "actions", "goals", "mazes", "size", "_next")
 
 
 class TileWorld:
@@ -139,6 +151,8 @@ class MapPlannerTrainResult:
     pools: dict[str, np.ndarray]
     mazes: list[str]
     history: list[dict[str, float]] = field(default_factory=list)
+    resumed_from: int = 0
+    """The env step a resumed run took up from (0: it started afresh)."""
 
 
 def _greedy(network: UVFA, states: np.ndarray, goals: np.ndarray, maze: Maze) -> np.ndarray:
@@ -150,14 +164,34 @@ def _greedy(network: UVFA, states: np.ndarray, goals: np.ndarray, maze: Maze) ->
 
 
 def train_map_planner(
-    mazes: Sequence[Maze], config: MapPlannerConfig, progress: Progress | None = None
+    mazes: Sequence[Maze],
+    config: MapPlannerConfig,
+    progress: Progress | None = None,
+    resume: Resume | None = None,
 ) -> MapPlannerTrainResult:
-    """Train the UVFA on the mazes (alternating every switch_every episodes); seeded."""
+    """Train the UVFA on the mazes (alternating every switch_every episodes); seeded.
+
+    ``resume`` (discrete env only): where the run's state is written every so often and
+    taken up from by a rerun; removed when training ends."""
+    if resume is not None and config.env != "discrete":
+        raise RoughnavError("map-planner resume: discrete env only (pybullet state is not saved)")
     with deterministic_torch(threads=torch.get_num_threads()):
-        return _train(list(mazes), config, progress)
+        result = _train(list(mazes), config, progress, resume)
+    if resume is not None:
+        resume.clear()
+    return result
 
 
-def _train(mazes: list[Maze], config: MapPlannerConfig, progress: Progress | None) -> Any:
+def _identity(mazes: list[Maze], config: MapPlannerConfig) -> dict[str, Any]:
+    return {"config": config.to_dict(), "mazes": [m.digest for m in mazes]}
+
+
+def _train(
+    mazes: list[Maze],
+    config: MapPlannerConfig,
+    progress: Progress | None,
+    resume: Resume | None = None,
+) -> Any:
     rng = np.random.default_rng([config.seed, 17])
     torch.manual_seed(config.seed)
     worlds = [make_world(m, config.env) for m in mazes]
@@ -169,6 +203,20 @@ def _train(mazes: list[Maze], config: MapPlannerConfig, progress: Progress | Non
     history: list[dict[str, float]] = []
     successes: list[float] = []
     steps, episode, last_loss = 0, 0, float("nan")
+    identity = _identity(mazes, config)
+    saved = resume.load(identity) if resume is not None else None
+    if saved is not None:
+        network.load_state_dict(saved["network"])
+        target.load_state_dict(saved["target"])
+        optimiser.load_state_dict(saved["optimiser"])
+        for name in REPLAY_FIELDS:
+            value = saved["replay"][name]
+            setattr(replay, name, value.numpy() if torch.is_tensor(value) else int(value))
+        rng.bit_generator.state = saved["rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        history, successes = list(saved["history"]), list(saved["successes"])
+        steps, episode, last_loss = int(saved["steps"]), int(saved["episode"]), saved["loss"]
+    resumed_from = steps
     report_every = max(config.total_steps // 20, 1)
     while steps < config.total_steps:
         m = (episode // config.switch_every) % len(mazes)
@@ -204,6 +252,26 @@ def _train(mazes: list[Maze], config: MapPlannerConfig, progress: Progress | Non
         replay.add(states, actions, goal, m)
         successes.append(float(success))
         episode += 1
+        if resume is not None and steps < config.total_steps and resume.due():
+            state = {
+                "network": network.state_dict(),
+                "target": target.state_dict(),
+                "optimiser": optimiser.state_dict(),
+                # Tensors, not numpy arrays: resume files load with weights_only=True.
+                "replay": {
+                    n: torch.from_numpy(v) if isinstance(v, np.ndarray) else v
+                    for n in REPLAY_FIELDS
+                    for v in [getattr(replay, n)]
+                },
+                "rng": rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(),
+                "history": history,
+                "successes": successes,
+                "steps": steps,
+                "episode": episode,
+                "loss": last_loss,
+            }
+            resume.save(identity, state)
     pools = {}
     for m, maze in enumerate(mazes):
         achieved = replay.states[: replay.size][replay.mazes[: replay.size] == m, :, :2]
@@ -212,7 +280,8 @@ def _train(mazes: list[Maze], config: MapPlannerConfig, progress: Progress | Non
         pools[maze.digest] = achieved[np.sort(keep)]
     for world in worlds:
         world.close()
-    return MapPlannerTrainResult(network, config, pools, [m.name for m in mazes], history)
+    names = [m.name for m in mazes]
+    return MapPlannerTrainResult(network, config, pools, names, history, resumed_from)
 
 
 def _update(

@@ -44,17 +44,16 @@ def train(
         if spec["env"] == "continuous" and component == "map-planner":
             changes.setdefault("threshold", 0.3)
         config = component_config(component, spec["config"], changes)
-        if component == "her":  # a killed run takes up its last state (discrete env)
-            summary = run_her_training(
-                config,
-                mazes,
-                out,
-                progress=context.get("progress"),
-                resume=context.get("resume") if spec["env"] == "discrete" else None,
-                resume_every_s=context.get("resume_every_s", 600.0),
-            )
-        else:
-            summary = run_map_planner_training(config, mazes, out, progress=context.get("progress"))
+        # A killed run takes up its last state (discrete env).
+        run = run_her_training if component == "her" else run_map_planner_training
+        summary = run(
+            config,
+            mazes,
+            out,
+            progress=context.get("progress"),
+            resume=context.get("resume") if spec["env"] == "discrete" else None,
+            resume_every_s=context.get("resume_every_s", 600.0),
+        )
     else:
         raise RoughnavError(f"unknown component {component!r}")
     return trained_result(summary)
