@@ -783,8 +783,7 @@ def test_units_holding_mid_run_state_start_after_those_that_would_lose_everythin
     workspace = Workspace(tmp_path / "ws")
     trains = [u for u in expand(study, PIPELINE) if u.stage == "train"]
     assert len(trains) == 2  # map-planner, seeds 0 and 1, in that order
-    workspace.resume_path(trains[0]).parent.mkdir(parents=True)
-    workspace.resume_path(trains[0]).write_bytes(b"mid-run state")
+    _cut_map_planner_training(trains[0], workspace.resume_path(trains[0]))  # state at step 40
     started = []
 
     def hear(kind, unit, finished, total, detail):
@@ -794,6 +793,33 @@ def test_units_holding_mid_run_state_start_after_those_that_would_lose_everythin
     summary = run_study(study, PIPELINE, workspace, track=False, on_event=hear, targets=("train",))
     assert not summary.failed
     assert started == [trains[1].name, trains[0].name]
+    assert workspace.manifest(trains[0])["runtime"]["resumed_from_step"] == 40  # taken up
+
+
+class _Cut(Exception):
+    pass
+
+
+def _cut_map_planner_training(unit, path: Path) -> None:
+    """Leave the mid-run state a Map Planner unit killed at step 60 would leave."""
+    from roughnav.baselines.mapplanner.train import RESUME_KIND, train_map_planner
+    from roughnav.learned.resume import Resume
+    from roughnav.pipeline.registry import component_config, resolve_mazes
+
+    spec = unit.spec
+    config = component_config(
+        "map-planner", spec["config"], {**spec["changes"], "env": spec["env"]}
+    )
+
+    def cut(step: int, total: int, row: dict) -> None:
+        if step == 60:  # 20-step episodes: the last state written is step 40's
+            raise _Cut
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with pytest.raises(_Cut):
+        train_map_planner(
+            resolve_mazes(spec["mazes"]), config, cut, Resume(path, 0.0, kind=RESUME_KIND)
+        )
 
 
 @pytest.mark.parametrize("stored", [False, True])
