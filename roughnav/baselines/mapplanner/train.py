@@ -182,6 +182,10 @@ def train_map_planner(
     return result
 
 
+def _tensor_or_int(value: np.ndarray | int) -> torch.Tensor | int:
+    return torch.from_numpy(value) if isinstance(value, np.ndarray) else value
+
+
 def _identity(mazes: list[Maze], config: MapPlannerConfig) -> dict[str, Any]:
     return {"config": config.to_dict(), "mazes": [m.digest for m in mazes]}
 
@@ -258,11 +262,7 @@ def _train(
                 "target": target.state_dict(),
                 "optimiser": optimiser.state_dict(),
                 # Tensors, not numpy arrays: resume files load with weights_only=True.
-                "replay": {
-                    n: torch.from_numpy(v) if isinstance(v, np.ndarray) else v
-                    for n in REPLAY_FIELDS
-                    for v in [getattr(replay, n)]
-                },
+                "replay": {n: _tensor_or_int(getattr(replay, n)) for n in REPLAY_FIELDS},
                 "rng": rng.bit_generator.state,
                 "torch_rng": torch.get_rng_state(),
                 "history": history,
