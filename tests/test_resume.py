@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from roughnav.bench.bits import sampling_generator, short_controller_config
 from roughnav.errors import RoughnavError
-from roughnav.learned.controller import CONTROLLER_CONFIGS, train_controller, with_changes
+from roughnav.learned.controller import train_controller, with_changes
 from roughnav.learned.controller.resume import Resume
-from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.maze import generate_maze
 
 
@@ -30,30 +31,12 @@ class Interrupted(Exception):
 
 
 def _config(**changes):
-    base = dict(
-        total_steps=150,
-        learning_starts=40,
-        batch_size=8,
-        update_every=2,
-        target_period=30,
-        pool_refresh=50,
-        pool_size=2,
-        eval_every=50,
-        eval_tasks=6,
-        episode_length=5,
-        relabel_proportion=0.5,
-        hindsight=0.5,
-        switch_every=3,
-        pred=True,
-        precision="float32",
-    )
-    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+    base = dict(relabel_proportion=0.5, hindsight=0.5)
+    return short_controller_config(**{**base, **changes})
 
 
 def _generator():
-    torch.manual_seed(0)
-    config = replace(CVAE_CONFIGS["default"], decode_at_zero=False)  # z sampled: pools differ
-    return CVAEGenerator(CVAE(config.arch), config)
+    return sampling_generator()
 
 
 def _untimed(history):

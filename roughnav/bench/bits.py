@@ -52,12 +52,11 @@ def _her_digest(mazes: list[Any]) -> str:
     return state_digest(train_her(mazes, config).policy)
 
 
-def _controller_digest(mazes: list[Any]) -> str:
-    from roughnav.learned.controller import CONTROLLER_CONFIGS, train_controller, with_changes
-    from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+def short_controller_config(**changes: Any) -> Any:
+    """The ``quick`` controller config cut to 150 steps on tiny batches (``changes`` on top)."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
 
-    config = with_changes(
-        CONTROLLER_CONFIGS["quick"],
+    base = dict(
         total_steps=150,
         learning_starts=40,
         batch_size=8,
@@ -72,9 +71,23 @@ def _controller_digest(mazes: list[Any]) -> str:
         pred=True,
         precision="float32",
     )
+    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+
+
+def sampling_generator() -> Any:
+    """An untrained CVAE generator, seeded (torch seed 0), that samples z for each landmark."""
+    from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+
     torch.manual_seed(0)
-    cvae = replace(CVAE_CONFIGS["default"], decode_at_zero=False)
-    generator = CVAEGenerator(CVAE(cvae.arch), cvae)
+    cvae = replace(CVAE_CONFIGS["default"], decode_at_zero=False)  # z sampled: pools differ
+    return CVAEGenerator(CVAE(cvae.arch), cvae)
+
+
+def _controller_digest(mazes: list[Any]) -> str:
+    from roughnav.learned.controller import train_controller
+
+    config = short_controller_config()
+    generator = sampling_generator()
     return state_digest(train_controller(mazes, config, generator=generator).network)
 
 
