@@ -158,6 +158,8 @@ def test_study_run_says_the_threads_hint_once_and_only_when_a_unit_computes(
     assert err.count("roughnav: warning: load average 2.1 on 2 cores") == 1
     assert main(args) == 0  # every unit cached: nothing to oversubscribe
     assert "warning" not in capsys.readouterr().err
+    assert main([*args, "--force", "report"]) == 0  # the report alone runs no torch
+    assert "warning" not in capsys.readouterr().err
     assert main([*args, "--threads", "1", "--force", "evaluate"]) == 0
     assert "warning" not in capsys.readouterr().err
 

@@ -140,18 +140,19 @@ def run(
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
     from roughnav.cli.display import make_display
     from roughnav.pipeline import run_study
-    from roughnav.pipeline.runner import oversubscription_warning
+    from roughnav.pipeline.runner import THREADLESS_STAGES, oversubscription_warning
 
     path, study, pipeline = _load(name, profile)
     study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
-    # Said once a unit starts computing: a run whose units are all cached needs no threads.
+    # Said once a unit that runs torch starts computing: a run whose units are all cached (or
+    # whose only computed unit is the report) needs no threads.
     hint = oversubscription_warning(study, workers) if executor == "local" else None
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
 
         def on_event(kind: str, unit: Any, *rest: Any) -> None:
             nonlocal hint
-            if kind == "started" and hint:
+            if kind == "started" and hint and unit.stage not in THREADLESS_STAGES:
                 display.message(f"roughnav: warning: {hint}")
                 hint = None
             display(kind, unit, *rest)

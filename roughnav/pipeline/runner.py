@@ -130,6 +130,10 @@ def _threads(study: Study, workers: int) -> int:
     return max(1, available_cores() // max(workers, 1))
 
 
+#: Stages whose units run no torch, so their threads never matter (the threads hint skips them).
+THREADLESS_STAGES = ("report",)
+
+
 def oversubscription_warning(study: Study, workers: int) -> str | None:
     """A hint when other processes already keep this machine's cores busy and the default
     torch threads per unit would oversubscribe them (None when they would not, or when the
