@@ -19,9 +19,13 @@ import hashlib
 import os
 import time
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
+
+if TYPE_CHECKING:
+    from roughnav.learned.controller.config import ControllerConfig
+    from roughnav.learned.cvae.train import CVAEGenerator
 
 #: The variables that pick torch's CPU kernels (each changes the bits when set lower).
 KERNEL_VARIABLES = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_CBWR")
@@ -52,7 +56,7 @@ def _her_digest(mazes: list[Any]) -> str:
     return state_digest(train_her(mazes, config).policy)
 
 
-def short_controller_config(**changes: Any) -> Any:
+def short_controller_config(**changes: Any) -> ControllerConfig:
     """The ``quick`` controller config cut to 150 steps on tiny batches (``changes`` on top)."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
 
@@ -74,7 +78,7 @@ def short_controller_config(**changes: Any) -> Any:
     return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
 
 
-def sampling_generator() -> Any:
+def sampling_generator() -> CVAEGenerator:
     """An untrained CVAE generator, seeded (torch seed 0), that samples z for each landmark."""
     from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
 
