@@ -425,6 +425,22 @@ def test_sweeping_spares_the_staging_of_a_unit_another_process_is_computing(tmp_
     assert workspace.sweep() == 1 and not live.exists()
 
 
+def test_sweeping_drops_the_progress_records_of_units_no_process_computes(tmp_path):
+    study = resolve_study(write_study(tmp_path, TINY))
+    workspace = Workspace(tmp_path / "ws")
+    busy, orphan = expand(study, PIPELINE)[:2]
+    for unit in (busy, orphan):
+        workspace.progress_path(unit).parent.mkdir(parents=True, exist_ok=True)
+        workspace.progress_path(unit).write_text('{"done": 1, "total": 2}')
+    with workspace.claim(busy.short) as held:
+        assert held
+        workspace.sweep()
+        assert workspace.progress_path(busy).is_file()  # its worker is still writing it
+        assert not workspace.progress_path(orphan).exists()  # left by a killed run
+    workspace.sweep()
+    assert not workspace.progress_path(busy).exists()
+
+
 def test_staging_still_claimed_when_a_run_starts_is_swept_when_it_ends(finished):
     """A killed run's worker may still be dying (its claim held) when the next run sweeps."""
     import contextlib

@@ -190,8 +190,8 @@ class Workspace:
             os.close(fd)
 
     def sweep(self) -> int:
-        """Remove staging folders left by killed runs (not those of units another process
-        is computing now: their claim is held); how many."""
+        """Remove staging folders and progress records left by killed runs (not those of
+        units another process is computing now: their claim is held); how many folders."""
         n = 0
         for path in (self.root / "units").glob("*/.tmp-*"):
             short = path.name.split("-")[1]
@@ -199,6 +199,10 @@ class Workspace:
                 if free:
                     shutil.rmtree(path, ignore_errors=True)
                     n += 1
+        for path in (self.root / "progress").glob("*.json"):
+            with self.claim(path.stem, wait=False) as free:
+                if free:  # a killed unit's last record: `study status` would show it running
+                    path.unlink(missing_ok=True)
         return n
 
     def run_record_path(self, study: str, profile: str) -> Path:
