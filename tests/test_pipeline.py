@@ -702,6 +702,18 @@ def _edited(*edited):
     return fingerprint
 
 
+def _edited_module(module):
+    from roughnav.pipeline.fingerprint import code_fingerprint
+
+    def fingerprint(packages, run):
+        digests = code_fingerprint(packages, run)
+        if module in digests:
+            digests[module] = "edited"
+        return digests
+
+    return fingerprint
+
+
 def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(finished, tmp_path):
     from roughnav.pipeline.adopt import adopt
 
@@ -796,6 +808,122 @@ def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, ca
     assert [o["key"] for o in workspace.resume_owners()] == [new.key]
 
 
+# -- workspace garbage collection -------------------------------------------------------------
+def _edited_digest(*entries):
+    """gc's view of this checkout after an edit of the named code ('roughnav/evaluation',
+    a stage module)."""
+    from roughnav.pipeline.gc import current_code_digest
+
+    return lambda entry: "edited" if entry in entries else current_code_digest(entry)
+
+
+def test_gc_removes_exactly_the_units_an_edit_leaves_unreachable(finished, tmp_path, capsys):
+    from roughnav.pipeline.gc import collect, plan
+
+    path, original, _ = finished
+    shutil.copytree(original.root / "units", tmp_path / "ws" / "units")
+    workspace, study = Workspace(tmp_path / "ws"), resolve_study(path)
+    assert plan(workspace) == []  # every unit is this checkout's
+    assert main(["workspace", "gc", "--workspace", str(workspace.root), "--yes"]) == 0
+    assert "nothing to remove" in capsys.readouterr().out
+    # After an edit of roughnav/evaluation, the units whose keys it changes are garbage.
+    before, after = _keys(study), _keys(study, _edited("evaluation"))
+    rekeyed = {name for name in before if before[name] != after[name]}
+    assert {n.split("/")[0] for n in rekeyed} == {"evaluate", "report"}
+    stale = plan(workspace, _edited_digest("roughnav/evaluation"))
+    assert sorted(item.name for item in stale) == sorted(rekeyed)
+    reasons = {item.name: item.reason for item in stale}
+    assert all(reasons[n] == "code of roughnav/evaluation changed" for n in rekeyed if "eval" in n)
+    # An edit of the train stage's module, which the evaluate stage does not declare, makes
+    # the trainings garbage and, through their keys, the evaluations and report after them.
+    stage = "roughnav.pipeline.stages.train"
+    moved = _keys(study, _edited_module(stage))
+    downstream = {name for name in before if before[name] != moved[name]}
+    found = {item.name: item.reason for item in plan(workspace, _edited_digest(stage))}
+    assert set(found) == downstream and any(n.startswith("evaluate/") for n in downstream)
+    assert {n for n, r in found.items() if r == f"code of {stage} changed"} == {
+        n for n in downstream if n.startswith("train/")
+    }
+    assert all(" is removed" in r for n, r in found.items() if not n.startswith("train/"))
+    removed = collect(workspace, stale)
+    assert len(removed) == len(stale) and not list(workspace.root.glob("units/*/.tmp-*"))
+    # What stays is intact and cached; what went is computed again, and nothing else.
+    summary = run_study(study, PIPELINE, workspace)
+    assert {n for n, s in summary.statuses.items() if s == "computed"} == rekeyed
+    assert {n for n, s in summary.statuses.items() if s == "cached"} == set(before) - rekeyed
+
+
+def test_gc_after_adopt_keeps_the_adopted_units_and_frees_only_unshared_bytes(finished, tmp_path):
+    from roughnav.pipeline.adopt import adopt
+    from roughnav.pipeline.gc import collect, plan, size
+
+    path, original, _ = finished
+    shutil.copytree(original.root / "units", tmp_path / "ws" / "units")
+    workspace, study, edited = (
+        Workspace(tmp_path / "ws"),
+        resolve_study(path),
+        _edited("evaluation"),
+    )
+    adopted = adopt(study, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited)
+    assert sum(a.adopted for a in adopted) == 7
+    stale = plan(workspace, _edited_digest("roughnav/evaluation"))
+    assert {item.short for item in stale} == {a.old_key[:16] for a in adopted}
+    folders = [p for item in stale for p in item.paths]
+    apparent = sum(f.stat().st_size for d in folders for f in d.rglob("*") if f.is_file())
+    assert 0 < size(stale) < apparent  # the adopted units hard-link the old results
+    collect(workspace, stale)
+    assert adopt(study, PIPELINE, workspace, {"roughnav/evaluation"}, fingerprint=edited) == []
+    assert all(workspace.manifest(u) for u in expand(study, PIPELINE, edited))
+
+
+def test_gc_takes_stale_or_stored_mid_run_states_and_spares_claimed_or_unowned_ones(
+    tmp_path, capsys
+):
+    from roughnav.pipeline.gc import collect, plan
+    from roughnav.pipeline.worker import unit_payload
+
+    study = resolve_study(write_study(tmp_path, TINY))
+    workspace = Workspace(tmp_path / "ws")
+    units = expand(study, PIPELINE)
+    old = {u.name: u for u in expand(study, PIPELINE, _edited("baselines"))}
+    stale = next(u for u in units if u.stage == "train")  # Map Planner's: baselines code
+    current, unowned, stored, ancient = [u for u in units if u.stage == "evaluate"][:4]
+    (workspace.root / "resume").mkdir(parents=True)
+    for unit in (stale, current, unowned, stored):
+        workspace.resume_path(unit).write_bytes(b"state")
+    workspace.write_resume_owner(stale, unit_payload(old[stale.name]))  # older code's deps
+    workspace.write_resume_owner(current, unit_payload(current))
+    workspace.write_resume_owner(stored, unit_payload(stored))
+    staging = workspace.staging_dir(stored)  # the unit was stored after its last state write
+    workspace.commit(stored, staging, unit_payload(stored))
+    # A unit whose numeric library differs from the installed one is stale too.
+    payload = unit_payload(ancient)
+    payload["deps"] = {**ancient.deps, "libraries": {**ancient.deps["libraries"], "torch": "0.1"}}
+    workspace.commit(ancient, workspace.staging_dir(ancient), payload)
+    with workspace.claim(stale.short):  # a process computes it now: it stays
+        assert {i.short for i in plan(workspace)} == {stored.short, ancient.short}
+    found = {item.short: item for item in plan(workspace)}
+    assert set(found) == {stale.short, stored.short, ancient.short}
+    assert found[stale.short].reason == "code of roughnav/baselines changed"
+    assert found[stored.short].reason == "its unit is stored"
+    assert found[ancient.short].reason.startswith("torch 0.1 (installed: ")
+    code = main(["workspace", "gc", "--workspace", str(workspace.root), "--dry-run"])
+    assert code == 0 and "would remove 1 units and 2 mid-run states" in capsys.readouterr().out
+    assert main(["workspace", "gc", "--workspace", str(workspace.root), "--yes", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert {r["short"] for r in record["removed"]} == set(found)
+    assert sorted(p.name for p in (workspace.root / "resume").iterdir()) == sorted(
+        [f"{current.short}.pt", f"{current.short}.json", f"{unowned.short}.pt"]
+    )
+    assert workspace.manifest(stored) and workspace.manifest(ancient) is None
+    assert collect(workspace, plan(workspace)) == []
+
+
+def test_gc_names_a_folder_that_is_not_a_workspace(tmp_path, capsys):
+    assert main(["workspace", "gc", "--workspace", str(tmp_path / "none"), "--dry-run"]) == 2
+    assert "no units/ folder there (not a workspace)" in capsys.readouterr().err
+
+
 def test_units_holding_mid_run_state_start_after_those_that_would_lose_everything(tmp_path):
     study = resolve_study(write_study(tmp_path, TINY))
     workspace = Workspace(tmp_path / "ws")
@@ -877,7 +1005,6 @@ def test_adopt_names_an_unknown_package(finished, capsys):
 
 
 def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_only(tmp_path):
-    from roughnav.pipeline.fingerprint import code_fingerprint
 
     doc = tiny_with(
         methods=[{"name": "our-oracle"}, {"name": "random"}],
@@ -904,19 +1031,10 @@ def test_editing_a_declared_subpackage_rekeys_its_stages_and_their_consumers_onl
 
     # Each stage function has a module of its own: editing the evaluate stage's code
     # recomputes evaluations (and reports), never the training before them.
-    def edited_module(module):
-        def fingerprint(packages, run):
-            digests = code_fingerprint(packages, run)
-            if module in digests:
-                digests[module] = "edited"
-            return digests
-
-        return fingerprint
-
-    after_stage = _keys(study, edited_module("roughnav.pipeline.stages.evaluate"))
+    after_stage = _keys(study, _edited_module("roughnav.pipeline.stages.evaluate"))
     changed = {n.split("/")[0] for n in base if base[n] != after_stage[n]}
     assert changed == {"evaluate", "report"}
-    after_stage = _keys(study, edited_module("roughnav.pipeline.stages.train"))
+    after_stage = _keys(study, _edited_module("roughnav.pipeline.stages.train"))
     changed = {n.split("/")[0] for n in base if base[n] != after_stage[n]}
     assert changed == {"train", "evaluate", "report"}
 

@@ -19,6 +19,7 @@ from roughnav.cli.navigate import evaluate, navigate, probe
 from roughnav.cli.study import report, study_app
 from roughnav.cli.train import train_app
 from roughnav.cli.tune import tune
+from roughnav.cli.workspace import workspace_app
 from roughnav.errors import RoughnavError
 
 app = typer.Typer(
@@ -55,6 +56,7 @@ app.add_typer(maze_app, name="maze")
 app.add_typer(bench_app, name="bench")
 app.add_typer(train_app, name="train")
 app.add_typer(study_app, name="study")
+app.add_typer(workspace_app, name="workspace")
 app.command("report")(report)
 app.command("tune")(tune)
 app.command("demo")(demo)
