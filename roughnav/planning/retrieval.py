@@ -8,7 +8,7 @@ navigation time, and never retrieves a view of the maze being navigated (``exclu
 
 Why it exists: with the true landmark views (``landmarks: truth``, an instrument) the improved
 controller reaches 0.99 / 0.96 / 0.94 / 0.91 at d = 1 / 5 / 10 / 15 on unseen 13x13 mazes, with
-the CVAE's views 0.97 / 0.79 / 0.43 / 0.31 (README, "Closing the gap"): the decoded images, not
+the CVAE's views 0.97 / 0.79 / 0.43 / 0.31 (reports/closing-the-gap.md): the decoded images, not
 the controller, lose the long routes. A retrieved view is a real image of a place with the same
 local layout, which the controller reads as it reads its own observations.
 
