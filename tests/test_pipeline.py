@@ -143,6 +143,40 @@ def test_a_busy_machine_gets_a_threads_hint_unless_the_threads_fit_or_were_chose
     assert runner.oversubscription_warning(study, workers=1) is None
 
 
+def test_the_threads_hint_counts_units_another_run_computes_in_the_workspace(tmp_path, monkeypatch):
+    from roughnav.pipeline import runner
+
+    study = resolve_study(ROOT / "studies" / "smoke.yaml")
+    workspace = Workspace(tmp_path / "ws")
+    monkeypatch.setattr(runner, "available_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.5, 0.5))  # not caught up yet
+    assert runner.oversubscription_warning(study, 1, workspace) is None
+    # Another process's units: the claims' holders say which host and pid.
+    script = (
+        "import sys, time; from roughnav.pipeline import Workspace\n"
+        "ws = Workspace(sys.argv[1])\n"
+        "with ws.claim('a' * 16), ws.claim('b' * 16):\n"
+        "    print('held', flush=True); time.sleep(60)\n"
+    )
+    other = subprocess.Popen(
+        [sys.executable, "-c", script, str(workspace.root)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert other.stdout.readline().strip() == "held"
+        held = workspace.held_claims()
+        assert sorted(h["short"] for h in held) == ["a" * 16, "b" * 16]
+        assert {h["pid"] for h in held} == {other.pid}
+        hint = runner.oversubscription_warning(study, 1, workspace)
+        assert hint and hint.startswith("2 unit(s) of another run compute in this workspace")
+        assert runner.oversubscription_warning(study, 1) is None  # the load alone: idle
+        assert runner.oversubscription_warning(study, 2, workspace) is None  # 1 thread a unit
+    finally:
+        other.kill()
+        other.wait()
+    assert workspace.held_claims() == []
+    assert runner.oversubscription_warning(study, 1, workspace) is None
+
+
 def test_study_run_says_the_threads_hint_once_and_only_when_a_unit_computes(
     tmp_path, capsys, monkeypatch
 ):

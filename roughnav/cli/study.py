@@ -147,7 +147,7 @@ def run(
     ws = _workspace(workspace)
     # Said once a unit that runs torch starts computing: a run whose units are all cached (or
     # whose only computed unit is the report) needs no threads.
-    hint = oversubscription_warning(study, workers) if executor == "local" else None
+    hint = oversubscription_warning(study, workers, ws) if executor == "local" else None
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
 
         def on_event(kind: str, unit: Any, *rest: Any) -> None:

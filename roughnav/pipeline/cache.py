@@ -189,6 +189,16 @@ class Workspace:
         finally:
             os.close(fd)
 
+    def held_claims(self) -> list[dict[str, Any]]:
+        """Every unit some process computes now: its holder record (host, pid, since) and
+        ``short`` (the key's first 16 digits)."""
+        out = []
+        for path in sorted((self.root / "claims").glob("*.lock")):
+            holder = self.claim_holder(path.stem)
+            if holder is not None:
+                out.append({**holder, "short": path.stem})
+        return out
+
     def sweep(self) -> int:
         """Remove staging folders and progress records left by killed runs (not those of
         units another process is computing now: their claim is held); how many folders."""

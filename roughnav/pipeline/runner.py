@@ -11,6 +11,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import platform
 import shutil
 import time
 from collections.abc import Callable
@@ -134,22 +135,34 @@ def _threads(study: Study, workers: int) -> int:
 THREADLESS_STAGES = ("report",)
 
 
-def oversubscription_warning(study: Study, workers: int) -> str | None:
+def oversubscription_warning(
+    study: Study, workers: int, workspace: Workspace | None = None
+) -> str | None:
     """A hint when other processes already keep this machine's cores busy and the default
     torch threads per unit would oversubscribe them (None when they would not, or when the
-    threads were chosen)."""
+    threads were chosen). Busy: the 1-minute load average, or, where more, the units other
+    processes on this host compute in ``workspace`` now (a run started seconds after another
+    sees them before the load average does)."""
     threads = _threads(study, workers)
     if study.execution.threads or threads == 1:
         return None
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):  # no load average on this platform
-        return None
+        load = 0.0
+    host = platform.node()
+    held = workspace.held_claims() if workspace is not None else []
+    running = sum(1 for h in held if h.get("host") == host and h.get("pid") != os.getpid())
     cores = available_cores()
-    if load < 1.0 or load + workers * threads <= cores + 0.5:
+    busy = max(load, float(running))
+    if busy < 1.0 or busy + workers * threads <= cores + 0.5:
         return None
+    if running > load:
+        what = f"{running} unit(s) of another run compute in this workspace now"
+    else:
+        what = f"load average {load:.1f}"
     return (
-        f"load average {load:.1f} on {cores} cores: {workers} worker(s) x {threads} torch "
+        f"{what} on {cores} cores: {workers} worker(s) x {threads} torch "
         "threads would oversubscribe them, and oversubscribed torch threads wait on each "
         "other (README, Executors); pass --threads 1"
     )
