@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,15 +37,26 @@ def stop_path(progress: str | os.PathLike[str]) -> Path:
 
 
 class ProgressFile:
-    """A progress callback writing ``{what, done, total, rate, eta_s, ...}`` to one file."""
+    """A progress callback writing ``{what, done, total, rate, eta_s, ...}`` to one file.
 
-    def __init__(self, path: str | os.PathLike[str], what: str, min_interval: float = 1.0):
+    ``rate`` (and the ETA from it) is the speed over the last ``window_s`` seconds, not since
+    the start: a controller runs fast until its updates begin (about 14 env steps/s, then 0.8
+    on 2 cores), and a rate averaged from the start promised half the real time left."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        what: str,
+        min_interval: float = 1.0,
+        window_s: float = 600.0,
+    ):
         self.path = Path(path)
         self.what = what
         self.min_interval = min_interval
+        self.window_s = window_s
         self.started = time.monotonic()
         self._last = -float("inf")
-        self._first: tuple[int, float] | None = None  # (done, time) at the first call
+        self._samples: deque[tuple[int, float]] = deque()  # (done, time) of written records
         self.curve: list[dict[str, float]] = []
         self.stop = stop_path(self.path)
 
@@ -55,23 +67,26 @@ class ProgressFile:
         curve row are always written); raise ``StopRequested`` if the stop file exists."""
         if self.stop.exists():
             raise StopRequested(f"stop requested ({self.stop.name})")
-        if self._first is None:
-            self._first = (int(done), time.monotonic())
+        now = time.monotonic()
+        if (
+            not self._samples
+        ):  # the rate counts from the first call: a resumed run starts far past 0
+            self._samples.append((int(done), now))
         if row:
             self.curve.append({k: float(v) for k, v in row.items()})
-        now = time.monotonic()
         if now - self._last < self.min_interval and done < total and not row:
             return
         self._last = now
-        elapsed = now - self.started
-        # The rate counts from the first call: a resumed run starts far past 0.
-        base, since = self._first
+        self._samples.append((int(done), now))
+        while len(self._samples) > 2 and self._samples[1][1] <= now - self.window_s:
+            self._samples.popleft()  # keep one sample at or before the window's start
+        base, since = self._samples[0]
         rate = (done - base) / (now - since) if now > since and done > base else 0.0
         record = {
             "what": what or self.what,
             "done": int(done),
             "total": int(total),
-            "elapsed_s": round(elapsed, 2),
+            "elapsed_s": round(now - self.started, 2),
             "rate": round(rate, 3),
             "eta_s": round((total - done) / rate, 1) if rate > 0 and total else None,
             "time": time.time(),
@@ -102,8 +117,10 @@ def describe(record: dict[str, Any]) -> str:
 
 
 def format_seconds(seconds: float) -> str:
-    """'42 s' or '3 min 5 s'."""
+    """'42 s', '3 min 5 s' or '2 h 5 min'."""
     seconds = int(round(seconds))
     if seconds < 60:
         return f"{seconds} s"
-    return f"{seconds // 60} min {seconds % 60} s"
+    if seconds < 3600:
+        return f"{seconds // 60} min {seconds % 60} s"
+    return f"{seconds // 3600} h {seconds % 3600 // 60} min"

@@ -271,3 +271,22 @@ def test_the_progress_rate_of_a_resumed_run_counts_from_where_it_took_up(tmp_pat
     record(5_020, 6_000)  # 20 steps in 10 s
     written = json.loads((tmp_path / "p.json").read_text())
     assert written["rate"] == 2.0 and written["eta_s"] == 490.0
+
+
+def test_the_progress_rate_is_the_recent_speed_not_the_average_since_the_start(
+    tmp_path, monkeypatch
+):
+    import json
+
+    from roughnav import progress
+
+    # 10 steps/s for 100 s (before a controller's updates begin), then 0.5 steps/s.
+    clock = iter([0.0, 0.0, 100.0, 700.0, 1300.0])
+    monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
+    record = progress.ProgressFile(tmp_path / "p.json", "steps", min_interval=0, window_s=600)
+    for done in (0, 1_000, 1_300, 1_600):
+        record(done, 6_000)
+    written = json.loads((tmp_path / "p.json").read_text())
+    assert written["rate"] == 0.5 and written["eta_s"] == 8_800.0  # since 1 600 / 1 300 s
+    assert progress.describe(written) == "1600/6000 steps, 0.5/s, ETA 2 h 26 min"
+    assert progress.format_seconds(185) == "3 min 5 s"
