@@ -414,6 +414,27 @@ def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monke
     assert set(results.method) <= {"mine", "random"}
 
 
+def test_editing_a_plugged_in_methods_module_rekeys_its_evaluations_only(tmp_path, monkeypatch):
+    from roughnav.pipeline.fingerprint import module_digest
+
+    module = tmp_path / "my_method.py"
+    module.write_text(
+        "from roughnav.evaluation.methods import RandomMethod\nmine = RandomMethod()\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    doc = tiny_with(methods=[{"name": "mine", "entry": "my_method:mine"}, {"name": "random"}])
+    study = resolve_study(write_study(tmp_path, doc))
+    units = {u.name: u for u in expand(study, PIPELINE)}
+    mine = [n for n in units if n.startswith("evaluate/mine/")]
+    assert mine and all("my_method" in units[n].deps["code"] for n in mine)
+    assert not any("my_method" in u.deps["code"] for n, u in units.items() if n not in mine)
+    module.write_text(module.read_text() + "mine = RandomMethod(name='mine')\n")
+    module_digest.cache_clear()  # a new process reads the file again
+    after = {u.name: u.key for u in expand(study, PIPELINE)}
+    changed = {n for n in units if units[n].key != after[n]}
+    assert changed == {*mine, "report/tiny"}
+
+
 def _unit_dirs(workspace: Path) -> list[Path]:
     return [p for p in (workspace / "units").glob("*/*") if not p.name.startswith(".tmp")]
 

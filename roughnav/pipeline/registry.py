@@ -91,6 +91,19 @@ def method_kind(name: str, entry: str | None = None) -> MethodKind:
     )
 
 
+def plugin_code(name: str, entry: str | None = None) -> dict[str, str]:
+    """The code digest of a plug-in method's module ({module: sha256}; {} for roughnav's own
+    methods), keyed into its evaluate units so that editing the plug-in recomputes them."""
+    from roughnav.pipeline.fingerprint import module_digest
+
+    if entry is None and name in METHODS:
+        return {}
+    if entry is None:
+        entry = _entry_point_methods()[name].value
+    module = entry.partition(":")[0]
+    return {module: module_digest(entry)}
+
+
 def _user_factory(entry: str) -> Any:
     obj = import_object(entry)
     if hasattr(obj, "setup") and not isinstance(obj, type):

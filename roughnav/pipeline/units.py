@@ -20,7 +20,7 @@ from typing import Any
 
 from roughnav.pipeline.fingerprint import code_fingerprint, file_digest, library_versions
 from roughnav.pipeline.graph import Pipeline
-from roughnav.pipeline.registry import component_config, method_kind
+from roughnav.pipeline.registry import component_config, method_kind, plugin_code
 from roughnav.pipeline.study import Study
 
 Fingerprint = Callable[[tuple[str, ...], str], dict[str, str]]
@@ -85,12 +85,14 @@ class _Units:
         config: dict[str, Any] | None = None,
         mazes: list[str] = (),  # type: ignore[assignment]
         precision: str | None = None,
+        code: dict[str, str] | None = None,
     ) -> Unit:
         declared = self.pipeline.stage(stage)
         deps = {
             "config": spec if config is None else config,
             "files": _files(list(mazes)),
-            "code": self.fingerprint(declared.code, declared.run),
+            # The stage's declared code, and a plug-in's own module (``code``) where it runs one.
+            "code": {**self.fingerprint(declared.code, declared.run), **(code or {})},
             "libraries": library_versions(),
             "precision": precision,
         }
@@ -202,6 +204,7 @@ def expand(
                         # A checkpoint's network runs at the precision its config resolves to
                         # here; ``auto`` is every named config's setting.
                         precision=_precision("auto") if trained else None,
+                        code=plugin_code(method.registry_name, method.entry),
                     )
                     evaluations.append(unit.key)
     report = {
