@@ -979,6 +979,35 @@ def test_gc_names_a_folder_that_is_not_a_workspace(tmp_path, capsys):
     assert "no units/ folder there (not a workspace)" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_study_run_warns_of_a_mid_run_state_left_under_an_older_key(tmp_path, capsys):
+    from roughnav.pipeline.adopt import stranded_states
+    from roughnav.pipeline.worker import unit_payload
+
+    study_path = write_study(tmp_path, TINY)
+    study, workspace = resolve_study(study_path), Workspace(tmp_path / "ws")
+    edited = expand(study, PIPELINE, _edited("baselines"))
+    old = next(u for u in edited if u.stage == "train" and u.name.endswith("seed0"))
+    workspace.resume_path(old).parent.mkdir(parents=True)
+    workspace.resume_path(old).write_bytes(b"mid-run state")  # killed before an edit
+    workspace.write_resume_owner(old, unit_payload(old))
+    found = stranded_states(study, PIPELINE, workspace)
+    assert [(s.unit, s.old_key, s.code()) for s in found] == [(old.name, old.key, ["baselines"])]
+    with workspace.claim(old.short):  # the older code's run still writes it: not stranded
+        assert stranded_states(study, PIPELINE, workspace) == []
+    ws = ["--workspace", str(workspace.root), "-q"]
+    assert main(["study", "run", str(study_path), "--method", "random", *ws]) == 0
+    assert "mid-run state" not in capsys.readouterr().err  # not a unit of this run
+    assert (
+        main(["study", "run", str(study_path), "--method", "map-planner", "--seed", "0", *ws]) == 0
+    )
+    err = capsys.readouterr().err
+    assert err.count("mid-run state") == 1
+    assert f"roughnav: warning: {old.name}: a killed run's mid-run state (saved " in err
+    assert "code of roughnav/baselines changed" in err and "--code baselines` hands it on" in err
+    assert stranded_states(study, PIPELINE, workspace) == []  # computed afresh
+
+
 def test_units_holding_mid_run_state_start_after_those_that_would_lose_everything(tmp_path):
     study = resolve_study(write_study(tmp_path, TINY))
     workspace = Workspace(tmp_path / "ws")

@@ -145,6 +145,7 @@ def run(
     path, study, pipeline = _load(name, profile)
     study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
+    _warn_stranded(name, study, pipeline, ws)
     # Said once a unit that runs torch starts computing: a run whose units are all cached (or
     # whose only computed unit is the report) needs no threads.
     hint = oversubscription_warning(study, workers, ws) if executor == "local" else None
@@ -275,6 +276,26 @@ def _running_line(info: dict[str, Any]) -> str:
         text += " since " + time.strftime("%Y-%m-%d %H:%M", time.localtime(since))
     progress = info.get("progress")
     return text + (f": {describe(progress)}" if progress else "")
+
+
+def _warn_stranded(name: str, study: Any, pipeline: Any, ws: Any) -> None:
+    """Say, before a run starts them over, which units' mid-run states wait under older keys."""
+    from roughnav.pipeline.adopt import stranded_states
+
+    for item in stranded_states(study, pipeline, ws):
+        when = time.strftime("%Y-%m-%d %H:%M", time.localtime(item.saved))
+        code = " ".join(f"--code {c}" for c in item.code())
+        hint = (
+            f"; if that edit changes no number, stop this run and `roughnav study adopt {name} "
+            f"{code}` hands it on"
+            if code
+            else ""
+        )
+        typer.echo(
+            f"roughnav: warning: {item.unit}: a killed run's mid-run state (saved {when}) waits "
+            f"under an older key ({'; '.join(item.reasons[:3])}): this run starts it over{hint}",
+            err=True,
+        )
 
 
 @study_app.command("adopt")

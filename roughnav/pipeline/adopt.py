@@ -140,6 +140,55 @@ def adopt(
     return out
 
 
+@dataclass(frozen=True)
+class Stranded:
+    """A killed run's mid-run state of a unit, saved under an older key of it."""
+
+    unit: str
+    old_key: str
+    saved: float
+    """When the state was last written (seconds since the epoch)."""
+    reasons: list[str]
+    """What differs between the unit and the state's owner record."""
+
+    def code(self) -> list[str]:
+        """The ``--code`` names of the code differences ('roughmap', a module name)."""
+        out = []
+        for reason in self.reasons:
+            if reason.startswith("code of ") and reason.endswith(" changed"):
+                name = reason[len("code of ") : -len(" changed")]
+                out.append(name.removeprefix("roughnav/"))
+        return out
+
+
+def stranded_states(
+    study: Study,
+    pipeline: Pipeline,
+    workspace: Workspace,
+    fingerprint: Fingerprint = code_fingerprint,
+) -> list[Stranded]:
+    """The study's unfinished units that hold no mid-run state under their key while one of
+    the same unit waits under an older key (a code edit since the run was killed): a run would
+    start them over, where ``study adopt`` may hand the state on. States another process still
+    writes (their claim is held) are not stranded."""
+    units = expand(study, pipeline, fingerprint)
+    names = {u.key: u.name for u in units}
+    by_name = {u.name: u for u in units}
+    out = []
+    for owner in workspace.resume_owners():
+        unit = by_name.get(owner.get("name", ""))
+        if unit is None or owner.get("key") == unit.key or "key" not in owner:
+            continue
+        if workspace.manifest(unit) is not None or workspace.resume_path(unit).is_file():
+            continue
+        if workspace.claim_holder(owner["key"][:16]) is not None:
+            continue
+        old = Unit(unit.stage, unit.name, owner.get("spec", {}), (), owner["key"])
+        saved = workspace.resume_path(old).stat().st_mtime
+        out.append(Stranded(unit.name, owner["key"], saved, what_changed(unit, owner, names)))
+    return out
+
+
 def _same_work(manifest: dict[str, Any], candidates: list[dict[str, Any]]) -> set[str]:
     """The keys joined to a manifest's by earlier adoptions (``adopted.from`` links, both
     ways, through every manifest of the unit's name): one piece of work under several keys.
