@@ -1453,6 +1453,41 @@ def test_noise_realisations_are_a_unit_each_and_the_first_draw_keeps_its_key(tmp
             resolve_study(path)
 
 
+def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monkeypatch):
+    (tmp_path / "my_noise.py").write_text(
+        "from roughnav.roughmap import NOISE_FUNCTIONS\n\n\n"
+        "def again(grid, q, rng):\n"
+        "    return NOISE_FUNCTIONS['flip'](grid, q, rng)  # the built-in kind, as a plug-in\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    doc = tiny_with(
+        noise=[
+            {"proportion": 0.0},
+            *({"proportion": 0.5, "kind": k} for k in ("flip", "my_noise:again")),
+        ],
+        methods=[{"name": "scripted"}],
+        seeds=[0],
+    )
+    study = resolve_study(write_study(tmp_path, doc))
+    units = {u.name: u for u in expand(study, PIPELINE)}
+    mine = [n for n in units if "my_noise" in n]
+    assert mine == ["evaluate/scripted/g5/q0.5-my_noise:again/seed0"]
+    assert "my_noise" in units[mine[0]].deps["code"]
+    assert all("my_noise" not in u.deps["code"] for n, u in units.items() if n not in mine)
+    workspace = Workspace(tmp_path / "ws")
+    summary = run_study(study, PIPELINE, workspace, track=False, targets=("evaluate",))
+    assert not summary.failed and summary.count("computed") == 3
+    folder = tmp_path / "ws" / "units" / "evaluate"
+    results = pd.concat(pd.read_parquet(p) for p in folder.glob("*/results.parquet"))
+    columns = ["maze", "distance", "task", "success", "steps", "replans", "outcome"]
+    runs = {
+        (q, kind): rows[columns].sort_values(columns[:3]).reset_index(drop=True)
+        for (q, kind), rows in results.groupby(["noise", "noise_kind"])
+    }
+    pd.testing.assert_frame_equal(runs[(0.5, "flip")], runs[(0.5, "my_noise:again")])
+    assert not runs[(0.5, "flip")].equals(runs[(0.0, "flip")])  # the noise reached the map
+
+
 @pytest.mark.slow
 def test_a_study_with_two_noise_draws_pools_them_and_reports_each(tmp_path):
     from roughnav.report.study import build_report

@@ -95,3 +95,84 @@ def test_unknown_noise_kind_is_rejected():
     rough = RoughMap.from_maze(generate_maze(7, 0))
     with pytest.raises(RoughnavError, match="unknown noise kind 'salt'.*mixed"):
         add_noise(rough, 0.1, "salt")
+
+
+# -- a user's own noise kind -------------------------------------------------------------------
+PLUGIN = '''
+import numpy as np
+
+
+def columns(grid, q, rng):
+    """Walls across a proportion q of the interior columns (a plug-in kind)."""
+    out = grid.copy()
+    inner = np.arange(1, grid.shape[1] - 1)
+    picked = rng.choice(inner, size=int(round(q * len(inner))), replace=False)
+    out[1:-1, picked] = 1
+    return out
+
+
+def holes(grid, q, rng):
+    out = grid.copy()
+    out[0, :] = 0  # opens the border
+    return out
+
+
+def halves(grid, q, rng):
+    return grid * 0.5
+
+
+not_a_function = 3
+'''
+
+
+@pytest.fixture
+def plugin_module(tmp_path, monkeypatch):
+    (tmp_path / "my_noise.py").write_text(PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path
+
+
+def test_a_plugged_in_noise_kind_runs_seeded_like_the_built_in_ones(plugin_module):
+    rough = RoughMap.from_maze(generate_maze(13, 0))
+    first = add_noise(rough, 0.4, "my_noise:columns", seed=3)
+    assert np.array_equal(first.occupancy, add_noise(rough, 0.4, "my_noise:columns", 3).occupancy)
+    changed = set(np.flatnonzero((first.occupancy != rough.occupancy).any(axis=0)))
+    walled = set(np.flatnonzero(first.occupancy[1:-1, 1:-1].all(axis=0)) + 1)
+    before = set(np.flatnonzero(rough.occupancy[1:-1, 1:-1].all(axis=0)) + 1)
+    assert changed and changed <= walled and len(walled - before) <= 4  # round(0.4 * 11)
+    other = add_noise(rough, 0.4, "my_noise:columns", seed=4)
+    assert not np.array_equal(first.occupancy, other.occupancy)
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [
+        ("my_noise:holes", "noise kind 'my_noise:holes' changed the map's border"),
+        ("my_noise:halves", "returned values other than 0 and 1"),
+        ("my_noise:not_a_function", r"is not a function \(grid, q, rng\) -> grid"),
+        ("my_noise:absent", "'my_noise' has no 'absent'"),
+        ("nowhere:columns", "cannot import 'nowhere'"),
+        ("fog", "unknown noise kind 'fog': use one of flip, .*'module:function'"),
+    ],
+)
+def test_a_broken_noise_plug_in_gets_a_one_line_error(plugin_module, kind, message):
+    rough = RoughMap.from_maze(generate_maze(7, 0))
+    with pytest.raises(RoughnavError, match=message):
+        add_noise(rough, 0.1, kind)
+
+
+def test_a_package_registers_a_noise_kind_by_name(plugin_module):
+    from roughnav.roughmap import parse_noise_kind
+    from roughnav.roughmap import plugin_module as module_of
+
+    info = plugin_module / "my_noise-1.0.dist-info"  # what `pip install` writes
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-noise\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[roughnav.noise]\ncolumns = my_noise:columns\n")
+    rough = RoughMap.from_maze(generate_maze(13, 0))
+    named = add_noise(rough, 0.4, "columns", seed=3)
+    assert np.array_equal(named.occupancy, add_noise(rough, 0.4, "my_noise:columns", 3).occupancy)
+    assert parse_noise_kind("columns") == "columns" and module_of("columns") == "my_noise"
+    assert parse_noise_kind("flip") is NoiseKind.FLIP and module_of("flip") is None
+    with pytest.raises(RoughnavError, match="use one of flip, .*, columns, or 'module:function'"):
+        add_noise(rough, 0.1, "fog")

@@ -72,7 +72,7 @@ def show_maze(
     panorama = default_cache().get(maze)[maze.cell_index[cell]]
     title = f"{maze.name}, panorama at {cell[0]},{cell[1]}"
     if noise > 0:
-        title += f", map noise {kind.value} q={noise:g}"
+        title += f", map noise {kind} q={noise:g}"
     return text, maze_overview_figure(maze, roughmap, cell, panorama, out, title=title)
 
 
@@ -86,7 +86,7 @@ def show(
     noise_kind: str = typer.Option(
         NoiseKind.FLIP.value,
         "--noise-kind",
-        help="flip | mixed | wall-to-corridor | corridor-to-wall.",
+        help="flip | mixed | wall-to-corridor | corridor-to-wall, or a plug-in (module:function).",
     ),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     out: Path | None = typer.Option(None, "--out", help="PNG path (default maze-SIZE-SEED.png)."),

@@ -42,7 +42,11 @@ def navigate(
         0.0, "--fail-edges", help="Fraction of directed edges the scripted controller fails on."
     ),
     noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
-    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    noise_kind: str = typer.Option(
+        "flip",
+        "--noise-kind",
+        help="Map-noise kind: flip, mixed, wall-to-corridor, corridor-to-wall, or a plug-in.",
+    ),
     run_seed: int = typer.Option(0, "--seed", help="Seed of failing edges, noise, randomness."),
     budget: int = typer.Option(100, "--budget", help="Env steps."),
     wall_cost: float | None = typer.Option(
@@ -135,7 +139,11 @@ def evaluate(
     reach_signal: str = typer.Option("oracle", "--reach-signal", help="oracle | pred."),
     fail_edges: float | None = typer.Option(None, "--fail-edges", help="scripted: fail fraction."),
     noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
-    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    noise_kind: str = typer.Option(
+        "flip",
+        "--noise-kind",
+        help="Map-noise kind: flip, mixed, wall-to-corridor, corridor-to-wall, or a plug-in.",
+    ),
     env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
     budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
     controller: list[Path] | None = typer.Option(
@@ -394,7 +402,11 @@ def probe(
         help="A named navigator, paper | authors: its landmark z (sampled) and reach threshold.",
     ),
     noise: float = typer.Option(0.0, "--noise", help="Map-noise proportion q."),
-    noise_kind: str = typer.Option("flip", "--noise-kind", help="Map-noise kind."),
+    noise_kind: str = typer.Option(
+        "flip",
+        "--noise-kind",
+        help="Map-noise kind: flip, mixed, wall-to-corridor, corridor-to-wall, or a plug-in.",
+    ),
     noise_seed: int = typer.Option(0, "--noise-seed", help="Seed of the map noise."),
     seed: int = typer.Option(0, "--seed", help="Seed of the landmark draws."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),

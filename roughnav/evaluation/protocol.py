@@ -49,8 +49,8 @@ class EvaluationConfig:
     """Env steps per episode."""
     noise: float = 0.0
     """Map-noise proportion q."""
-    noise_kind: NoiseKind = NoiseKind.FLIP
-    """Map-noise kind."""
+    noise_kind: NoiseKind | str = NoiseKind.FLIP
+    """Map-noise kind: built-in, or a plug-in's name (``roughnav.roughmap.noise_function``)."""
     noise_seed: int = 0
     """Seed of the map noise (combined with the maze)."""
     batched: bool = True

@@ -10,11 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import glob
-import importlib
 import inspect
 from dataclasses import dataclass
 from functools import cache
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ from roughnav.learned.controller import CONTROLLER_CONFIGS
 from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.maze import Maze, read_dmlab
 from roughnav.maze.specs import generated_mazes, parse_generated_ref
+from roughnav.plugins import group_entry_points, import_object
 
 #: Named configs of every trainable component.
 COMPONENT_CONFIGS: dict[str, dict[str, Any]] = {
@@ -57,23 +56,7 @@ _KINDS = {
 
 @cache
 def _entry_point_methods() -> dict[str, Any]:
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
-
-
-def import_object(ref: str) -> Any:
-    """The object named by 'module:attribute' (dotted attributes allowed)."""
-    module_name, sep, attribute = ref.partition(":")
-    if not sep or not module_name or not attribute:
-        raise RoughnavError(f"entry {ref!r} is not 'module:object'")
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as error:
-        raise RoughnavError(f"entry {ref!r}: cannot import {module_name!r} ({error})") from None
-    for part in attribute.split("."):
-        if not hasattr(obj, part):
-            raise RoughnavError(f"entry {ref!r}: {module_name!r} has no {attribute!r}")
-        obj = getattr(obj, part)
-    return obj
+    return group_entry_points(ENTRY_POINT_GROUP)
 
 
 def method_kind(name: str, entry: str | None = None) -> MethodKind:
@@ -102,6 +85,16 @@ def plugin_code(name: str, entry: str | None = None) -> dict[str, str]:
         entry = _entry_point_methods()[name].value
     module = entry.partition(":")[0]
     return {module: module_digest(entry)}
+
+
+def noise_code(kind: str) -> dict[str, str]:
+    """The code digest of a plug-in noise kind's module ({} for a built-in kind), keyed into
+    the evaluate units that use it."""
+    from roughnav.pipeline.fingerprint import module_digest
+    from roughnav.roughmap import plugin_module
+
+    module = plugin_module(kind)
+    return {} if module is None else {module: module_digest(f"{module}:")}
 
 
 def _user_factory(entry: str) -> Any:

@@ -36,7 +36,7 @@ from roughnav.pipeline.registry import (
     check_maze_ref,
     method_kind,
 )
-from roughnav.roughmap import NoiseKind
+from roughnav.roughmap import NoiseKind, parse_noise_kind
 
 DEFAULT_PROFILE = "quick"
 
@@ -116,10 +116,16 @@ class Noise(Strict):
     """One map-noise setting of the evaluation."""
 
     proportion: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
-    kind: NoiseKind = NoiseKind.FLIP
+    kind: str = NoiseKind.FLIP.value
+    """A built-in kind, ``module:function`` or a ``roughnav.noise`` entry point's name."""
     seed: int | list[int] = 0
     """The noise realisation(s): one seed, or a list of distinct seeds, each evaluated (a unit
     each) and pooled in the report, which also shows them one by one."""
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, kind: str) -> str:
+        return str(parse_noise_kind(kind))  # raises with the allowed names
 
     @field_validator("seed")
     @classmethod

@@ -20,7 +20,7 @@ from typing import Any
 
 from roughnav.pipeline.fingerprint import code_fingerprint, file_digest, library_versions
 from roughnav.pipeline.graph import Pipeline
-from roughnav.pipeline.registry import component_config, method_kind, plugin_code
+from roughnav.pipeline.registry import component_config, method_kind, noise_code, plugin_code
 from roughnav.pipeline.study import Study
 
 Fingerprint = Callable[[tuple[str, ...], str], dict[str, str]]
@@ -204,7 +204,10 @@ def expand(
                         # A checkpoint's network runs at the precision its config resolves to
                         # here; ``auto`` is every named config's setting.
                         precision=_precision("auto") if trained else None,
-                        code=plugin_code(method.registry_name, method.entry),
+                        code={
+                            **plugin_code(method.registry_name, method.entry),
+                            **noise_code(noise["kind"]),
+                        },
                     )
                     evaluations.append(unit.key)
     report = {

@@ -12,8 +12,10 @@ from roughnav.roughmap.noise import (
     NoiseKind,
     add_noise,
     check_proportion,
+    noise_function,
     noisy_patches,
     parse_noise_kind,
+    plugin_module,
 )
 from roughnav.roughmap.roughmap import FREE, OCCUPIED, RoughMap
 
@@ -28,7 +30,9 @@ __all__ = [
     "RoughMap",
     "add_noise",
     "check_proportion",
+    "noise_function",
     "noisy_patches",
+    "plugin_module",
     "direction_index",
     "direction_one_hot",
     "parse_noise_kind",

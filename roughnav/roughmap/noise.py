@@ -11,6 +11,11 @@ Kinds:
 
 Positions are the interior of the grid: the outer border is always wall in a labmaze or
 DeepMind Lab maze, and a hole in it would only open the map onto nothing.
+
+A user's own kind plugs in by name: ``module:function``, or a name a package registers in the
+``roughnav.noise`` entry-point group. The function takes the same ``(grid, q, rng)`` as the
+built-in kinds and returns the noisy grid; it must keep the grid's shape, its 0/1 values and
+its wall border.
 """
 
 from __future__ import annotations
@@ -33,13 +38,65 @@ class NoiseKind(StrEnum):
     MIXED = "mixed"
 
 
-def parse_noise_kind(name: str) -> NoiseKind:
-    """A NoiseKind from its name, or a one-line error listing the allowed names."""
+ENTRY_POINT_GROUP = "roughnav.noise"
+
+
+def parse_noise_kind(name: str) -> NoiseKind | str:
+    """A built-in NoiseKind from its name, a plug-in's name as given (``module:function`` or
+    a ``roughnav.noise`` entry point), or a one-line error listing the allowed names."""
     try:
         return NoiseKind(name)
     except ValueError:
-        allowed = ", ".join(k.value for k in NoiseKind)
-        raise RoughnavError(f"unknown noise kind {name!r}: use one of {allowed}") from None
+        pass
+    noise_function(name)  # imports a plug-in, or says what is allowed
+    return name
+
+
+def noise_function(kind: str) -> NoiseFn:
+    """The function of a noise kind: built-in, ``module:function``, or a ``roughnav.noise``
+    entry point; a one-line error naming the kind and what is allowed otherwise."""
+    from roughnav.plugins import group_entry_points, import_object
+
+    if kind in NOISE_FUNCTIONS:
+        return NOISE_FUNCTIONS[kind]
+    plugins = group_entry_points(ENTRY_POINT_GROUP)
+    if kind in plugins:
+        function = plugins[kind].load()
+    elif ":" in kind:
+        function = import_object(kind)
+    else:
+        allowed = ", ".join([k.value for k in NoiseKind] + sorted(plugins))
+        raise RoughnavError(
+            f"unknown noise kind {kind!r}: use one of {allowed}, or 'module:function'"
+        )
+    if not callable(function):
+        raise RoughnavError(f"noise kind {kind!r} is not a function (grid, q, rng) -> grid")
+    return function
+
+
+def plugin_module(kind: str) -> str | None:
+    """The module of a plug-in noise kind ('module:function' or an entry point's), None for
+    a built-in kind."""
+    from roughnav.plugins import group_entry_points
+
+    if kind in NOISE_FUNCTIONS:
+        return None
+    plugins = group_entry_points(ENTRY_POINT_GROUP)
+    ref = plugins[kind].value if kind in plugins else kind
+    return ref.partition(":")[0]
+
+
+def _checked(kind: str, grid: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """A plug-in's grid, or a one-line error naming what it broke."""
+    out = np.asarray(out)
+    if out.shape != grid.shape:
+        raise RoughnavError(f"noise kind {kind!r} returned shape {out.shape}, not {grid.shape}")
+    if not np.isin(out, (FREE, OCCUPIED)).all():
+        raise RoughnavError(f"noise kind {kind!r} returned values other than {FREE} and {OCCUPIED}")
+    border = ~_interior_mask(grid.shape)
+    if (out[border] != grid[border]).any():
+        raise RoughnavError(f"noise kind {kind!r} changed the map's border (it stays wall)")
+    return out.astype(grid.dtype)
 
 
 def check_proportion(q: float) -> float:
@@ -117,4 +174,7 @@ def add_noise(
     q = check_proportion(q)
     kind = parse_noise_kind(str(kind))
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    return RoughMap(NOISE_FUNCTIONS[kind](np.array(roughmap.occupancy), q, rng))
+    grid = np.array(roughmap.occupancy)
+    if kind in NOISE_FUNCTIONS:
+        return RoughMap(NOISE_FUNCTIONS[kind](grid, q, rng))
+    return RoughMap(_checked(kind, grid, noise_function(kind)(grid.copy(), q, rng)))

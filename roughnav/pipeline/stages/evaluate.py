@@ -34,7 +34,7 @@ def evaluate(
     """Evaluate one method on a group's evaluation mazes under one noise setting and seed."""
     from roughnav.evaluation import EvaluationConfig, success_by_distance, write_table
     from roughnav.evaluation import evaluate as run_evaluation
-    from roughnav.roughmap import NoiseKind
+    from roughnav.roughmap import parse_noise_kind
 
     checkpoints = {c: str(inputs[k].output("checkpoint")) for c, k in spec["trained"].items()}
     method = unit_method(spec, checkpoints)
@@ -46,7 +46,7 @@ def evaluate(
         task_seed=ev["task_seed"],
         budget=ev["budget"],
         noise=noise["proportion"],
-        noise_kind=NoiseKind(noise["kind"]),
+        noise_kind=parse_noise_kind(noise["kind"]),
         noise_seed=noise["seed"],
         env=spec["env"],
     )
