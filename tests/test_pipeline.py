@@ -923,6 +923,9 @@ def test_gc_after_adopt_keeps_the_adopted_units_and_frees_only_unshared_bytes(fi
     assert sum(a.adopted for a in adopted) == 7
     stale = plan(workspace, _edited_digest("roughnav/evaluation"))
     assert {item.short for item in stale} == {a.old_key[:16] for a in adopted}
+    heirs = {u.name: u.short for u in expand(study, PIPELINE, edited)}
+    for item in stale:  # each names the unit that keeps its results
+        assert item.reason.endswith(f"; adopted as {heirs[item.name]}, which stays")
     folders = [p for item in stale for p in item.paths]
     apparent = sum(f.stat().st_size for d in folders for f in d.rglob("*") if f.is_file())
     assert 0 < size(stale) < apparent  # the adopted units hard-link the old results

@@ -24,7 +24,7 @@ import os
 import shutil
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -123,8 +123,24 @@ def plan(workspace: Workspace, code_digest: CodeDigest = current_code_digest) ->
                 pending.remove((folder, manifest))
                 changed = True
     stored = {folder.name for folder, _ in pending}
+    successor = {  # an older key's folder -> the folder of the unit that adopted it
+        (m.get("adopted") or {}).get("from", "")[:16]: folder.name for folder, m in manifests
+    }
+    out = [_with_heir(item, successor, stored) for item in out]
     out.extend(_resume_states(workspace, stored, code_digest))
     return [item for item in out if workspace.claim_holder(item.short) is None]
+
+
+def _with_heir(item: Stale, successor: dict[str, str], kept: set[str]) -> Stale:
+    """The item, its reason naming the kept unit that adopted it, through a chain of
+    adoptions (its results stay there)."""
+    short, seen = item.short, set()
+    while short in successor and short not in seen:
+        seen.add(short)
+        short = successor[short]
+        if short in kept:
+            return replace(item, reason=f"{item.reason}; adopted as {short}, which stays")
+    return item
 
 
 def _unit(folder: Path, manifest: dict[str, Any], reason: str) -> Stale:
