@@ -35,6 +35,10 @@ class Artefact:
     paper: str
 
 
+#: One marker a line, so that lines lying on each other (several methods at 100%) stay apart.
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
+
+
 def panels_figure(
     table: pd.DataFrame,
     panel: str,
@@ -57,7 +61,14 @@ def panels_figure(
                 continue
             distance = rows.distance.to_numpy(dtype=float)
             colour = colours(i % 10)
-            ax.plot(distance, 100 * rows["mean"].to_numpy(float), "o-", color=colour, label=name)
+            ax.plot(  # a marker of its own, smaller than the line before's: level lines show
+                distance,
+                100 * rows["mean"].to_numpy(float),
+                marker=MARKERS[i % len(MARKERS)],
+                markersize=max(3.5, 8.5 - 0.7 * i),
+                color=colour,
+                label=name,
+            )
             ax.fill_between(  # the 95% bootstrap interval
                 distance,
                 100 * rows["lo"].to_numpy(float),
