@@ -282,6 +282,34 @@ def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
     assert "| scripted |" in report["markdown"].read_text()
 
 
+def test_the_report_shows_each_training_seed_alone_and_its_verdicts(finished, tmp_path):
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    _, workspace, _ = finished
+    uri, out = tracking_uri(workspace.root), tmp_path / "report"
+    report = build_report(uri, "tiny", out, claims=["seen-random"])
+    seeds = pd.read_csv(tmp_path / "report" / "tiny-seeds.csv")
+    assert sorted(seeds.train_seed.unique()) == [0, 1] and (seeds.seeds == 1).all()
+    # A seed's cell is that seed's episodes alone; the main table's mean is the seeds' mean.
+    results = pd.concat(
+        pd.read_parquet(p)
+        for p in (workspace.root / "units" / "evaluate").glob("*/results.parquet")
+    )
+    cell = results[(results.method == "map-planner") & (results.distance == 2)]
+    by_seed = cell.groupby("train_seed").success.mean()
+    found = seeds[(seeds.method == "map-planner") & (seeds.distance == 2)].set_index("train_seed")
+    assert found["mean"].to_dict() == pytest.approx(by_seed.to_dict())
+    pooled = report["table"]
+    mean = pooled[(pooled.method == "map-planner") & (pooled.distance == 2)]["mean"].item()
+    assert mean == pytest.approx(by_seed.mean())
+    text = report["markdown"].read_text()
+    assert "## Training seeds (success %, each seed alone" in text
+    assert re.search(r"- seen-random: seed 0 [a-z ]+; seed 1 [a-z ]+", text)
+    html = report["html"].read_text()
+    assert "<h2>Training seeds</h2>" in html and "seed 1: seen-random" in html
+
+
 def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_one(
     finished, tmp_path, capsys
 ):

@@ -238,6 +238,42 @@ def realisation_cells(table: pd.DataFrame) -> pd.DataFrame:
     return wide_cells(shown, ["method", "noise_kind", "noise", "noise_seed", "size"])
 
 
+def per_seed(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame | None:
+    """Success per training seed (series, seed, maze size, distance; 95% intervals over the
+    evaluation mazes, else tasks) where the run has several seeds; None otherwise.
+
+    The main table averages the seeds; this shows how far one seed's models agree with
+    another's, which a mean over three seeds hides."""
+    if results.empty or "train_seed" not in results or results.train_seed.nunique() < 2:
+        return None
+    by = (*[c for c in SERIES if c in results.columns], "train_seed", "maze_size")
+    gone = missing if len(missing) and "train_seed" in missing.columns else None
+    table = success_by_distance(results, gone, by=by)
+    return table.merge(success_intervals(results, by), on=[*by, "distance"], how="left")
+
+
+def seed_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The per-seed table: a row per (method, the settings that vary, seed, size)."""
+    varying = [c for c in SERIES if c != "method" and c in table and table[c].nunique() > 1]
+    shown = table.assign(size=[f"{s}x{s}" for s in table.maze_size])
+    return wide_cells(shown, ["method", *varying, "train_seed", "size"])
+
+
+def seed_verdicts(
+    results: pd.DataFrame, missing: pd.DataFrame, claims: list[str]
+) -> dict[int, list[Any]]:
+    """Each claim's verdict on each training seed's units alone (the relabel claim, which
+    reads the training curves, is judged on the pooled run only)."""
+    from roughnav.report.verdicts import verdicts
+
+    judged = [c for c in claims if c != "relabel-50"]
+    out = {}
+    for seed in sorted(results.train_seed.unique()):
+        gone = missing[missing.train_seed == seed] if len(missing) else missing
+        out[int(seed)] = verdicts(summarise(results[results.train_seed == seed], gone), judged)
+    return out
+
+
 def success_figure(table: pd.DataFrame, title: str, path: Path) -> Path:
     """Success vs distance: a panel per maze size, a line and 95% band per series."""
     return panels_figure(table, "maze_size", "series", title, path, lambda s: f"{s}x{s}")
@@ -370,6 +406,23 @@ def build_report(
             "\n\n" + markdown_frame(drawn_cells)
         )
         write_table(drawn, out / f"{study}-realisations.csv")
+    seeds = per_seed(results, missing)
+    seeds_cells = seeds_verdicts = None
+    if seeds is not None:
+        seeds_cells = seed_cells(seeds)
+        seeds_verdicts = seed_verdicts(results, missing, list(claims or []))
+        text += (
+            "\n## Training seeds (success %, each seed alone; the tables above average them)"
+            "\n\n" + markdown_frame(seeds_cells)
+        )
+        by_claim: dict[str, list[str]] = {}
+        for seed, found_on_seed in seeds_verdicts.items():
+            for v in found_on_seed:
+                by_claim.setdefault(v.claim, []).append(f"seed {seed} {v.status}")
+        if by_claim:
+            text += "\nVerdicts on each seed alone:\n\n"
+            text += "".join(f"- {c}: {'; '.join(seen)}\n" for c, seen in by_claim.items())
+        write_table(seeds, out / f"{study}-seeds.csv")
     larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
@@ -421,6 +474,11 @@ def build_report(
             "curves_png": curve_png and base64.b64encode(curve_png.read_bytes()).decode(),
             "short_html": short is not None and table_html(_percent(short)),
             "realisations_html": drawn_cells is not None and table_html(drawn_cells),
+            "seeds_html": seeds_cells is not None and table_html(seeds_cells),
+            "seeds_verdicts": [
+                {"seed": seed, "verdicts": [(v.claim, v.status) for v in found]}
+                for seed, found in (seeds_verdicts or {}).items()
+            ],
             "tuning": tuning
             and {
                 **tuning,
