@@ -85,14 +85,45 @@ def test_a_resume_file_of_another_run_is_refused_by_name(tmp_path):
         train_controller(mazes, other, resume=Resume(path))
 
 
-def test_resuming_is_refused_for_the_continuous_env(tmp_path):
-    with pytest.raises(ValueError, match="discrete env"):
+@pytest.mark.slow
+def test_a_continuous_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
+    from roughnav.learned.controller import CONTROLLER_CONFIGS
+
+    # The sphere's position and velocity are the env's state: taken up mid-episode, the
+    # physics takes the same steps (MazePhysics.set_state); frames replay and pools too.
+    mazes = [generate_maze(5, 0), generate_maze(5, 1)]
+    config = with_changes(
+        CONTROLLER_CONFIGS["continuous"],
+        **{
+            **dict(total_steps=150, learning_starts=40, batch_size=8, target_period=30),
+            **dict(pool_refresh=50, pool_size=2, eval_every=100, eval_tasks=1),
+            **dict(episode_length=12, switch_every=2, relabel_proportion=0.5, eps_fraction=1.0),
+            "precision": "float32",
+        },
+    )
+    whole = train_controller(mazes, config, generator=_generator(), env="continuous")
+    path = tmp_path / "resume.pt"
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 121:
+            raise Interrupted
+
+    with pytest.raises(Interrupted):  # step 107: mid-episode, after an evaluation and updates
         train_controller(
-            [generate_maze(5, 0)],
-            _config(relabel_proportion=0.0, hindsight=0.0),
+            mazes,
+            config,
+            generator=_generator(),
+            progress=interrupt,
             env="continuous",
-            resume=Resume(tmp_path / "r.pt"),
+            resume=SaveAt(path, 107),
         )
+    resumed = train_controller(
+        mazes, config, generator=_generator(), env="continuous", resume=Resume(path)
+    )
+    assert resumed.resumed_from == 107 and not path.exists()
+    assert _untimed(resumed.history) == _untimed(whole.history)
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
 
 
 def _her_config(**changes):
@@ -136,11 +167,30 @@ def test_a_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_pat
         assert torch.equal(tensor, ours[name]), name
 
 
-def test_resuming_her_is_refused_for_the_continuous_env(tmp_path):
+@pytest.mark.slow
+def test_a_continuous_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
     from roughnav.baselines.her import train_her
+    from roughnav.baselines.her_resume import KIND as HER_KIND
 
-    with pytest.raises(RoughnavError, match="discrete env"):
-        train_her([generate_maze(5, 0)], _her_config(env="continuous"), resume=Resume(tmp_path))
+    mazes = [generate_maze(5, 0), generate_maze(5, 1)]
+    config = _her_config(env="continuous", switch_every=2)
+    whole = train_her(mazes, config)
+    path = tmp_path / "her-resume.pt"
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 87:
+            raise Interrupted
+
+    saver = SaveAt(path, 20)  # a rollout's start at step 76: the sphere is mid-episode
+    saver.kind = HER_KIND
+    with pytest.raises(Interrupted):
+        train_her(mazes, config, progress=interrupt, resume=saver)
+    resumed = train_her(mazes, config, resume=Resume(path, kind=HER_KIND))
+    assert resumed.resumed_from == 76 and not path.exists()
+    np.testing.assert_equal(resumed.history, whole.history)
+    ours, theirs = resumed.policy.state_dict(), whole.policy.state_dict()
+    for name, tensor in theirs.items():
+        assert torch.equal(tensor, ours[name]), name
 
 
 @pytest.mark.slow
@@ -182,12 +232,34 @@ def test_a_map_planner_run_resumed_mid_run_gives_the_uninterrupted_runs_bits(tmp
         train(mazes, other, resume=Resume(path, kind=RESUME_KIND))
 
 
-def test_resuming_map_planner_is_refused_for_the_continuous_env(tmp_path):
-    from roughnav.baselines.mapplanner import map_planner_config, train_map_planner
+@pytest.mark.slow
+def test_a_continuous_map_planner_run_resumed_gives_the_uninterrupted_runs_bits(tmp_path):
+    from roughnav.baselines.mapplanner import map_planner_config
+    from roughnav.baselines.mapplanner import train_map_planner as train
+    from roughnav.baselines.mapplanner.train import RESUME_KIND
 
-    config = map_planner_config("smoke", env="continuous")
-    with pytest.raises(RoughnavError, match="discrete env"):
-        train_map_planner([generate_maze(5, 0)], config, resume=Resume(tmp_path / "r.pt"))
+    mazes = [generate_maze(5, 0), generate_maze(5, 1)]
+    config = map_planner_config(
+        "smoke", env="continuous", switch_every=2, threshold=0.3, total_steps=260
+    )
+    whole = train(mazes, config)
+    path = tmp_path / "map-planner-resume.pt"
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 221:  # progress comes every total_steps // 20 = 13 steps
+            raise Interrupted
+
+    saver = SaveAt(path, 8)  # the 8th episode's end, at step 160, after updates from 100
+    saver.kind = RESUME_KIND
+    with pytest.raises(Interrupted):
+        train(mazes, config, progress=interrupt, resume=saver)
+    resumed = train(mazes, config, resume=Resume(path, kind=RESUME_KIND))
+    assert resumed.resumed_from == 160 and not path.exists()
+    np.testing.assert_equal(resumed.history, whole.history)
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
+    for key, pool in whole.pools.items():
+        np.testing.assert_array_equal(pool, resumed.pools[key])
 
 
 def _untimed_cvae(history):

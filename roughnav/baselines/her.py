@@ -224,15 +224,13 @@ def train_her(
 ) -> HERTrainResult:
     """Train SB3 DQN + HER; the curve logs success_rate, epsilon and the TD loss.
 
-    With ``resume`` (discrete env) the whole training state is written to its file every
-    ``resume.every_s`` seconds at a rollout's start, and a run that finds the file takes up
-    where it stopped with the bits an uninterrupted run gives (``her_resume``); the file is
-    removed at the end.
+    With ``resume`` the whole training state is written to its file every ``resume.every_s``
+    seconds at a rollout's start, and a run that finds the file takes up where it stopped
+    with the bits an uninterrupted run gives (``her_resume``; the continuous env's sphere by
+    its position and velocity); the file is removed at the end.
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
-    if resume is not None and config.env == "continuous":
-        raise RoughnavError("resuming HER mid-run is for the discrete env (pybullet state)")
     model = make_her_model(mazes, config)
     history: list[dict[str, float]] = []
     tick = max(1, config.total_steps // 200)

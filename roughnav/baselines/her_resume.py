@@ -11,8 +11,9 @@ buffer (SB3's own pickled state, episode bookkeeping included, without its env),
 states (python, numpy, torch and the action space's) and each env's state (Monitor's episode
 accumulators, the maze rotation, each maze's cell, goal, step count and generator). The
 resumed ``learn`` (``reset_num_timesteps=False``) then takes the same steps to the bit
-(``tests/test_resume.py``). Discrete env only: the continuous env's pybullet state is not
-saved. The file is as large as the buffer (about 147 KB a transition: 805 MB with the
+(``tests/test_resume.py``). The continuous env's state is its sphere's position and
+velocity (``ContinuousMazeEnv.state``), from which a fresh physics world takes the same
+steps. The file is as large as the buffer (about 147 KB a transition: 805 MB with the
 networks for quick's 5,000), so it is written every ``execution.resume_every_s`` seconds.
 """
 
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from roughnav.envs import AlternatingGoalEnv
+from roughnav.envs import AlternatingGoalEnv, ContinuousMazeEnv
 
 #: The kind HER resume files carry (``roughnav.learned.resume.Resume``).
 KIND = "her-resume"
@@ -69,6 +70,8 @@ def _maze_env_state(env: Any) -> dict[str, Any]:
             "current": env.envs.index(env.current),
             "envs": [_maze_env_state(e) for e in env.envs],
         }
+    if isinstance(env, ContinuousMazeEnv):
+        return {"continuous": env.state(), "np_random": _generator_state(env)}
     return {
         "cell": getattr(env, "cell", None),
         "goal": getattr(env, "goal", None),
@@ -84,7 +87,10 @@ def _set_maze_env_state(env: Any, state: dict[str, Any]) -> None:
         for e, s in zip(env.envs, state["envs"], strict=True):
             _set_maze_env_state(e, s)
         return
-    env.cell, env.goal, env.steps = state["cell"], state["goal"], state["steps"]
+    if "continuous" in state:
+        env.set_state(state["continuous"])
+    else:
+        env.cell, env.goal, env.steps = state["cell"], state["goal"], state["steps"]
     if state["np_random"] is not None:
         env.np_random.bit_generator.state = state["np_random"]
 

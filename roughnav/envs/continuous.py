@@ -129,6 +129,24 @@ class ContinuousMazeEnv(gym.Env):
         truncated = not reached and self.steps >= self.max_steps
         return self._observe(), 0.0 if reached else -1.0, reached, truncated, info
 
+    def state(self) -> dict[str, Any]:
+        """What the env holds between steps: position, velocity, goal and step count (plain
+        lists, for a resume file)."""
+        return {
+            "position": [float(v) for v in self.physics.position],
+            "velocity": [float(v) for v in self.physics.velocity],
+            "goal": list(self.goal),
+            "steps": self.steps,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> np.ndarray:
+        """Take up a ``state()``; returns the observation there (the panorama at the
+        position), as the step that left the env in it returned."""
+        self.physics.set_state(*state["position"], *state["velocity"])
+        self.goal = (int(state["goal"][0]), int(state["goal"][1]))
+        self.steps = int(state["steps"])
+        return self._observe()
+
     def render(self) -> np.ndarray:
         """The last panorama as one (res, 8*res, 3) strip."""
         return np.concatenate(list(self._last), axis=1)

@@ -110,6 +110,14 @@ class MazePhysics:
         self._position[:] = (x, y)
         self._velocity[:] = 0.0
 
+    def set_state(self, x: float, y: float, vx: float, vy: float) -> None:
+        """Place the agent at (x, y) moving at (vx, vy): every step ends in such a planar
+        reset, so a world given a saved step's state takes the same steps after it to the bit
+        as the world that saved it (a resumed training run relies on this)."""
+        self.reset(x, y)
+        p.resetBaseVelocity(self._agent, [vx, vy, 0], [0, 0, 0], physicsClientId=self._client)
+        self._velocity[:] = (vx, vy)
+
     def step(self, action: int) -> np.ndarray:
         """Accelerate in the action's grid direction for one env step; return (x, y)."""
         cid, s = self._client, self.settings

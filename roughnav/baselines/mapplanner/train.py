@@ -6,10 +6,11 @@ the same episode ('future'). Reward -1 unless the next achieved state is within 
 of the goal (then 0 and terminal). Double-DQN targets are clipped to [-1/(1-gamma), 0].
 The checkpoint keeps a pool of achieved goals per training maze: the landmark buffer.
 
-A ``Resume`` (discrete env) takes the run's whole state at an episode's end every so often:
-the UVFA, its target, Adam, the replay, the generator and the counters; a rerun that finds
-it takes up from there to the bit (``tests/test_resume.py``). The tile world holds nothing
-between episodes; the continuous env's pybullet state is not saved.
+A ``Resume`` takes the run's whole state at an episode's end every so often: the UVFA, its
+target, Adam, the replay, the generator and the counters; a rerun that finds it takes up from
+there to the bit (``tests/test_resume.py``). Neither world holds anything between episodes:
+the next episode places the sphere at rest, and a fresh physics world given a state takes
+the same steps after it as the one that saved it (``MazePhysics.set_state``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import torch.nn.functional as F
 
 from roughnav.baselines.mapplanner.config import MapPlannerConfig
 from roughnav.baselines.mapplanner.uvfa import UVFA, normalise
-from roughnav.errors import RoughnavError
 from roughnav.learned.controller.dqn import double_dqn_targets, soft_update
 from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
@@ -171,10 +171,8 @@ def train_map_planner(
 ) -> MapPlannerTrainResult:
     """Train the UVFA on the mazes (alternating every switch_every episodes); seeded.
 
-    ``resume`` (discrete env only): where the run's state is written every so often and
-    taken up from by a rerun; removed when training ends."""
-    if resume is not None and config.env != "discrete":
-        raise RoughnavError("map-planner resume: discrete env only (pybullet state is not saved)")
+    ``resume``: where the run's state is written every so often and taken up from by a
+    rerun; removed when training ends."""
     with deterministic_torch(threads=torch.get_num_threads()):
         result = _train(list(mazes), config, progress, resume)
     if resume is not None:

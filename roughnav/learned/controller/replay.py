@@ -144,6 +144,35 @@ class PixelReplay:
         self._next = (i + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
 
+    def state_dict(self) -> dict[str, Any]:
+        """The frames written so far, the transitions and the ring positions (for resuming
+        training; only written frame slots are kept)."""
+        written = min(self._frames_written, len(self._frames))
+        n = self._size
+        return {
+            "frames": self._frames[:written].copy(),
+            "frames_written": self._frames_written,
+            "obs": self._obs[:n].copy(),
+            "next_obs": self._next_obs[:n].copy(),
+            "ints": self._ints[:n].copy(),
+            "frame": self._frame,
+            "next": self._next,
+            "last_frame": self._last_frame,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned."""
+        frames = np.asarray(state["frames"])
+        self._frames[: len(frames)] = frames
+        self._frames_written = int(state["frames_written"])
+        n = len(state["obs"])
+        self._obs[:n], self._next_obs[:n] = state["obs"], state["next_obs"]
+        self._ints[:n] = state["ints"]
+        self._size = n
+        self._frame, self._next = int(state["frame"]), int(state["next"])
+        last = state["last_frame"]
+        self._last_frame = None if last is None else int(last)
+
     def frames(self, index: np.ndarray) -> np.ndarray:
         """The stored frames at these indices."""
         return self._frames[np.asarray(index)]

@@ -254,6 +254,14 @@ class FrameMemory:
         batch = self.replay.sample(n, rng)
         return KeyBatch.from_pixels(batch, relabel_slots(n, p, pool, rng))
 
+    def state_dict(self) -> dict[str, Any]:
+        """The pixel replay (for resuming training)."""
+        return {"replay": self.replay.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned."""
+        self.replay.load_state_dict(state["replay"])
+
 
 def _make_envs(env: str, mazes: Sequence[Maze], config: ControllerConfig) -> list[Any]:
     if env == "continuous":
@@ -280,9 +288,10 @@ def train_controller(
 ) -> ControllerTrainResult:
     """Train on the mazes' discrete (or continuous) env; returns the network and its curves.
 
-    With ``resume`` (discrete env) the loop's whole state is written to its file every
-    ``resume.every_s`` seconds, and a run that finds the file takes up where it stopped,
-    giving the bits an uninterrupted run gives; the file is removed at the end.
+    With ``resume`` the loop's whole state is written to its file every ``resume.every_s``
+    seconds, and a run that finds the file takes up where it stopped, giving the bits an
+    uninterrupted run gives (the continuous env's sphere by its position and velocity:
+    ``MazePhysics.set_state``); the file is removed at the end.
     """
     if env not in ENVS:
         raise ValueError(f"unknown env {env!r}: use one of {', '.join(ENVS)}")
@@ -290,8 +299,6 @@ def train_controller(
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
     if config.hindsight > 0 and env == "continuous":
         raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
-    if resume is not None and env == "continuous":
-        raise ValueError("resuming mid-run is for the discrete env (pybullet state is not saved)")
     with deterministic_torch():
         result = _train(mazes, config, generator, progress, env, resume)
     if resume is not None:
@@ -401,10 +408,16 @@ def _train(
             refresh_pools(int(saved["pool_round"]))
         learner.load_state_dict(saved["learner"])
         memory.load_state_dict(saved["memory"])
-        for env, (cell, goal, steps) in zip(envs, saved["envs"], strict=True):
-            env.cell, env.goal, env.steps = tuple(cell), tuple(goal), int(steps)
+        observations = []
+        for env, state in zip(envs, saved["envs"], strict=True):
+            if isinstance(state, dict):  # the continuous env's (``ContinuousMazeEnv.state``)
+                observations.append(env.set_state(state))
+            else:
+                cell, goal, steps = state
+                env.cell, env.goal, env.steps = tuple(cell), tuple(goal), int(steps)
+                observations.append(env.panorama(env.cell))
         maze_i, episode, goal_i = int(saved["maze_i"]), int(saved["episode"]), int(saved["goal_i"])
-        obs = envs[maze_i].panorama(envs[maze_i].cell)
+        obs = observations[maze_i]
         history, losses, reach_acc = saved["history"], saved["losses"], saved["reach_acc"]
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
@@ -416,7 +429,10 @@ def _train(
             "step": step,
             "learner": learner.state_dict(),
             "memory": memory.state_dict(),
-            "envs": [(list(e.cell), list(e.goal), e.steps) for e in envs],
+            "envs": [
+                e.state() if env_kind == "continuous" else (list(e.cell), list(e.goal), e.steps)
+                for e in envs
+            ],
             "maze_i": maze_i,
             "episode": episode,
             "goal_i": goal_i,

@@ -36,7 +36,7 @@ def train(
             env=spec["env"],
             pool_index=retrieval_pool_index(config) if config.pool_source == "retrieval" else None,
             # A killed run takes up its last state (written every execution.resume_every_s).
-            resume=context.get("resume") if spec["env"] == "discrete" else None,
+            resume=context.get("resume"),
             resume_every_s=context.get("resume_every_s", 600.0),
         )
     elif component in ("her", "map-planner"):
@@ -44,14 +44,14 @@ def train(
         if spec["env"] == "continuous" and component == "map-planner":
             changes.setdefault("threshold", 0.3)
         config = component_config(component, spec["config"], changes)
-        # A killed run takes up its last state (discrete env).
+        # A killed run takes up its last state.
         run = run_her_training if component == "her" else run_map_planner_training
         summary = run(
             config,
             mazes,
             out,
             progress=context.get("progress"),
-            resume=context.get("resume") if spec["env"] == "discrete" else None,
+            resume=context.get("resume"),
             resume_every_s=context.get("resume_every_s", 600.0),
         )
     else:
