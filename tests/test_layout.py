@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "roughnav"
-#: Data-flow order; shared helpers (errors, storage, progress) may be imported from anywhere.
+#: Data-flow order; shared helpers (errors, storage, progress, plugins) may be imported anywhere.
 ORDER = [
     "maze",
     "roughmap",
@@ -22,7 +22,7 @@ ORDER = [
     "bench",
     "cli",
 ]
-SHARED = {"errors", "storage", "claims", "progress", "__init__", "__main__"}
+SHARED = {"errors", "storage", "claims", "progress", "plugins", "__init__", "__main__"}
 
 
 def _imports(path: Path) -> set[str]:
