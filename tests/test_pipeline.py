@@ -986,15 +986,19 @@ def test_gc_takes_stale_or_stored_mid_run_states_and_spares_claimed_or_unowned_o
     payload = unit_payload(ancient)
     payload["deps"] = {**ancient.deps, "libraries": {**ancient.deps["libraries"], "torch": "0.1"}}
     workspace.commit(ancient, workspace.staging_dir(ancient), payload)
+    report = next(u for u in units if u.stage == "report")  # its inputs name `ancient`
+    workspace.resume_path(report).write_bytes(b"state")
+    workspace.write_resume_owner(report, unit_payload(report))
     with workspace.claim(stale.short):  # a process computes it now: it stays
-        assert {i.short for i in plan(workspace)} == {stored.short, ancient.short}
+        assert {i.short for i in plan(workspace)} == {stored.short, ancient.short, report.short}
     found = {item.short: item for item in plan(workspace)}
-    assert set(found) == {stale.short, stored.short, ancient.short}
+    assert set(found) == {stale.short, stored.short, ancient.short, report.short}
     assert found[stale.short].reason == "code of roughnav/baselines changed"
     assert found[stored.short].reason == "its unit is stored"
     assert found[ancient.short].reason.startswith("torch 0.1 (installed: ")
+    assert found[report.short].reason == f"its input {ancient.name} ({ancient.short}) is removed"
     code = main(["workspace", "gc", "--workspace", str(workspace.root), "--dry-run"])
-    assert code == 0 and "would remove 1 units and 2 mid-run states" in capsys.readouterr().out
+    assert code == 0 and "would remove 1 units and 3 mid-run states" in capsys.readouterr().out
     assert main(["workspace", "gc", "--workspace", str(workspace.root), "--yes", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert {r["short"] for r in record["removed"]} == set(found)

@@ -8,8 +8,8 @@ expanding any study (tuning trials and a user's own study files count as much as
   numeric libraries (``deps.libraries``) differ from those installed: no key of this checkout
   can be theirs again;
 - units one of whose inputs is removed in the same pass (their key hashes that input's);
-- mid-run states (``resume/KEY.pt`` and its owner record) that are stale in the same sense,
-  or whose unit is already stored.
+- mid-run states (``resume/KEY.pt`` and its owner record) that are stale in the same sense
+  (their own code or libraries, or an input removed in the pass), or whose unit is stored.
 
 A digest it cannot compute here (a user's module that does not import) keeps the unit, as
 do a config this checkout's studies no longer name (another study or profile may) and a
@@ -103,32 +103,37 @@ def plan(workspace: Workspace, code_digest: CodeDigest = current_code_digest) ->
     manifests = _manifests(workspace)
     out: list[Stale] = []
     removed: dict[str, str] = {}  # full key -> name, of the units removed so far
-    pending = []
+    kept = []
     for folder, manifest in manifests:  # first the units stale by themselves
         reason = stale_reason(manifest.get("deps") or {}, code_digest)
         if reason is None:
-            pending.append((folder, manifest))
+            kept.append((folder, manifest))
             continue
         out.append(_unit(folder, manifest, reason))
         removed[manifest.get("key", "")] = manifest.get("name", folder.name)
     changed = True
     while changed:  # then their consumers, through as many stages as it takes
         changed = False
-        for folder, manifest in list(pending):
-            gone = [k for k in manifest.get("inputs", []) if k in removed]
-            if gone:
-                reason = f"its input {removed[gone[0]]} ({gone[0][:16]}) is removed"
+        for folder, manifest in list(kept):
+            reason = _removed_input(manifest, removed)
+            if reason is not None:
                 out.append(_unit(folder, manifest, reason))
                 removed[manifest.get("key", "")] = manifest.get("name", folder.name)
-                pending.remove((folder, manifest))
+                kept.remove((folder, manifest))
                 changed = True
-    stored = {folder.name for folder, _ in pending}
+    stored = {folder.name for folder, _ in kept}
     successor = {  # an older key's folder -> the folder of the unit that adopted it
         (m.get("adopted") or {}).get("from", "")[:16]: folder.name for folder, m in manifests
     }
     out = [_with_heir(item, successor, stored) for item in out]
-    out.extend(_resume_states(workspace, stored, code_digest))
+    out.extend(_resume_states(workspace, stored, removed, code_digest))
     return [item for item in out if workspace.claim_holder(item.short) is None]
+
+
+def _removed_input(record: dict[str, Any], removed: dict[str, str]) -> str | None:
+    """Why a unit (or a mid-run state's owner) goes with an input removed in this pass."""
+    gone = [k for k in record.get("inputs", []) if k in removed]
+    return f"its input {removed[gone[0]]} ({gone[0][:16]}) is removed" if gone else None
 
 
 def _with_heir(item: Stale, successor: dict[str, str], kept: set[str]) -> Stale:
@@ -148,7 +153,9 @@ def _unit(folder: Path, manifest: dict[str, Any], reason: str) -> Stale:
     return Stale("unit", folder.parent.name, name, folder.name, reason, (folder,))
 
 
-def _resume_states(workspace: Workspace, stored: set[str], code_digest: CodeDigest) -> list[Stale]:
+def _resume_states(
+    workspace: Workspace, stored: set[str], removed: dict[str, str], code_digest: CodeDigest
+) -> list[Stale]:
     folder = workspace.root / "resume"
     shorts = sorted({p.stem for p in folder.glob("*.pt")} | {p.stem for p in folder.glob("*.json")})
     out = []
@@ -161,7 +168,8 @@ def _resume_states(workspace: Workspace, stored: set[str], code_digest: CodeDige
         if short in stored:
             reason = "its unit is stored"
         elif owner is not None:
-            reason = stale_reason(owner.get("deps") or {}, code_digest)
+            deps = owner.get("deps") or {}
+            reason = stale_reason(deps, code_digest) or _removed_input(owner, removed)
         else:
             reason = None  # no owner record: whose it is cannot be told, so it stays
         if reason is None:
