@@ -14,6 +14,22 @@ def test_maze_show_prints_and_writes_png(tmp_path, capsys):
     assert "#" in text and f"wrote {out}" in text
 
 
+def test_maze_show_takes_a_plugged_in_noise_kind(tmp_path, capsys, monkeypatch):
+    (tmp_path / "cli_noise.py").write_text(
+        "def walled(grid, q, rng):\n"
+        "    out = grid.copy()\n"
+        "    out[1:-1, 1:-1] = 1\n"
+        "    return out\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    args = ["maze", "show", "9", "1", "--noise", "0.2", "--out", str(tmp_path / "m.png")]
+    assert main([*args, "--noise-kind", "cli_noise:walled"]) == 0
+    rough = capsys.readouterr().out.splitlines()[1:10]  # the rough map is the right column
+    assert all(set(line.split()[-1]) == {"#"} for line in rough)  # every cell a wall
+    assert main([*args, "--noise-kind", "cli_noise:absent"]) == 2
+    assert "'cli_noise' has no 'absent'" in capsys.readouterr().err
+
+
 def test_maze_export_then_show_file(tmp_path, capsys):
     path = tmp_path / "m.txt"
     assert main(["maze", "export", "7", "2", "--out", str(path)]) == 0
