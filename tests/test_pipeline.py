@@ -1030,6 +1030,12 @@ def test_study_run_warns_of_a_mid_run_state_left_under_an_older_key(tmp_path, ca
     assert [(s.unit, s.old_key, s.code()) for s in found] == [(old.name, old.key, ["baselines"])]
     with workspace.claim(old.short):  # the older code's run still writes it: not stranded
         assert stranded_states(study, PIPELINE, workspace) == []
+    assert main(["study", "status", str(study_path), "--workspace", str(workspace.root)]) == 0
+    shown = capsys.readouterr().out
+    assert "a killed run's mid-run state (saved " in shown
+    assert f"`roughnav study adopt {study_path} --code baselines` hands it on" in shown
+    status = unit_status(study, PIPELINE, workspace)["units"][old.name]
+    assert status["stranded"]["old_key"] == old.key and status["stranded"]["code"] == ["baselines"]
     ws = ["--workspace", str(workspace.root), "-q"]
     assert main(["study", "run", str(study_path), "--method", "random", *ws]) == 0
     assert "mid-run state" not in capsys.readouterr().err  # not a unit of this run

@@ -261,6 +261,15 @@ def status(
             if "resume" in info:
                 when = time.strftime("%Y-%m-%d %H:%M", time.localtime(info["resume"]["saved"]))
                 typer.echo(f"    mid-run state saved {when}: the next run takes it up")
+            if "stranded" in info:
+                left = info["stranded"]
+                when = time.strftime("%Y-%m-%d %H:%M", time.localtime(left["saved"]))
+                code = " ".join(f"--code {c}" for c in left["code"])
+                typer.echo(
+                    f"    a killed run's mid-run state (saved {when}) waits under an older key"
+                    f" ({'; '.join(left['reasons'][:3])})"
+                    + (f": `roughnav study adopt {name} {code}` hands it on" if code else "")
+                )
             for reason in info.get("why", []):
                 typer.echo(f"    {reason}")
 

@@ -413,8 +413,9 @@ def _write_record(ws: Workspace, study: Study, summary: RunSummary, units: list[
 def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, Any]:
     """Units grouped as done (computed by the latest run), cached, failed, running (a process
     holds its claim) and pending; and per unit its status, key, provenance (finished units),
-    who runs it and its progress (running units) and, for a unit computed before under another
-    key, what changed (``why``)."""
+    who runs it and its progress (running units), for a unit computed before under another
+    key what changed (``why``), and for one whose killed run's mid-run state waits under an
+    older key that state (``stranded``: ``study adopt`` may hand it on)."""
     from roughnav.pipeline.changes import what_changed
 
     record = workspace.run_record(study.name, study.profile) or {"statuses": {}}
@@ -461,6 +462,15 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
         info["status"] = status
         groups[status].append(unit.name)
         details[unit.name] = info
+    from roughnav.pipeline.adopt import stranded_states
+
+    for item in stranded_states(study, pipeline, workspace):  # a state an edit left behind
+        details[item.unit]["stranded"] = {
+            "old_key": item.old_key,
+            "saved": item.saved,
+            "reasons": item.reasons,
+            "code": item.code(),
+        }
     groups["units"] = details
     return groups
 
