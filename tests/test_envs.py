@@ -144,3 +144,59 @@ def test_continuous_env_is_deterministic():
 
     (a, pa), (b, pb) = rollout(), rollout()
     assert np.array_equal(a, b) and np.array_equal(pa, pb)
+
+
+def test_a_fresh_physics_world_given_a_state_takes_the_same_steps():
+    from roughnav.maze import make_maze
+    from roughnav.sim import MazePhysics, cell_centre, world_to_cell
+
+    # What a resumed continuous run relies on: position and velocity are the whole state,
+    # against the walls too.
+    maze, rng = make_maze(13, 0, "paper"), np.random.default_rng(0)
+    free = [tuple(int(v) for v in c) for c in np.argwhere(~maze.walls)]
+
+    def touching(x: float, y: float) -> bool:  # the sphere (radius 0.2) at a wall
+        near = [world_to_cell(maze, x + dx, y + dy) for dx, dy in ((0.21, 0), (-0.21, 0))]
+        near += [world_to_cell(maze, x + dx, y + dy) for dx, dy in ((0, 0.21), (0, -0.21))]
+        return not all(maze.is_free(cell) for cell in near)
+
+    first, differed, contacts = MazePhysics(maze), 0, 0
+    for _ in range(10):
+        first.reset(*cell_centre(maze, free[rng.integers(len(free))]))
+        for _ in range(int(rng.integers(5, 60))):
+            first.step(int(rng.integers(4)))
+        fresh = MazePhysics(maze)
+        fresh.set_state(*first.position, *first.velocity)
+        for _ in range(60):
+            action = int(rng.integers(4))
+            a, b = first.step(action), fresh.step(action)
+            differed += not (
+                np.array_equal(a, b) and np.array_equal(first.velocity, fresh.velocity)
+            )
+            contacts += touching(*a)
+        fresh.close()
+    assert differed == 0 and contacts > 50
+
+
+@pytest.mark.parametrize("style", ["labmaze", "paper"])
+def test_every_wall_of_a_large_maze_stops_the_sphere(style):
+    from roughnav.maze import make_maze
+    from roughnav.sim import MazePhysics, cell_centre, world_to_cell
+    from roughnav.sim.physics import wall_boxes
+    from roughnav.sim.quiet import pybullet as p
+
+    # pybullet keeps 16 children of a compound shape; walls past the 16th had no collision.
+    maze = make_maze(21, 0, style)
+    physics = MazePhysics(maze)
+    boxes = wall_boxes(maze)
+    assert len(boxes) > 3 * 16  # several compound shapes
+    for cx, cy, _, _ in boxes:  # a ray down through each wall run's centre meets a wall
+        hit = p.rayTest([cx, cy, 3.0], [cx, cy, -1.0], physicsClientId=physics._client)[0]
+        assert hit[0] not in (-1, physics._agent), (cx, cy)
+    for cell in [tuple(int(v) for v in c) for c in np.argwhere(~maze.walls)][::7]:
+        for action in range(4):  # pushed into whatever lies that way, it stays on free tiles
+            physics.reset(*cell_centre(maze, cell))
+            for _ in range(25):
+                x, y = physics.step(action)
+                assert maze.is_free(world_to_cell(maze, x, y)), (cell, action, x, y)
+    physics.close()

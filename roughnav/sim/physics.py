@@ -32,6 +32,10 @@ class PhysicsSettings:
     """Seconds per substep."""
 
 
+#: The most children a pybullet compound collision shape keeps.
+COMPOUND_CHILDREN = 16
+
+
 def wall_boxes(maze: Maze) -> list[tuple[float, float, float, float]]:
     """Wall cells merged into horizontal runs: (centre x, centre y, half x, half y)."""
     boxes = []
@@ -60,9 +64,12 @@ class MazePhysics:
         p.setGravity(0, 0, 0, physicsClientId=cid)
         p.setTimeStep(s.time_step, physicsClientId=cid)
         boxes = wall_boxes(maze)
-        # pybullet caps a compound shape's children, so walls go in chunks of static bodies.
-        for start in range(0, len(boxes), 64):
-            chunk = boxes[start : start + 64]
+        # pybullet keeps only the first 16 children of a compound shape (a longer array is cut
+        # without a word: before session 27 chunks of 64 left every wall run after the 16th
+        # without collision, so in a 13x13 maze the sphere went through the lower walls), so
+        # walls go in chunks of 16 static bodies.
+        for start in range(0, len(boxes), COMPOUND_CHILDREN):
+            chunk = boxes[start : start + COMPOUND_CHILDREN]
             shape = p.createCollisionShapeArray(
                 shapeTypes=[p.GEOM_BOX] * len(chunk),
                 halfExtents=[[hx, hy, 1.0] for _, _, hx, hy in chunk],
