@@ -1026,10 +1026,10 @@ def test_study_run_warns_of_a_mid_run_state_left_under_an_older_key(tmp_path, ca
     workspace.resume_path(old).parent.mkdir(parents=True)
     workspace.resume_path(old).write_bytes(b"mid-run state")  # killed before an edit
     workspace.write_resume_owner(old, unit_payload(old))
-    found = stranded_states(study, PIPELINE, workspace)
+    found = stranded_states(workspace, expand(study, PIPELINE))
     assert [(s.unit, s.old_key, s.code()) for s in found] == [(old.name, old.key, ["baselines"])]
     with workspace.claim(old.short):  # the older code's run still writes it: not stranded
-        assert stranded_states(study, PIPELINE, workspace) == []
+        assert stranded_states(workspace, expand(study, PIPELINE)) == []
     assert main(["study", "status", str(study_path), "--workspace", str(workspace.root)]) == 0
     shown = capsys.readouterr().out
     assert "a killed run's mid-run state (saved " in shown
@@ -1046,7 +1046,7 @@ def test_study_run_warns_of_a_mid_run_state_left_under_an_older_key(tmp_path, ca
     assert err.count("mid-run state") == 1
     assert f"roughnav: warning: {old.name}: a killed run's mid-run state (saved " in err
     assert "code of roughnav/baselines changed" in err and "--code baselines` hands it on" in err
-    assert stranded_states(study, PIPELINE, workspace) == []  # computed afresh
+    assert stranded_states(workspace, expand(study, PIPELINE)) == []  # computed afresh
 
 
 def test_units_holding_mid_run_state_start_after_those_that_would_lose_everything(tmp_path):

@@ -1,6 +1,7 @@
 """Resuming a controller's training mid-run gives the bits an uninterrupted run gives."""
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 import pytest
@@ -43,6 +44,23 @@ def _untimed(history):
     return [{k: v for k, v in row.items() if not k.startswith("time/")} for row in history]
 
 
+def _cut_then_resumed(train, path, stop_at: int, save_call: int, kind: str | None = None):
+    """Run ``train(progress=..., resume=...)`` until step ``stop_at``, its state written at the
+    resume's ``save_call``-th ask; then once more from that file: the resumed run's result."""
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == stop_at:
+            raise Interrupted
+
+    saver = SaveAt(path, save_call)
+    if kind is not None:
+        saver.kind = kind
+    with pytest.raises(Interrupted):
+        train(progress=interrupt, resume=saver)
+    assert path.is_file()  # the saved state survived the interruption
+    return train(resume=Resume(path) if kind is None else Resume(path, kind=kind))
+
+
 @pytest.mark.slow
 def test_a_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
     mazes, config = [generate_maze(5, 0), generate_maze(5, 1)], _config()
@@ -50,18 +68,12 @@ def test_a_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(tmp_path):
     assert whole.resumed_from == 0
 
     path = tmp_path / "resume.pt"
-    stop_at = 113  # after a pool refresh (100), a target copy (90) and many updates
+    # Cut at 113, after a pool refresh (100), a target copy (90) and many updates.
 
-    def interrupt(step: int, total: int, row: dict) -> None:
-        if step == stop_at:
-            raise Interrupted
+    def run(**resuming):  # a fresh generator each run, as a new process has
+        return train_controller(mazes, config, generator=_generator(), **resuming)
 
-    with pytest.raises(Interrupted):
-        train_controller(
-            mazes, config, generator=_generator(), progress=interrupt, resume=SaveAt(path, 107)
-        )
-    assert path.is_file()  # the state of step 107 survived the interruption
-    resumed = train_controller(mazes, config, generator=_generator(), resume=Resume(path))
+    resumed = _cut_then_resumed(run, path, stop_at=113, save_call=107)
     assert resumed.resumed_from == 107
     assert not path.exists()  # a finished run removes its resume state
     assert _untimed(resumed.history) == _untimed(whole.history)
@@ -103,23 +115,12 @@ def test_a_continuous_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(
     )
     whole = train_controller(mazes, config, generator=_generator(), env="continuous")
     path = tmp_path / "resume.pt"
+    # Saved at step 107: mid-episode, after an evaluation and updates.
 
-    def interrupt(step: int, total: int, row: dict) -> None:
-        if step == 121:
-            raise Interrupted
+    def run(**resuming):  # a fresh generator each run, as a new process has
+        return train_controller(mazes, config, generator=_generator(), env="continuous", **resuming)
 
-    with pytest.raises(Interrupted):  # step 107: mid-episode, after an evaluation and updates
-        train_controller(
-            mazes,
-            config,
-            generator=_generator(),
-            progress=interrupt,
-            env="continuous",
-            resume=SaveAt(path, 107),
-        )
-    resumed = train_controller(
-        mazes, config, generator=_generator(), env="continuous", resume=Resume(path)
-    )
+    resumed = _cut_then_resumed(run, path, stop_at=121, save_call=107)
     assert resumed.resumed_from == 107 and not path.exists()
     assert _untimed(resumed.history) == _untimed(whole.history)
     for name, tensor in whole.network.state_dict().items():
@@ -176,16 +177,9 @@ def test_a_continuous_her_run_resumed_mid_episode_gives_the_uninterrupted_runs_b
     config = _her_config(env="continuous", switch_every=2)
     whole = train_her(mazes, config)
     path = tmp_path / "her-resume.pt"
-
-    def interrupt(step: int, total: int, row: dict) -> None:
-        if step == 87:
-            raise Interrupted
-
-    saver = SaveAt(path, 20)  # a rollout's start at step 76: the sphere is mid-episode
-    saver.kind = HER_KIND
-    with pytest.raises(Interrupted):
-        train_her(mazes, config, progress=interrupt, resume=saver)
-    resumed = train_her(mazes, config, resume=Resume(path, kind=HER_KIND))
+    # Saved at the 20th rollout's start, step 76: the sphere is mid-episode.
+    run = partial(train_her, mazes, config)
+    resumed = _cut_then_resumed(run, path, stop_at=87, save_call=20, kind=HER_KIND)
     assert resumed.resumed_from == 76 and not path.exists()
     np.testing.assert_equal(resumed.history, whole.history)
     ours, theirs = resumed.policy.state_dict(), whole.policy.state_dict()
@@ -244,16 +238,10 @@ def test_a_continuous_map_planner_run_resumed_gives_the_uninterrupted_runs_bits(
     )
     whole = train(mazes, config)
     path = tmp_path / "map-planner-resume.pt"
-
-    def interrupt(step: int, total: int, row: dict) -> None:
-        if step == 221:  # progress comes every total_steps // 20 = 13 steps
-            raise Interrupted
-
-    saver = SaveAt(path, 8)  # the 8th episode's end, at step 160, after updates from 100
-    saver.kind = RESUME_KIND
-    with pytest.raises(Interrupted):
-        train(mazes, config, progress=interrupt, resume=saver)
-    resumed = train(mazes, config, resume=Resume(path, kind=RESUME_KIND))
+    # Saved at the 8th episode's end, step 160, after updates from 100; cut at 221 (progress
+    # comes every total_steps // 20 = 13 steps).
+    run = partial(train, mazes, config)
+    resumed = _cut_then_resumed(run, path, stop_at=221, save_call=8, kind=RESUME_KIND)
     assert resumed.resumed_from == 160 and not path.exists()
     np.testing.assert_equal(resumed.history, whole.history)
     for name, tensor in whole.network.state_dict().items():

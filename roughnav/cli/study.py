@@ -289,9 +289,10 @@ def _running_line(info: dict[str, Any]) -> str:
 
 def _warn_stranded(name: str, study: Any, pipeline: Any, ws: Any) -> None:
     """Say, before a run starts them over, which units' mid-run states wait under older keys."""
+    from roughnav.pipeline import expand
     from roughnav.pipeline.adopt import stranded_states
 
-    for item in stranded_states(study, pipeline, ws):
+    for item in stranded_states(ws, expand(study, pipeline)):
         when = time.strftime("%Y-%m-%d %H:%M", time.localtime(item.saved))
         code = " ".join(f"--code {c}" for c in item.code())
         hint = (

@@ -161,17 +161,11 @@ class Stranded:
         return out
 
 
-def stranded_states(
-    study: Study,
-    pipeline: Pipeline,
-    workspace: Workspace,
-    fingerprint: Fingerprint = code_fingerprint,
-) -> list[Stranded]:
-    """The study's unfinished units that hold no mid-run state under their key while one of
-    the same unit waits under an older key (a code edit since the run was killed): a run would
-    start them over, where ``study adopt`` may hand the state on. States another process still
-    writes (their claim is held) are not stranded."""
-    units = expand(study, pipeline, fingerprint)
+def stranded_states(workspace: Workspace, units: list[Unit]) -> list[Stranded]:
+    """Of a study's units (``expand``), the unfinished ones that hold no mid-run state under
+    their key while one of the same unit waits under an older key (a code edit since the run
+    was killed): a run would start them over, where ``study adopt`` may hand the state on.
+    States another process still writes (their claim is held) are not stranded."""
     names = {u.key: u.name for u in units}
     by_name = {u.name: u for u in units}
     out = []

@@ -464,7 +464,7 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
         details[unit.name] = info
     from roughnav.pipeline.adopt import stranded_states
 
-    for item in stranded_states(study, pipeline, workspace):  # a state an edit left behind
+    for item in stranded_states(workspace, units):  # a state an edit left behind
         details[item.unit]["stranded"] = {
             "old_key": item.old_key,
             "saved": item.saved,
