@@ -1586,3 +1586,26 @@ def test_what_changed_compares_a_unit_as_its_manifest_stores_it():
     assert what_changed(unit, stored, {}) == []  # a tuple is a list in JSON, not a change
     stored["deps"]["config"]["net_arch"] = [128]
     assert what_changed(unit, stored, {}) == ["config net_arch: [128] -> [64]"]
+
+
+def test_what_changed_tags_each_line_with_its_kind_and_name():
+    from roughnav.pipeline.changes import what_changed
+    from roughnav.pipeline.units import Unit
+
+    deps = {"config": {"lr": 1}, "files": {"m.txt": "a"}, "code": {"roughnav/sim": "x"}}
+    unit = Unit("train", "train/x", {}, ("k2",), "k", {**deps, "libraries": {"torch": "2"}})
+    stored = json.loads(json.dumps({"spec": {}, "inputs": [], "deps": unit.deps}))
+    stored["deps"].update(config={"lr": 2}, files={"m.txt": "b"}, code={"roughnav/sim": "y"})
+    stored["deps"]["libraries"] = {"torch": "1"}
+    found = what_changed(unit, stored, {"k2": "train-cvae/default"})
+    tags = [(c.kind, c.name) for c in found]
+    assert tags == [
+        ("config", "lr"),
+        ("file", "m.txt"),
+        ("code", "roughnav/sim"),
+        ("library", "torch"),
+        ("input", "train-cvae/default"),
+    ]
+    assert found[2] == "code of roughnav/sim changed" and json.dumps(found[2]) == json.dumps(
+        "code of roughnav/sim changed"
+    )

@@ -21,7 +21,7 @@ from typing import Any
 
 from roughnav.errors import RoughnavError
 from roughnav.pipeline.cache import MANIFEST, Workspace
-from roughnav.pipeline.changes import as_stored, what_changed
+from roughnav.pipeline.changes import Change, as_stored, what_changed
 from roughnav.pipeline.fingerprint import code_fingerprint, git_state, subpackages
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
@@ -60,10 +60,6 @@ def code_names(packages: tuple[str, ...], modules: tuple[str, ...] = ()) -> set[
     return names | set(modules)
 
 
-def _accepted_line(reason: str, accepted: set[str]) -> bool:
-    return any(reason == f"code of {name} changed" for name in accepted)
-
-
 def _mapped_spec(spec: Any, mapping: dict[str, str]) -> Any:
     if isinstance(spec, dict):
         return {k: _mapped_spec(v, mapping) for k, v in spec.items()}
@@ -77,9 +73,8 @@ def _blocking(
 ) -> tuple[list[str], list[str]]:
     """(accepted differences, blocking ones) between a unit and an older manifest."""
     reasons = what_changed(unit, old, names)
-    code = [r for r in reasons if _accepted_line(r, accepted)]
-    inputs = [r for r in reasons if r.startswith("input ") and not r.startswith("input file ")]
-    other = [r for r in reasons if r not in code and r not in inputs]
+    code = [r for r in reasons if r.kind == "code" and r.name in accepted]
+    other: list[str] = [r for r in reasons if r not in code and r.kind != "input"]
     old_inputs = {mapping.get(k, k) for k in old.get("inputs", [])}
     if old_inputs != set(unit.inputs):
         other.append("an input is not finished under its current key (adopt or run it first)")
@@ -148,17 +143,12 @@ class Stranded:
     old_key: str
     saved: float
     """When the state was last written (seconds since the epoch)."""
-    reasons: list[str]
+    reasons: list[Change]
     """What differs between the unit and the state's owner record."""
 
     def code(self) -> list[str]:
         """The ``--code`` names of the code differences ('roughmap', a module name)."""
-        out = []
-        for reason in self.reasons:
-            if reason.startswith("code of ") and reason.endswith(" changed"):
-                name = reason[len("code of ") : -len(" changed")]
-                out.append(name.removeprefix("roughnav/"))
-        return out
+        return [r.name.removeprefix("roughnav/") for r in self.reasons if r.kind == "code"]
 
 
 def stranded_states(workspace: Workspace, units: list[Unit]) -> list[Stranded]:
