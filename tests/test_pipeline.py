@@ -876,6 +876,10 @@ def test_adopt_hands_a_killed_units_mid_run_state_on_to_its_new_key(tmp_path, ca
     assert unit_status(study, PIPELINE, workspace)["units"][old.name]["resume"]["bytes"] == 13
     assert main(["study", "status", str(study_path), "--workspace", str(workspace.root)]) == 0
     assert "mid-run state saved" in capsys.readouterr().out
+    with workspace.claim(old.short):  # a run computes it now: the state is that run's
+        assert main(["study", "status", str(study_path), "--workspace", str(workspace.root)]) == 0
+    shown = capsys.readouterr().out
+    assert "running: " in shown and ": its run rewrites it" in shown
     other = adopt(study, PIPELINE, workspace, {"roughnav/planning"}, fingerprint=edited)
     assert not any(a.resumed for a in other)  # the edit of baselines is not accepted
     with workspace.claim(old.short):  # its run goes on: the state stays where it writes it

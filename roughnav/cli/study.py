@@ -260,7 +260,8 @@ def status(
                 typer.echo("    " + _running_line(info))
             if "resume" in info:
                 when = time.strftime("%Y-%m-%d %H:%M", time.localtime(info["resume"]["saved"]))
-                typer.echo(f"    mid-run state saved {when}: the next run takes it up")
+                then = "its run rewrites it" if "running" in info else "the next run takes it up"
+                typer.echo(f"    mid-run state saved {when}: {then}")
             if "stranded" in info:
                 left = info["stranded"]
                 when = time.strftime("%Y-%m-%d %H:%M", time.localtime(left["saved"]))
