@@ -1613,3 +1613,52 @@ def test_what_changed_tags_each_line_with_its_kind_and_name():
     assert found[2] == "code of roughnav/sim changed" and json.dumps(found[2]) == json.dumps(
         "code of roughnav/sim changed"
     )
+
+
+_HOLDS_A_LOCK = """
+import concurrent.futures as cf, fcntl, multiprocessing, os, sys, time
+from roughnav.pipeline.runner import make_executor
+
+def hold(path):
+    fd = os.open(path, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    os.write(fd, b"held")
+    time.sleep(120)
+
+if __name__ == "__main__":
+    pool, _, _ = make_executor("local", 1, None)
+    pool.submit(hold, sys.argv[1])
+    time.sleep(300)
+"""
+
+
+def test_a_killed_runs_local_workers_end_with_it(tmp_path):
+    # kill -9 of the run alone (no process group): its worker used to compute on, an orphan
+    # holding the unit's claim; watch_parent ends it within about a second.
+    import fcntl
+
+    script, lock = tmp_path / "run.py", tmp_path / "claim.lock"
+    script.write_text(_HOLDS_A_LOCK)
+    proc = subprocess.Popen([sys.executable, str(script), str(lock)], start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (lock.is_file() and lock.read_bytes() == b"held"):
+            time.sleep(0.1)
+        assert lock.read_bytes() == b"held"
+        proc.kill()
+        proc.wait()
+        fd = os.open(lock, os.O_RDONLY)
+        free_at = time.time() + 20
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                assert time.time() < free_at, "the orphaned worker still holds its lock"
+                time.sleep(0.2)
+        os.close(fd)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the worker too, should the test fail
+        except ProcessLookupError:
+            pass

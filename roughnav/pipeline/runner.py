@@ -25,7 +25,7 @@ from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
 from roughnav.pipeline.units import Unit, expand
-from roughnav.pipeline.worker import execute, unit_payload
+from roughnav.pipeline.worker import execute, unit_payload, watch_parent
 from roughnav.progress import read_progress, stop_path
 
 EXECUTORS = ("local", "dask")
@@ -93,7 +93,13 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
         if workers < 1:
             raise RoughnavError(f"--workers {workers}: use 1 or more")
         context = multiprocessing.get_context("spawn")
-        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=context), None, workers
+        pool = cf.ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=context,
+            initializer=watch_parent,  # a killed run takes its workers with it
+            initargs=(os.getpid(),),
+        )
+        return pool, None, workers
     if kind == "dask":
         if not address:
             raise RoughnavError("--executor dask needs --address tcp://HOST:PORT")

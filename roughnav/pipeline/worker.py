@@ -8,8 +8,10 @@ unit behind.
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -22,6 +24,23 @@ from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
 from roughnav.progress import ProgressFile, StopRequested
 from roughnav.sim import render_defaults, render_settings_from
+
+
+def watch_parent(parent_pid: int, every_s: float = 1.0) -> None:
+    """Pool initializer: end this worker process soon after the study run that started it.
+
+    A local pool's worker otherwise computes its unit to the end when the run alone is killed
+    (``kill PID``, or ``kill -9``; a terminal's Ctrl-C reaches the whole process group): an
+    orphan holding the unit's claim for hours, which a new run then waits on. The unit in
+    flight is lost as under ``kill -9``; its mid-run state (saved every ``resume_every_s``)
+    stays for the next run."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="roughnav-watch-parent", daemon=True).start()
 
 
 def _unit(d: dict[str, Any]) -> Unit:
