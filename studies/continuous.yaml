@@ -45,4 +45,7 @@ profiles:
       her: {config: continuous-quick, changes: {total_steps: 1000000, buffer_size: 100000}}
       map-planner: {config: continuous-quick, changes: {total_steps: 1000000}}
     seeds: [0, 1, 2, 3, 4]
-    evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50}
+    # A perfect instrument needs about 5.5 continuous steps a tile (`roughnav evaluate --method
+    # scripted --env continuous`, session 28): a budget of 100 ends every episode near d = 17,
+    # so the paper's distances get 6 steps a tile at d = 50 (the paper names no budget).
+    evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50, budget: 300}

@@ -85,6 +85,21 @@ def test_scripted_instruments_are_perfect_on_the_true_map():
     assert (result.results.steps == result.results.distance).all()
 
 
+def test_scripted_instruments_cross_every_edge_of_a_corridor_maze_in_the_continuous_env():
+    # Inside the goal's tile the instrument steers to the centre (the reach radius's); it
+    # used to push north there, and crossed about half of a corridor maze's edges.
+    from roughnav.evaluation.methods import navigator_for
+    from roughnav.maze.generate import make_maze
+
+    config = EvaluationConfig(distances=(1, 3, 6), n_tasks=6, env="continuous")
+    method = make_method("scripted", navigator=navigator_for("continuous", {}))  # 20 a landmark
+    result = evaluate(method, [make_maze(9, 0, "paper")], config)
+    assert result.results.success.all()
+    assert (result.edges.successes == result.edges.attempts).all()
+    assert not result.edges.deleted.any()
+    assert (result.results.steps <= 7 * result.results.distance).all()  # about 6 a tile
+
+
 def test_results_table_round_trips(tmp_path):
     result = evaluate(make_method("random"), [generate_maze(7, 0)], EvaluationConfig(n_tasks=2))
     for suffix in (".parquet", ".csv"):

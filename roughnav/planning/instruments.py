@@ -19,6 +19,7 @@ import numpy as np
 
 from roughnav.maze.core import MOVES, Cell, Maze
 from roughnav.roughmap import RoughMap
+from roughnav.sim.renderer import cell_centre
 
 Edge = tuple[Cell, Cell]
 
@@ -95,12 +96,25 @@ class PanoramaIndex:
         return out
 
 
+#: World (x, y) direction of each action's acceleration (row 0 is north, so -dr is +y).
+ACTION_DIRECTIONS = np.array([[dc, -dr] for dr, dc in MOVES], dtype=np.float64)
+
+
+def towards(maze: Maze, position: np.ndarray, cell: Cell) -> int:
+    """The action whose acceleration points most nearly at a tile's centre from (x, y)."""
+    offset = np.asarray(cell_centre(maze, cell)) - np.asarray(position, dtype=np.float64)
+    return int(np.argmax(ACTION_DIRECTIONS @ offset))
+
+
 class ScriptedController:
     """Steps along the true shortest path to the recognised goal cell (an instrument).
 
     On a failing directed edge it never makes the intended move: it bumps into a wall when one
     is adjacent (staying put), otherwise it takes another open move fixed per edge by the seed.
-    A goal it cannot recognise (a fake corridor's blank view) is treated the same way.
+    A goal it cannot recognise (a fake corridor's blank view) is treated the same way. Inside
+    the goal's tile (the continuous env, which counts a landmark reached within a radius of
+    the tile centre) it accelerates towards the centre; before session 28 it pushed north
+    there, and so crossed about half of a corridor maze's edges under momentum.
     """
 
     def __init__(
@@ -146,20 +160,33 @@ class ScriptedController:
         return self._actions(cells, goal_cells)
 
     def act_from_cells(
-        self, cells: list[Cell], goal_cells: list[Cell], keys: list[int]
+        self,
+        cells: list[Cell],
+        goal_cells: list[Cell],
+        keys: list[int],
+        positions: np.ndarray | None = None,
     ) -> np.ndarray:
         """The same from the true cells (what the navigator hands an instrument): no
-        recognition, so places that look alike under one wall theme cannot fool it."""
+        recognition, so places that look alike under one wall theme cannot fool it; with
+        ``positions`` (world x, y) it steers to the goal tile's centre once inside it."""
         goals = [g if g is not None and self.maze.is_free(g) else None for g in goal_cells]
-        return self._actions([(int(c[0]), int(c[1])) for c in cells], goals)
+        return self._actions([(int(c[0]), int(c[1])) for c in cells], goals, positions)
 
-    def _actions(self, cells: list[Cell], goal_cells: list[Cell | None]) -> np.ndarray:
+    def _actions(
+        self,
+        cells: list[Cell],
+        goal_cells: list[Cell | None],
+        positions: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Shortest-path actions, or the edge's failure action on a failing edge; a goal that
         is no free cell (a fake corridor) fails the same way."""
         actions = np.empty(len(cells), dtype=np.int64)
         for i, (cell, goal) in enumerate(zip(cells, goal_cells, strict=True)):
             if goal is None:
                 actions[i] = self._failure_action(cell, -1)
+                continue
+            if cell == goal and positions is not None:
+                actions[i] = towards(self.maze, positions[i], goal)
                 continue
             action = self._greedy(cell, goal)
             nxt = self.maze.step(cell, action)

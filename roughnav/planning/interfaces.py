@@ -67,9 +67,15 @@ class CellController(Protocol):
     (under one wall theme, places alias: README, "Simulator")."""
 
     def act_from_cells(
-        self, cells: list[Cell], goal_cells: list[Cell], keys: list[int]
+        self,
+        cells: list[Cell],
+        goal_cells: list[Cell],
+        keys: list[int],
+        positions: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Actions (B,) for the robot's true cells and the cells it is sent to."""
+        """Actions (B,) for the robot's true cells and the cells it is sent to; ``positions``
+        (B, 2) are its world (x, y), in tiles (the tile centre on tiles): inside the goal's
+        tile of the continuous env, where only the centre's radius counts as reached."""
         ...
 
 

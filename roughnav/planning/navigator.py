@@ -444,7 +444,10 @@ def run_lockstep(
         elif acts and isinstance(controller, CellController):
             cells = [pending[i].cell for i in acts]
             goal_cells = [pending[i].goal_cell for i in acts]
-            actions = controller.act_from_cells(cells, goal_cells, [keys[i] for i in acts])
+            positions = np.array([pending[i].state[:2] for i in acts], dtype=np.float64)
+            actions = controller.act_from_cells(
+                cells, goal_cells, [keys[i] for i in acts], positions
+            )
             answers.update(zip(acts, (int(a) for a in actions), strict=True))
         elif acts:
             obs = np.stack([pending[i].observation for i in acts])
