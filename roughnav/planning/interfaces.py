@@ -74,8 +74,8 @@ class CellController(Protocol):
         positions: np.ndarray | None = None,
     ) -> np.ndarray:
         """Actions (B,) for the robot's true cells and the cells it is sent to; ``positions``
-        (B, 2) are its world (x, y), in tiles (the tile centre on tiles): inside the goal's
-        tile of the continuous env, where only the centre's radius counts as reached."""
+        (B, 2) are its world (x, y) in tiles, in the continuous env only (None on tiles),
+        where a landmark counts as reached only within a radius of its tile's centre."""
         ...
 
 

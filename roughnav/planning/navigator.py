@@ -444,7 +444,10 @@ def run_lockstep(
         elif acts and isinstance(controller, CellController):
             cells = [pending[i].cell for i in acts]
             goal_cells = [pending[i].goal_cell for i in acts]
-            positions = np.array([pending[i].state[:2] for i in acts], dtype=np.float64)
+            # the continuous env's states carry a velocity: only there is a tile not yet reached
+            continuous = len(pending[acts[0]].state) == 4
+            states = [pending[i].state[:2] for i in acts]
+            positions = np.array(states, dtype=np.float64) if continuous else None
             actions = controller.act_from_cells(
                 cells, goal_cells, [keys[i] for i in acts], positions
             )
