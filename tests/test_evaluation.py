@@ -100,6 +100,16 @@ def test_scripted_instruments_cross_every_edge_of_a_corridor_maze_in_the_continu
     assert (result.results.steps <= 7 * result.results.distance).all()  # about 6 a tile
 
 
+def test_a_tile_navigator_is_refused_in_the_continuous_env():
+    # make_method("scripted") carries the tile navigator (one step per landmark); in the
+    # continuous env it would fail every edge silently.
+    config = EvaluationConfig(distances=(1,), n_tasks=1, env="continuous")
+    with pytest.raises(RoughnavError, match="method 'scripted': steps_per_landmark 1 .*>= 2"):
+        evaluate(make_method("scripted"), [generate_maze(7, 0)], config)
+    # Without a planner (random, HER, Map Planner) the setting is unused, and allowed.
+    assert len(evaluate(make_method("random"), [generate_maze(7, 0)], config).results) == 1
+
+
 def test_results_table_round_trips(tmp_path):
     result = evaluate(make_method("random"), [generate_maze(7, 0)], EvaluationConfig(n_tasks=2))
     for suffix in (".parquet", ".csv"):

@@ -27,7 +27,14 @@ from roughnav.evaluation.methods import Method, MethodSetup
 from roughnav.evaluation.results import COLUMNS
 from roughnav.evaluation.tasks import DEFAULT_DISTANCES, DEFAULT_TASKS, Task, sample_tasks
 from roughnav.maze.core import Maze
-from roughnav.planning import EpisodeRecord, TopologicalMap, navigate, run_lockstep
+from roughnav.planning import (
+    EpisodeRecord,
+    NavigatorConfig,
+    Planner,
+    TopologicalMap,
+    navigate,
+    run_lockstep,
+)
 from roughnav.planning.topomap import TopoMapExport
 from roughnav.roughmap import NoiseKind, RoughMap, add_noise
 from roughnav.sim import default_cache
@@ -202,6 +209,21 @@ def _block(
     return outcome
 
 
+def _check_steps(name: str, navigator: NavigatorConfig, env: str) -> None:
+    """Refuse a tile navigator (one step per landmark) under a planner in the continuous env.
+
+    A landmark is about 5-6 physics steps away there, so one step per landmark fails every edge
+    it tries; ``navigator_for(env, ...)`` (the CLI and the studies) gives about 20.
+    """
+    if env == "continuous" and navigator.planner is not Planner.NONE:
+        if navigator.steps_per_landmark < 2:
+            raise RoughnavError(
+                f"method {name!r}: steps_per_landmark {navigator.steps_per_landmark} is a tile "
+                "navigator's; the continuous env needs >= 2 (a tile is about 6 steps; build it "
+                "with navigator_for('continuous', {...}), which gives 20)"
+            )
+
+
 def evaluate(
     method: Method,
     mazes: Sequence[Maze],
@@ -230,6 +252,7 @@ def evaluate(
         taskset = sample_tasks(maze, config.distances, config.n_tasks, config.task_seed)
         for train_seed in train_seeds:
             setup = method.setup(maze, roughmap, panoramas, train_seed)
+            _check_steps(method.name, setup.navigator, config.env)
             if setup.navigator.budget != config.budget:
                 navigator = replace(setup.navigator, budget=config.budget)
                 setup = replace(setup, navigator=navigator)
