@@ -6,6 +6,25 @@ import pytest
 from roughnav.cli import main
 
 
+def _command_paths(command, path=()):
+    yield path
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from _command_paths(sub, (*path, name))
+
+
+def test_every_command_prints_its_help(capsys):
+    # Help text is rich markup: a bracketed word such as "[/PROFILE]" crashed `diagnose --help`.
+    import typer
+
+    from roughnav.cli import app
+
+    paths = list(_command_paths(typer.main.get_command(app)))
+    assert ("diagnose",) in paths and ("study", "run") in paths
+    for path in paths:
+        assert main([*path, "--help"]) == 0, path
+        assert "Usage: roughnav" in capsys.readouterr().out, path
+
+
 def test_maze_show_prints_and_writes_png(tmp_path, capsys):
     out = tmp_path / "m.png"
     assert main(["maze", "show", "9", "1", "--noise", "0.2", "--out", str(out)]) == 0

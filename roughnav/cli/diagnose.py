@@ -40,7 +40,10 @@ def diagnose(
     group: list[str] | None = typer.Option(None, "--group", help="Only these groups."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     out: Path | None = typer.Option(
-        None, "--out", help="Output folder (default reports/NAME[/PROFILE]/diagnosis)."
+        None,
+        "--out",
+        help="Output folder (default reports/NAME/diagnosis, reports/NAME/PROFILE/diagnosis with "
+        "--profile).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the headline numbers as JSON."),
     run_id: str | None = typer.Option(
