@@ -1455,6 +1455,14 @@ def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, mon
     assert "| random | 1 | 16 |" in text  # 2 seeds x 2 mazes x 4 tasks at distance 1
     assert main([*args, "--method", "her"]) == 2
     assert "--method her: not in the study's runs" in capsys.readouterr().err
+    # --seed diagnoses one training seed's units alone.
+    assert main([*args, "--seed", "1"]) == 0
+    assert "| random | 1 | 8 |" in (tmp_path / "diagnosis.md").read_text()  # 2 mazes x 4
+    edges = pd.read_csv(tmp_path / "edges.csv")
+    assert set(edges.train_seed) == {1}
+    capsys.readouterr()
+    assert main([*args, "--seed", "7"]) == 2
+    assert "--seed 7: not in the study's runs (0, 1)" in capsys.readouterr().err
     # Without --out, a profile's diagnosis has its own folder: another profile's is kept.
     monkeypatch.chdir(tmp_path)
     assert (

@@ -38,6 +38,7 @@ def diagnose(
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     method: list[str] | None = typer.Option(None, "--method", help="Only these methods."),
     group: list[str] | None = typer.Option(None, "--group", help="Only these groups."),
+    seed: list[int] | None = typer.Option(None, "--seed", help="Only these training seeds."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     out: Path | None = typer.Option(
         None,
@@ -68,13 +69,18 @@ def diagnose(
             f"study {name!r}: no diagnosable evaluate runs ({reasons}); runs before the edge "
             "table existed need `roughnav study run` again"
         )
-    for column, wanted in (("method", method), ("group", group)):
+    for column, flag, wanted in (
+        ("method", "--method", method),
+        ("group", "--group", group),
+        ("train_seed", "--seed", seed),
+    ):
         if wanted:
             known = sorted(results[column].unique())
             unknown = sorted(set(wanted) - set(known))
             if unknown:
+                listed = ", ".join(str(v) for v in unknown)
                 raise RoughnavError(
-                    f"--{column} {', '.join(unknown)}: not in the study's runs ({', '.join(known)})"
+                    f"{flag} {listed}: not in the study's runs ({', '.join(map(str, known))})"
                 )
             results = results[results[column].isin(wanted)]
             edges = edges[edges[column].isin(wanted)]
