@@ -158,6 +158,8 @@ def test_cli_navigate_writes_figures(tmp_path, capsys):
         (["evaluate", "--method", "random", "--mazes", "8:0"], "maze size 8 is invalid"),
         (["evaluate", "--method", "scripted", "--mazes", "9:0", "--planner", "x"], "planner"),
         (["evaluate", "--method", "random", "--mazes", "9:0", "--env", "x"], "unknown env"),
+        (["evaluate", "--method", "random", "--mazes", "9:0", "--tasks", "0"], "n_tasks 0 must"),
+        (["evaluate", "--method", "random", "--mazes", "9:0", "--budget", "-3"], "budget -3 must"),
     ],
 )
 def test_cli_bad_inputs(args, message, capsys):

@@ -70,8 +70,9 @@ class EvaluationConfig:
     def __post_init__(self) -> None:
         if self.env not in ENVS:
             raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
-        if self.n_tasks < 1 or self.budget < 1:
-            raise RoughnavError("n_tasks and budget must be positive")
+        for key, value in (("n_tasks", self.n_tasks), ("budget", self.budget)):
+            if value < 1:
+                raise RoughnavError(f"{key} {value} must be >= 1")
 
 
 @dataclass
