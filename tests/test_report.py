@@ -101,7 +101,7 @@ def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():
 
 
 def test_intervals_say_what_they_resample():
-    from roughnav.report.intervals import success_intervals
+    from roughnav.report.intervals import basis_phrase, success_intervals
 
     one = _episodes("g", 13, [1])
     one["success"] = [True, False, True, True]
@@ -109,7 +109,14 @@ def test_intervals_say_what_they_resample():
     assert table.basis.tolist() == ["tasks"]
     assert 0 <= table.lo[0] < 0.75 < table.hi[0] <= 1
     seeds = pd.concat([one.assign(train_seed=0), one.assign(train_seed=1, success=True)])
-    assert success_intervals(seeds, ("method",)).basis.tolist() == ["seeds"]
+    two = success_intervals(seeds, ("method",))
+    assert two.basis.tolist() == ["seeds"] and two.resampled.tolist() == [2]
+    # With two seeds the percentile bootstrap's interval is their range; the caption says so.
+    assert (two.lo[0], two.hi[0]) == (0.75, 1.0)
+    assert basis_phrase(two) == "seeds (2 a cell; with two, the interval is the two seeds' range)"
+    three = pd.concat([seeds, one.assign(train_seed=2)])
+    assert basis_phrase(success_intervals(three, ("method",))) == "seeds (3 a cell)"
+    assert basis_phrase(table) == "tasks"
 
 
 def _summary(rows):

@@ -46,8 +46,32 @@ def success_intervals(results: pd.DataFrame, by: tuple[str, ...]) -> pd.DataFram
         else:
             basis, units = "tasks", frame["success"].astype(float)
         _, lo, hi = bootstrap_mean(units.to_numpy())
-        rows.append({**dict(zip(keys, group, strict=True)), "lo": lo, "hi": hi, "basis": basis})
-    return pd.DataFrame(rows, columns=[*keys, "lo", "hi", "basis"])
+        rows.append(
+            {**dict(zip(keys, group, strict=True)), "lo": lo, "hi": hi, "basis": basis}
+            | {"resampled": len(units)}
+        )
+    return pd.DataFrame(rows, columns=[*keys, "lo", "hi", "basis", "resampled"])
+
+
+def basis_phrase(table: pd.DataFrame) -> str:
+    """What a table's intervals are over, for its caption: 'seeds (2 a cell: ...)', 'tasks'.
+
+    With two seeds (or mazes) a percentile bootstrap's interval is their range, not a 95%
+    interval in any useful sense; the caption says so rather than letting it pass as one.
+    """
+    if "basis" not in table or not table.basis.notna().any():
+        return "-"
+    parts = []
+    for basis in sorted(table.basis.dropna().unique()):
+        counts = table.resampled[table.basis == basis] if "resampled" in table else None
+        if basis == "tasks" or counts is None or counts.isna().all():
+            parts.append(basis)
+            continue
+        low, high = int(counts.min()), int(counts.max())
+        many = f"{low}" if low == high else f"{low}-{high}"
+        note = f"; with two, the interval is the two {basis}' range" if low == 2 else ""
+        parts.append(f"{basis} ({many} a cell{note})")
+    return ", ".join(parts)
 
 
 def format_interval(mean: float, lo: float, hi: float, scale: float = 100.0) -> str:

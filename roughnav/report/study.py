@@ -20,6 +20,7 @@ from roughnav.evaluation import read_table, success_by_distance
 from roughnav.report.artefacts import markdown_frame, panels_figure, wide_cells
 from roughnav.report.html import render_report, table_html
 from roughnav.report.intervals import (
+    basis_phrase,
     format_interval,
     short_distance_summary,
     success_intervals,
@@ -283,8 +284,7 @@ def markdown_table(table: pd.DataFrame) -> str:
     """Series x distance success (%), mean [95% interval], one block per maze size."""
     lines = []
     if "basis" in table.columns and table.basis.notna().any():
-        bases = ", ".join(sorted(table.basis.dropna().unique()))
-        lines += [f"Success (%) with 95% bootstrap intervals over {bases}.", ""]
+        lines += [f"Success (%) with 95% bootstrap intervals over {basis_phrase(table)}.", ""]
     distances = sorted(table.distance.unique())
     for size in sorted(table.maze_size.unique()):
         lines += [f"### {size}x{size}", ""]
@@ -451,7 +451,7 @@ def build_report(
         )
         text += "\n"
     md = atomic_write_text(out / f"{study}-success.md", text)
-    bases = ", ".join(sorted(table.basis.dropna().unique())) if "basis" in table else "-"
+    bases = basis_phrase(table)
     html = render_report(
         out / "index.html",
         figure,
