@@ -46,10 +46,8 @@ def success_intervals(results: pd.DataFrame, by: tuple[str, ...]) -> pd.DataFram
         else:
             basis, units = "tasks", frame["success"].astype(float)
         _, lo, hi = bootstrap_mean(units.to_numpy())
-        rows.append(
-            {**dict(zip(keys, group, strict=True)), "lo": lo, "hi": hi, "basis": basis}
-            | {"resampled": len(units)}
-        )
+        cell = {"lo": lo, "hi": hi, "basis": basis, "resampled": len(units)}
+        rows.append({**dict(zip(keys, group, strict=True)), **cell})
     return pd.DataFrame(rows, columns=[*keys, "lo", "hi", "basis", "resampled"])
 
 
