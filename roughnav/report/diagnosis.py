@@ -11,18 +11,37 @@ import pandas as pd
 from roughnav.evaluation.diagnosis import Diagnosis
 from roughnav.report.plotting import plt, save_figure
 
+COLUMNS = 4
+"""Panels a row: a study's series (method x group x noise) wrap onto more rows."""
+
+
+def _panels(count: int, title: str) -> tuple[plt.Figure, list[plt.Axes]]:
+    """A grid of ``count`` panels, at most COLUMNS a row, the figure titled; spare axes hidden."""
+    cols = min(count, COLUMNS)
+    rows = -(-count // cols)
+    fig, grid = plt.subplots(
+        rows, cols, figsize=(3.6 * cols, 2.9 * rows + 0.8), squeeze=False, sharey=True
+    )
+    axes = list(grid.flat)
+    for ax in axes[count:]:
+        ax.set_visible(False)
+    fig.suptitle(title)
+    return fig, axes[:count]
+
 
 def histogram_figure(diagnosis: Diagnosis, path: str | os.PathLike[str]) -> Path:
     """The per-edge success histogram, a panel per method."""
     methods = sorted(diagnosis.histogram.method.unique()) or ["(none)"]
-    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.2), squeeze=False)
-    for ax, method in zip(axes[0], methods, strict=True):
+    fig, axes = _panels(len(methods), "Per-edge success of truly traversable directed edges")
+    for i, (ax, method) in enumerate(zip(axes, methods, strict=True)):
         part = diagnosis.histogram[diagnosis.histogram.method == method]
         ax.bar(part.bin, part.edges, color="tab:blue")
-        ax.set_title(f"{method}: per-edge success")
-        ax.set_xlabel("success rate of a traversable directed edge")
-        ax.set_ylabel("directed edges")
+        ax.set_title(method, fontsize=9)
+        ax.set_xlabel("pooled success rate")
+        if i % COLUMNS == 0:
+            ax.set_ylabel("directed edges")
         ax.tick_params(axis="x", labelrotation=30)
+    fig.tight_layout()
     return save_figure(fig, path)
 
 
@@ -30,23 +49,27 @@ def outcome_figure(diagnosis: Diagnosis, path: str | os.PathLike[str]) -> Path:
     """How episodes end (goal / budget / no path) against distance, a panel per method."""
     frame = diagnosis.outcomes
     methods = sorted(frame.method.unique()) or ["(none)"]
-    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.2), squeeze=False)
+    fig, axes = _panels(len(methods), "How episodes end")
     colours = {"goal": "tab:green", "budget": "tab:orange", "no-path": "tab:red"}
     colours["no-route"] = "tab:purple"  # tables written before no-route existed lack it
-    for ax, method in zip(axes[0], methods, strict=True):
+    shown: dict[str, object] = {}
+    for i, (ax, method) in enumerate(zip(axes, methods, strict=True)):
         part = frame[frame.method == method].sort_values("distance")
         x = np.arange(len(part))
         bottom = np.zeros(len(part))
         for outcome, colour in colours.items():
             if outcome not in part:
                 continue
-            ax.bar(x, part[outcome], bottom=bottom, color=colour, label=outcome)
+            shown[outcome] = ax.bar(x, part[outcome], bottom=bottom, color=colour)
             bottom += part[outcome].to_numpy()
         ax.set_xticks(x, [str(d) for d in part.distance])
-        ax.set_title(f"{method}: how episodes end")
+        ax.set_title(method, fontsize=9)
         ax.set_xlabel("distance (tiles)")
-        ax.set_ylabel("share of episodes")
-        ax.legend(fontsize=7)
+        if i % COLUMNS == 0:
+            ax.set_ylabel("share of episodes")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    if shown:  # one legend for every panel, below them, so no bar is hidden under it
+        fig.legend(list(shown.values()), list(shown), loc="lower center", ncol=len(shown))
     return save_figure(fig, path)
 
 
