@@ -25,6 +25,25 @@ def cache_dir(override: str | os.PathLike[str] | None = None) -> Path:
     return Path.home() / ".cache" / "roughnav"
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the platform allows (Linux)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: read by setting it, then set it back at once
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode a new file gets under the user's umask (``open`` gives 0o666 & ~umask)."""
+    return 0o666 & ~current_umask()
+
+
 @contextlib.contextmanager
 def atomic_writer(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     """A binary file that replaces ``path`` in one rename once the block ends without error
@@ -33,6 +52,9 @@ def atomic_writer(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp makes the file 0600 whatever the umask: a shared workspace or a served
+        # report needs the mode a plain open() would have given it.
+        os.fchmod(fd, file_mode())
         with os.fdopen(fd, "wb") as handle:
             yield handle
             handle.flush()

@@ -20,7 +20,7 @@ from roughnav.cli.study import report, study_app
 from roughnav.cli.train import train_app
 from roughnav.cli.tune import tune
 from roughnav.cli.workspace import workspace_app
-from roughnav.errors import RoughnavError
+from roughnav.errors import Interrupted, RoughnavError
 
 app = typer.Typer(
     name="roughnav",
@@ -76,6 +76,12 @@ def main(argv: list[str] | None = None) -> int:
     except RoughnavError as exc:
         print(f"roughnav: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"roughnav: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("roughnav: interrupted", file=sys.stderr)
+        return 130
     except click_exceptions.NoArgsIsHelpError as exc:
         print(exc.ctx.get_help() if exc.ctx else str(exc))
         return 0

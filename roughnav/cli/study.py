@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -158,9 +161,17 @@ def run(
                 hint = None
             display(kind, unit, *rest)
 
-        summary = run_study(
-            study, pipeline, ws, executor, workers, address, tuple(force or ()), on_event=on_event
-        )
+        with sigterm_interrupts():
+            summary = run_study(
+                study,
+                pipeline,
+                ws,
+                executor,
+                workers,
+                address,
+                tuple(force or ()),
+                on_event=on_event,
+            )
     counts = {s: summary.count(s) for s in ("computed", "cached", "failed", "blocked")}
     if as_json:
         typer.echo(
@@ -185,8 +196,35 @@ def run(
         for unit, error in summary.errors.items():
             last = error.strip().splitlines()[-1] if error else ""
             typer.echo(f"{summary.statuses[unit]}: {unit}: {last}")
-    if summary.failed or counts["blocked"]:
+    if summary.untracked:
+        first = next(iter(summary.untracked.items()))
+        typer.echo(
+            f"roughnav: warning: {len(summary.untracked)} stored unit(s) could not be logged to "
+            f"MLflow (first: {first[0]}: {first[1]}); they stay stored, and a rerun once the "
+            "tracking store is back logs them",
+            err=True,
+        )
+    if summary.failed or counts["blocked"] or summary.untracked:
         raise typer.Exit(1)
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM (a cluster's wall time, ``kill``) stops a study run as Ctrl-C does: the units
+    in flight are interrupted, the invocation is recorded as such, and a rerun resumes."""
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread (a test's runner): leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def with_threads(study: Any, threads: int | None) -> Any:
@@ -394,20 +432,29 @@ def report(
         profile=profile,
         **described,
     )
+    missing = result["failures"]
     if as_json:
         payload = {
             "study": tracked,
             "parent_run_id": result["parent_run_id"],
             "verdicts": [v.to_dict() for v in result["verdicts"]],
-            "missing_units": result["failures"].to_dict(orient="records"),
+            "missing_units": missing.to_dict(orient="records"),
             "files": {k: str(result[k]) for k in ("figure", "csv", "markdown", "html")},
         }
         typer.echo(json.dumps(payload))
-        return
-    for key in ("figure", "csv", "markdown", "html"):
-        typer.echo(f"wrote {result[key]}")
-    for verdict in result["verdicts"]:
-        typer.echo(f"{verdict.claim}: {verdict.status}")
+    else:
+        for key in ("figure", "csv", "markdown", "html"):
+            typer.echo(f"wrote {result[key]}")
+        for verdict in result["verdicts"]:
+            typer.echo(f"{verdict.claim}: {verdict.status}")
+    if len(missing):  # an incomplete report is written, and said to be incomplete
+        first = missing.iloc[0]
+        typer.echo(
+            f"roughnav: report incomplete: {len(missing)} evaluate unit(s) have no results "
+            f"(first: {first.unit}: {first.reason}); the report lists them under 'Missing units'",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 def _described(name: str, profile: str | None) -> dict[str, Any]:

@@ -247,6 +247,8 @@ def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list
             "key": unit.key,
             "spec": unit.spec,
             "inputs": list(unit.inputs),
+            # every input, where the older unit had every one; else none (recomputed)
+            "inputs_present": list(unit.inputs) if _had_every_input(old) else [],
             "deps": unit.deps,
             "adopted": {
                 "from": old["key"],
@@ -259,6 +261,12 @@ def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+
+
+def _had_every_input(manifest: dict[str, Any]) -> bool:
+    """Whether a stored unit was computed with all of its inputs present."""
+    had = manifest.get("inputs_present", manifest.get("inputs", []))
+    return sorted(had) == sorted(manifest.get("inputs", []))
 
 
 def _link_or_copy(source: Any, target: Any) -> Any:

@@ -4,6 +4,7 @@ Layout (``--workspace``, ``$ROUGHNAV_WORKSPACE`` or ``./workspace``)::
 
     units/<stage>/<key16>/unit.json   the manifest, written last; the folder appears by rename
     units/<stage>/.tmp-<key16>-...    in flight (removed on failure; swept as runs start, end)
+    units/<stage>/.broken-<key16>-... a unit that failed its check, moved aside (``workspace gc``)
     claims/<key16>.lock               held (flock) by the process computing the unit
     resume/<key16>.pt, .json          a long unit's mid-run state and whose it is
     failures/<key16>.json             the traceback of a failed unit
@@ -19,16 +20,78 @@ import json
 import os
 import platform
 import shutil
+import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from roughnav.errors import RoughnavError
+from roughnav.pipeline.fingerprint import file_digest
 from roughnav.pipeline.units import Unit
 from roughnav.storage import atomic_write_text
 
 MANIFEST = "unit.json"
+#: Output files up to this size are digested on every reuse; larger ones are checked by size
+#: (``roughnav study verify`` digests every file).
+SMALL_DIGEST = 16 * 2**20
+
+
+def output_records(folder: Path) -> dict[str, dict[str, Any]]:
+    """Every file of a unit folder but its manifest: relative path -> {bytes, sha256}."""
+    out = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        name = path.relative_to(folder).as_posix()
+        if name != MANIFEST:
+            out[name] = {"bytes": path.stat().st_size, "sha256": file_digest(path)}
+    return out
+
+
+def check_folder(
+    folder: Path, key: str | None = None, full: bool = False
+) -> tuple[dict[str, Any] | None, str | None]:
+    """(manifest, problem) of a unit folder: (None, None) when there is no folder; a problem
+    when the manifest is missing or unreadable, names another key, or its outputs differ from
+    what it records (every file's size; the digest of files up to ``SMALL_DIGEST``, or of all
+    with ``full``)."""
+    if not folder.is_dir():
+        return None, None
+    path = folder / MANIFEST
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        return None, f"{MANIFEST} is missing"
+    except (OSError, ValueError) as error:
+        return None, f"{MANIFEST} is unreadable ({type(error).__name__})"
+    if not isinstance(manifest, dict):
+        return None, f"{MANIFEST} is not a JSON object"
+    if key is not None and manifest.get("key") != key:
+        return None, f"{MANIFEST} names another key ({str(manifest.get('key'))[:16]})"
+    files = manifest.get("files")
+    if not isinstance(files, dict):
+        return None, f"{MANIFEST} records no output sizes or digests"
+    for name, record in sorted(files.items()):
+        target = folder / name
+        if not target.is_file():
+            return None, f"{name} is missing"
+        size = target.stat().st_size
+        if size != record.get("bytes"):
+            return None, f"{name} is {size} bytes, its manifest says {record.get('bytes')}"
+        if (full or size <= SMALL_DIGEST) and file_digest(target) != record.get("sha256"):
+            return None, f"{name} does not match its recorded sha256"
+    return manifest, None
+
+
+def inputs_match(manifest: dict[str, Any], present: list[str]) -> bool:
+    """Whether a stored unit was computed from exactly the inputs finished now (a stage that
+    tolerates failed inputs records which it had: ``inputs_present``)."""
+    had = manifest.get("inputs_present", manifest.get("inputs", []))
+    return sorted(had) == sorted(present)
+
+
+def _warn(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def default_workspace() -> Path:
@@ -39,19 +102,47 @@ def default_workspace() -> Path:
 class Workspace:
     """Where units, failures and run records live."""
 
-    def __init__(self, root: str | os.PathLike[str] | None = None) -> None:
+    def __init__(
+        self,
+        root: str | os.PathLike[str] | None = None,
+        warn: Callable[[str], None] = _warn,
+    ) -> None:
         self.root = Path(root).resolve() if root is not None else default_workspace()
+        self.warn = warn
+        """Hears one line for each broken unit moved aside (default: standard error)."""
 
     def unit_dir(self, unit: Unit) -> Path:
         """The folder of a finished unit."""
         return self.root / "units" / unit.stage / unit.short
 
+    def check(self, unit: Unit, full: bool = False) -> tuple[dict[str, Any] | None, str | None]:
+        """(manifest, problem) of a unit's folder, changing nothing (``check_folder``)."""
+        return check_folder(self.unit_dir(unit), unit.key, full)
+
     def manifest(self, unit: Unit) -> dict[str, Any] | None:
-        """The manifest of a finished unit, or None."""
-        path = self.unit_dir(unit) / MANIFEST
-        if not path.is_file():
+        """The manifest of a finished unit whose outputs pass their check, or None.
+
+        A folder that fails it (a truncated or deleted output, a corrupt or missing manifest)
+        is moved aside with one line saying why, so the unit is computed again: a result
+        that cannot be verified is never reused."""
+        manifest, problem = self.check(unit)
+        if problem is not None:
+            self.set_aside(self.unit_dir(unit), f"{unit.name}: {problem}")
+        return manifest
+
+    def set_aside(self, folder: Path, why: str) -> Path | None:
+        """Move a broken unit folder to ``.broken-*`` beside it (one rename); where it went."""
+        target = folder.with_name(f".broken-{folder.name}-{uuid.uuid4().hex[:8]}")
+        try:
+            os.rename(folder, target)
+        except FileNotFoundError:  # another process moved it first
             return None
-        return json.loads(path.read_text())
+        self.warn(f"roughnav: {why}; moved aside to {target.relative_to(self.root)}, recomputing")
+        return target
+
+    def broken(self) -> list[Path]:
+        """Folders set aside as broken (``workspace gc`` removes them)."""
+        return sorted((self.root / "units").glob("*/.broken-*"))
 
     def manifests(self, stage: str) -> list[dict[str, Any]]:
         """Every finished unit's manifest of a stage (any key), oldest first."""
@@ -75,16 +166,22 @@ class Workspace:
         return path
 
     def commit(self, unit: Unit, staging: Path, manifest: dict[str, Any]) -> Path:
-        """Write the manifest, then move the folder into place in one rename."""
+        """Record every output's size and digest in the manifest, write it, then move the
+        folder into place in one rename."""
+        manifest = {**manifest, "files": output_records(staging)}
         atomic_write_text(staging / MANIFEST, json.dumps(manifest, indent=1, default=str))
         final = self.unit_dir(unit)
-        try:
-            os.rename(staging, final)
-        except OSError:
-            if (final / MANIFEST).is_file():  # another worker finished it first
-                shutil.rmtree(staging, ignore_errors=True)
-            else:
-                raise
+        for _ in range(2):
+            try:
+                os.rename(staging, final)
+                break
+            except OSError:
+                if self.manifest(unit) is not None:  # another worker finished it first
+                    shutil.rmtree(staging, ignore_errors=True)
+                    break
+                # a broken folder in the way was moved aside just now: the rename goes again
+        else:
+            raise RoughnavError(f"cannot store {unit.name}: {final} is in the way")
         self.failure_path(unit).unlink(missing_ok=True)
         return final
 
@@ -134,9 +231,8 @@ class Workspace:
         atomic_write_text(self.failure_path(unit), json.dumps(record, indent=1))
 
     def failure(self, unit: Unit) -> dict[str, Any] | None:
-        """A unit's failure record, or None."""
-        path = self.failure_path(unit)
-        return json.loads(path.read_text()) if path.is_file() else None
+        """A unit's failure record, or None (an unreadable one counts as none)."""
+        return _read_record(self.failure_path(unit))
 
     def claim_path(self, short: str) -> Path:
         """The lock file of the unit whose key starts with ``short``."""
@@ -224,6 +320,19 @@ class Workspace:
         atomic_write_text(self.run_record_path(study, profile), json.dumps(record, indent=1))
 
     def run_record(self, study: str, profile: str) -> dict[str, Any] | None:
-        """The latest invocation's record, or None."""
+        """The latest invocation's record, or None (an unreadable one is named and ignored:
+        the units themselves say what is finished)."""
         path = self.run_record_path(study, profile)
-        return json.loads(path.read_text()) if path.is_file() else None
+        record = _read_record(path)
+        if record is None and path.is_file():
+            self.warn(f"roughnav: {path} is unreadable; ignoring it (the next run rewrites it)")
+        return record
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    """A JSON object from a file, or None when it is absent or unreadable."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None

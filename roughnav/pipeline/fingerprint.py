@@ -100,11 +100,15 @@ def code_fingerprint(packages: tuple[str, ...], run: str) -> dict[str, str]:
 
 
 def file_digest(path: str | os.PathLike[str]) -> str:
-    """sha256 of a file's bytes ('missing' if it cannot be read)."""
+    """sha256 of a file's bytes, read in blocks ('missing' if it cannot be read)."""
+    digest = hashlib.sha256()
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(2**20), b""):
+                digest.update(block)
     except OSError:
         return "missing"
+    return digest.hexdigest()
 
 
 @cache

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from roughnav.errors import RoughnavError
-from roughnav.pipeline.cache import Workspace
+from roughnav.errors import Interrupted, RoughnavError
+from roughnav.pipeline.cache import Workspace, inputs_match
 from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
@@ -38,9 +38,12 @@ class RunSummary:
     """What one invocation did, unit by unit."""
 
     statuses: dict[str, str] = field(default_factory=dict)
-    """unit name -> computed | cached | failed | blocked | stopped | skipped."""
+    """unit name -> computed | cached | failed | blocked | stopped | skipped | interrupted |
+    not started."""
     errors: dict[str, str] = field(default_factory=dict)
     """unit name -> the error of a failed unit."""
+    untracked: dict[str, str] = field(default_factory=dict)
+    """unit name -> why a stored unit could not be logged to MLflow (a rerun logs it)."""
     parent_run_id: str | None = None
     seconds: float = 0.0
 
@@ -114,9 +117,14 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
     raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
 
 
-def shutdown(pool: cf.Executor, closer: Any) -> None:
-    """Close an executor from ``make_executor`` (waiting for its running units)."""
+def shutdown(pool: cf.Executor, closer: Any, now: bool = False) -> None:
+    """Close an executor from ``make_executor``: waiting for its running units, or with
+    ``now`` (an interrupted run) ending a local pool's workers at once (their units' mid-run
+    states stay for the next run)."""
     if closer is None:
+        if now:
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
     else:  # Dask's ClientExecutor has no cancel_futures
         pool.shutdown(wait=True)
@@ -220,7 +228,7 @@ def run_study(
     if targets:
         units = _needed(units, targets)
     by_key = {u.key: u for u in units}
-    workspace.root.mkdir(parents=True, exist_ok=True)
+    check_writable(workspace)
     workspace.sweep()
     forced = {s for stage in force for s in pipeline.downstream(stage)}
     for unit in units:
@@ -229,7 +237,7 @@ def run_study(
     provenance = invocation_provenance()
     own_tracking = tracking is None and track
     if own_tracking:
-        tracking = _start_tracking(study, workspace)
+        tracking = _start_tracking(study, workspace, units)
     elif not track:
         tracking = None
     own_pool = pool is None
@@ -278,6 +286,24 @@ def run_study(
         tolerant = pipeline.stage(unit.stage).tolerates_failed_inputs
         return all(k in done or (tolerant and k in dead) for k in unit.inputs)
 
+    def reusable(unit: Unit) -> dict[str, Any] | None:
+        """The stored unit's manifest if it was computed from the inputs finished now (a
+        report built while an input had failed is built again once that input is stored)."""
+        manifest = workspace.manifest(unit)
+        if manifest is not None and not inputs_match(manifest, present(unit)):
+            _discard(workspace, unit)
+            return None
+        return manifest
+
+    def present(unit: Unit) -> list[str]:
+        return [k for k in unit.inputs if k in done]
+
+    def track_cached(unit: Unit, manifest: dict[str, Any]) -> None:
+        try:
+            _track_cached(tracking, unit, manifest, workspace)
+        except Exception as error:  # noqa: BLE001 - the unit is stored; a rerun logs it
+            summary.untracked[unit.name] = _short(error)
+
     def settle(stopping: bool) -> None:
         """Skip, block and take from the cache every unit it applies to, until none is left:
         a cached unit readies its consumers before any slot is handed out."""
@@ -293,14 +319,15 @@ def run_study(
                     k in dead for k in unit.inputs
                 ):
                     finish(unit, "blocked", "an input unit failed")
-                elif ready(unit) and (manifest := workspace.manifest(unit)) is not None:
+                elif ready(unit) and (manifest := reusable(unit)) is not None:
                     if tracking:
-                        _track_cached(tracking, unit, manifest, workspace)
+                        track_cached(unit, manifest)
                     finish(unit, "cached", manifest=manifest)
                 else:
                     continue
                 changed = True
 
+    outcome = "crashed"
     try:
         while len(done) + len(dead) < total:
             settle(stop is not None and stop())
@@ -315,8 +342,7 @@ def run_study(
                     "workspace": str(workspace.root),
                     "inputs": {
                         k: (str(workspace.unit_dir(by_key[k])), workspace.manifest(by_key[k]))
-                        for k in unit.inputs
-                        if k in done
+                        for k in present(unit)
                     },
                     "provenance": provenance,
                     "threads": _threads(study, workers),
@@ -333,31 +359,59 @@ def run_study(
             for future in finished:
                 unit = running.pop(future)
                 try:
-                    outcome = future.result()
+                    result = future.result()
                 except Exception as error:  # a crashed worker process, a lost Dask worker
                     finish(unit, "failed", f"worker crashed: {error!r}")
                     workspace.record_failure(unit, repr(error))
                     continue
-                status = outcome["status"]
+                status = result["status"]
                 if status == "cached" and tracking:  # another process stored it meanwhile
-                    _track_cached(tracking, unit, outcome["manifest"], workspace)
-                finish(unit, status, outcome.get("error"), outcome.get("manifest"))
+                    track_cached(unit, result["manifest"])
+                if result.get("tracking_error"):
+                    summary.untracked[unit.name] = result["tracking_error"]
+                finish(unit, status, result.get("error"), result.get("manifest"))
+        outcome = "units-failed" if summary.failed else "complete"
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM turned into it by the CLI
+        outcome = "interrupted"
+        for unit in running.values():
+            summary.statuses[unit.name] = "interrupted"
+        for unit in units:
+            summary.statuses.setdefault(unit.name, "not started")
+        stored = [u for u in units if summary.statuses[u.name] in ("computed", "cached")]
+        raise Interrupted(len(stored), total, [u.name for u in running.values()]) from None
     finally:
+        interrupted = outcome in ("interrupted", "crashed")
         for future in running:
             future.cancel()
         if own_pool:
-            shutdown(pool, closer)
+            shutdown(pool, closer, now=interrupted)
         # again at the end: a killed run's dying workers may still have held their claims at
         # the start, and the staging they left would otherwise stay until the next run
         workspace.sweep()
         summary.seconds = time.perf_counter() - start
         if tracking and own_tracking:
-            from roughnav.tracking import end_run
-
-            end_run(tracking["uri"], tracking["parent_run_id"], failed=bool(summary.failed))
-    if record:
-        _write_record(workspace, study, summary, units)
+            _end_tracking(tracking, summary, outcome)
+        if record:
+            _write_record(workspace, study, summary, units, outcome)
     return summary
+
+
+def _short(error: BaseException) -> str:
+    """An error's first line, without a traceback's length."""
+    text = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {text[0][:300] if text else ''}"
+
+
+def _end_tracking(tracking: dict[str, Any], summary: RunSummary, outcome: str) -> None:
+    """End the invocation's parent run as its outcome says (FINISHED only when complete;
+    KILLED when interrupted; FAILED otherwise) with every unit's status beside it; best effort,
+    since a tracking server may be what failed."""
+    from roughnav.tracking import end_invocation
+
+    try:
+        end_invocation(tracking["uri"], tracking["parent_run_id"], outcome, summary.statuses)
+    except Exception as error:  # noqa: BLE001 - the units are stored; only the record is lost
+        summary.untracked["(the invocation)"] = _short(error)
 
 
 def _needed(units: list[Unit], targets: tuple[str, ...]) -> list[Unit]:
@@ -373,14 +427,48 @@ def _needed(units: list[Unit], targets: tuple[str, ...]) -> list[Unit]:
     return [u for u in units if u.key in keep]
 
 
-def _start_tracking(study: Study, workspace: Workspace) -> dict[str, Any]:
-    from roughnav.tracking import base_tags, ensure_experiment, start_parent, tracking_uri
+def check_writable(workspace: Workspace) -> None:
+    """A one-line error unless the workspace can be created and written (a read-only mount,
+    a folder of another user's)."""
+    import tempfile
+
+    try:
+        workspace.root.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=workspace.root):
+            pass
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise RoughnavError(
+            f"workspace {workspace.root} is not writable ({reason}): pass --workspace with a "
+            "folder you can write, or set ROUGHNAV_WORKSPACE"
+        ) from None
+
+
+def _start_tracking(study: Study, workspace: Workspace, units: list[Unit]) -> dict[str, Any]:
+    from roughnav.tracking import (
+        base_tags,
+        check_reachable,
+        ensure_experiment,
+        start_parent,
+        tracking_error,
+        tracking_uri,
+    )
 
     uri = tracking_uri(workspace.root)
-    experiment_id = ensure_experiment(uri, study.name, workspace.root)
-    parent = start_parent(
-        uri, experiment_id, study.name, study.profile, study.model_dump(mode="json")
-    )
+    check_reachable(uri)
+    expected = [{"name": u.name, "stage": u.stage, "key": u.key} for u in units]
+    try:
+        experiment_id = ensure_experiment(uri, study.name, workspace.root)
+        parent = start_parent(
+            uri,
+            experiment_id,
+            study.name,
+            study.profile,
+            study.model_dump(mode="json"),
+            expected,
+        )
+    except Exception as error:  # noqa: BLE001 - a store or server that fails: one line
+        raise tracking_error(uri, error) from None
     tags = base_tags(study.name, study.profile)
     return {"uri": uri, "experiment_id": experiment_id, "parent_run_id": parent, "tags": tags}
 
@@ -403,10 +491,13 @@ def _track_cached(tracking: dict[str, Any], unit: Unit, manifest: dict, ws: Work
     )
 
 
-def _write_record(ws: Workspace, study: Study, summary: RunSummary, units: list[Unit]) -> None:
+def _write_record(
+    ws: Workspace, study: Study, summary: RunSummary, units: list[Unit], outcome: str = "running"
+) -> None:
     record = {
         "study": study.name,
         "profile": study.profile,
+        "outcome": outcome,
         "parent_run_id": summary.parent_run_id,
         "units": {u.name: {"stage": u.stage, "key": u.key} for u in units},
         "statuses": summary.statuses,

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from roughnav import __version__
-from roughnav.pipeline.cache import Workspace
+from roughnav.pipeline.cache import Workspace, inputs_match
 from roughnav.pipeline.registry import import_object
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
@@ -82,16 +82,30 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
     torch.set_num_threads(int(job["threads"]))
     workspace = Workspace(job["workspace"])
     unit = _unit(job["unit"])
-    done = workspace.manifest(unit)
+    done = _reusable(workspace, unit, job)
     if done is not None:
         return {"key": unit.key, "status": "cached", "manifest": done}
     # Another process (a second study run or tuning search in this workspace) may be
     # computing this unit: wait for it, then read what it stored.
     with workspace.claim(unit.short):
-        done = workspace.manifest(unit)
+        done = _reusable(workspace, unit, job)
         if done is not None:
             return {"key": unit.key, "status": "cached", "manifest": done}
+        stale = workspace.unit_dir(unit)
+        if stale.exists():  # stored from other inputs (a report before an input was stored)
+            hidden = stale.with_name(f".tmp-{unit.short}-stale-{os.getpid()}")
+            os.rename(stale, hidden)
+            shutil.rmtree(hidden, ignore_errors=True)
         return _compute(job, workspace, unit)
+
+
+def _reusable(workspace: Workspace, unit: Unit, job: dict[str, Any]) -> dict[str, Any] | None:
+    """The unit's stored manifest if its outputs check out and it was computed from the
+    inputs this job hands it."""
+    manifest = workspace.manifest(unit)
+    if manifest is not None and inputs_match(manifest, list(job["inputs"])):
+        return manifest
+    return None
 
 
 def _compute(job: dict[str, Any], workspace: Workspace, unit: Unit) -> dict[str, Any]:
@@ -122,6 +136,7 @@ def _compute(job: dict[str, Any], workspace: Workspace, unit: Unit) -> dict[str,
             "name": unit.name,
             "spec": unit.spec,
             "inputs": list(unit.inputs),
+            "inputs_present": sorted(job["inputs"]),
             "outputs": result.get("outputs", {}),
             "metrics": result.get("metrics", {}),
             "history": result.get("history", []),
@@ -141,17 +156,24 @@ def _compute(job: dict[str, Any], workspace: Workspace, unit: Unit) -> dict[str,
         shutil.rmtree(staging, ignore_errors=True)
         workspace.clear_resume(unit)  # stopped for good
         return {"key": unit.key, "status": "stopped", "error": str(error)}
+    except KeyboardInterrupt:  # interrupted, not failed: a rerun takes up any state written
+        shutil.rmtree(staging, ignore_errors=True)
+        workspace.clear_resume(unit, keep_state=True)
+        raise
     except BaseException as error:  # noqa: BLE001 - a unit's failure must not stop the study
         shutil.rmtree(staging, ignore_errors=True)
         workspace.clear_resume(unit, keep_state=True)  # a rerun takes up any state written
         text = traceback.format_exc()
         workspace.record_failure(unit, text)
         _track_failure(job, text)
-        if isinstance(error, KeyboardInterrupt):
-            raise
         return {"key": unit.key, "status": "failed", "traceback": text, "error": repr(error)}
-    run_id = _track(job, manifest, folder)
-    return {"key": unit.key, "status": "computed", "manifest": manifest, "run_id": run_id}
+    outcome = {"key": unit.key, "status": "computed", "manifest": manifest}
+    try:
+        outcome["run_id"] = _track(job, manifest, folder)
+    except Exception as error:  # noqa: BLE001 - the unit is stored; a rerun logs it
+        lines = str(error).strip().splitlines()
+        outcome["tracking_error"] = f"{type(error).__name__}: {lines[-1][:300] if lines else ''}"
+    return outcome
 
 
 def _track(job: dict[str, Any], manifest: dict[str, Any], folder: Path) -> str | None:

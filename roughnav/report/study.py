@@ -48,6 +48,7 @@ def results_from_mlflow(
     """
     runs, parent_run_id, experiment_id = evaluate_runs(uri, study, parent_run_id, profile)
     tables, failures = unit_tables(uri, runs, ("results", "missing"))
+    failures = pd.concat([failures, never_finished(uri, parent_run_id, runs)], ignore_index=True)
     return (
         tables["results"],
         tables["missing"],
@@ -79,6 +80,36 @@ def evaluate_runs(
     if runs.empty:
         raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
     return runs, parent_run_id, experiment_id
+
+
+#: Why an evaluate unit has no run under its invocation, by its final status there.
+NO_RUN_REASONS = {
+    "blocked": "blocked: an input unit failed",
+    "interrupted": "interrupted: the invocation was stopped while it ran",
+    "not started": "never started: the invocation was stopped first",
+    "skipped": "never started: the run was stopped",
+    "stopped": "stopped before it finished",
+}
+
+
+def never_finished(uri: str, parent_run_id: str, runs: pd.DataFrame) -> pd.DataFrame:
+    """The evaluate units an invocation set out to run that have no run under it, with why
+    (from the statuses it recorded as it ended; none recorded: it never ended)."""
+    from roughnav.tracking import invocation_units
+
+    expected, statuses = invocation_units(uri, parent_run_id)
+    logged = set(runs.get("tags.unit", pd.Series(dtype=str)).dropna())
+    rows = []
+    for unit in expected or []:
+        if unit.get("stage") != "evaluate" or unit["name"] in logged:
+            continue
+        if statuses is None:
+            reason = "never finished: the invocation did not end (killed, or still running)"
+        else:
+            status = statuses.get(unit["name"], "not started")
+            reason = NO_RUN_REASONS.get(status, f"no result ({status})")
+        rows.append({"unit": unit["name"], "reason": reason})
+    return pd.DataFrame(rows, columns=["unit", "reason"])
 
 
 def unit_tables(

@@ -8,10 +8,13 @@ Reports read results back from here, not from process memory.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import logging
 import math
 import os
 import subprocess
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -27,6 +30,22 @@ for _name in ("mlflow.store.db.utils", "alembic"):
     logging.getLogger(_name).setLevel(logging.WARNING)
 # Artifact downloads for reports would print a progress bar per file.
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+# MLflow's HTTP client retries a server that does not answer for about four minutes by
+# default; a study run should say within seconds that its server is gone (a user may still
+# set these).
+os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
+os.environ.setdefault("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", "1")
+os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "30")
+
+#: How an invocation ended (the parent run's ``outcome`` tag) and the MLflow status it gets.
+OUTCOMES = {
+    "complete": "FINISHED",
+    "units-failed": "FAILED",
+    "interrupted": "KILLED",
+    "crashed": "FAILED",
+}
+#: Outcomes of an invocation that ran to its end: the ones a report reads first.
+RAN_TO_THE_END = ("complete", "units-failed")
 
 
 def tracking_uri(workspace: str | os.PathLike[str]) -> str:
@@ -41,6 +60,46 @@ def _client(uri: str) -> Any:
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=uri)
+
+
+def _terminate(client: Any, run_id: str, status: str) -> None:
+    """End a run; MLflow's "View run ... at" lines (printed for a server URI) go to standard
+    error, so that a command's standard output stays its own (``--json``)."""
+    with contextlib.redirect_stdout(sys.stderr):
+        client.set_terminated(run_id, status)
+
+
+def check_reachable(uri: str, timeout_s: float = 5.0) -> None:
+    """A one-line error unless an http(s) tracking server answers within ``timeout_s``."""
+    if not uri.startswith(("http://", "https://")):
+        return
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=timeout_s):
+            pass
+    except urllib.error.HTTPError:
+        return  # it answers (a proxy may not serve /health): reachable
+    except (OSError, ValueError) as error:
+        reason = getattr(error, "reason", error)
+        raise tracking_error(uri, reason) from None
+
+
+def tracking_error(uri: str, error: BaseException | str) -> Exception:
+    """The one-line error of a tracking store or server that cannot be used."""
+    from roughnav.errors import RoughnavError
+
+    text = str(error).strip().splitlines()
+    first = text[-1] if text else type(error).__name__
+    if uri.startswith(("http://", "https://")):
+        fix = (
+            "start the server (`mlflow server --port PORT`) or unset MLFLOW_TRACKING_URI to "
+            "track in the workspace"
+        )
+    else:
+        fix = "check that the workspace (and its mlflow.db) is writable"
+    return RoughnavError(f"cannot use the MLflow tracking store {uri}: {first[:200]}; {fix}")
 
 
 def git_commit() -> str:
@@ -77,7 +136,7 @@ def prepare_store(uri: str, workspace: str | os.PathLike[str]) -> bool:
 
     import mlflow
 
-    from roughnav.storage import cache_dir
+    from roughnav.storage import cache_dir, file_mode
 
     path = _sqlite_path(uri)
     if path is None or path.exists():
@@ -93,6 +152,7 @@ def prepare_store(uri: str, workspace: str | os.PathLike[str]) -> bool:
             shutil.rmtree(scratch, ignore_errors=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".mlflow.db.", suffix=".tmp", dir=path.parent)
+    os.fchmod(fd, file_mode())  # the user's umask, not mkstemp's 0600
     os.close(fd)
     try:
         shutil.copyfile(template, tmp)
@@ -142,18 +202,53 @@ def base_tags(study: str, profile: str) -> dict[str, str]:
     }
 
 
-def start_parent(uri: str, experiment_id: str, study: str, profile: str, params: dict) -> str:
-    """Open the invocation's parent run; its id."""
+def start_parent(
+    uri: str,
+    experiment_id: str,
+    study: str,
+    profile: str,
+    params: dict,
+    units: list[dict[str, str]] | None = None,
+) -> str:
+    """Open the invocation's parent run, with the units it will run (``units.json``: name,
+    stage, key) so that a report can name those that never finished; its id."""
     client = _client(uri)
     tags = {**base_tags(study, profile), "role": "study"}
     run = client.create_run(experiment_id, tags=tags, run_name=f"{study}-{profile}")
     _log_params(client, run.info.run_id, params)
+    if units is not None:
+        client.log_text(run.info.run_id, json.dumps(units, indent=1), "units.json")
     return run.info.run_id
 
 
 def end_run(uri: str, run_id: str, failed: bool = False) -> None:
     """Close a run as FINISHED or FAILED."""
-    _client(uri).set_terminated(run_id, "FAILED" if failed else "FINISHED")
+    _terminate(_client(uri), run_id, "FAILED" if failed else "FINISHED")
+
+
+def end_invocation(uri: str, run_id: str, outcome: str, statuses: dict[str, str]) -> None:
+    """Close a study invocation: its ``outcome`` tag, every unit's status (``statuses.json``)
+    and the MLflow status of the outcome (``OUTCOMES``)."""
+    client = _client(uri)
+    client.log_text(run_id, json.dumps(statuses, indent=1), "statuses.json")
+    client.set_tag(run_id, "outcome", outcome)
+    _terminate(client, run_id, OUTCOMES[outcome])
+
+
+def invocation_units(uri: str, run_id: str) -> tuple[list[dict] | None, dict[str, str] | None]:
+    """(units it set out to run, each unit's final status) of an invocation; None for what
+    it did not record (an older roughnav; a run killed before its end has no statuses)."""
+    import tempfile
+
+    found = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("units.json", "statuses.json"):
+            try:
+                path = _client(uri).download_artifacts(run_id, name, tmp)
+                found.append(json.loads(Path(path).read_text()))
+            except Exception:  # noqa: BLE001 - absent or unreadable: not recorded
+                found.append(None)
+    return found[0], found[1]
 
 
 def flatten(d: Any, prefix: str = "") -> dict[str, str]:
@@ -240,9 +335,9 @@ def log_unit(
         for path in artifacts:
             client.log_artifact(run_id, str(path))
     except Exception:
-        client.set_terminated(run_id, "FAILED")
+        _terminate(client, run_id, "FAILED")
         raise
-    client.set_terminated(run_id, "FINISHED")
+    _terminate(client, run_id, "FINISHED")
     return run_id
 
 
@@ -257,7 +352,7 @@ def log_failure(
     run_tags["error"] = (lines[-1] if lines else "failed")[:500]
     run = client.create_run(experiment_id, tags=run_tags, run_name=unit["name"])
     client.log_text(run.info.run_id, traceback, "traceback.txt")
-    client.set_terminated(run.info.run_id, "FAILED")
+    _terminate(client, run.info.run_id, "FAILED")
     return run.info.run_id
 
 
@@ -272,11 +367,25 @@ def study_names(uri: str) -> list[str]:
     return sorted(names)
 
 
-def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
-    """The newest parent run of a study (optionally of one profile) that has ended, or None.
+def outcome_of(run: Any) -> str | None:
+    """How an invocation ended (``OUTCOMES``), None while it runs or after ``kill -9``; an
+    invocation of an older roughnav has no tag: FINISHED reads as complete, FAILED as ran to
+    the end with failed units."""
+    tag = run.data.tags.get("outcome")
+    if tag:
+        return tag
+    legacy = {"FINISHED": "complete", "FAILED": "units-failed", "KILLED": "interrupted"}
+    return legacy.get(run.info.status)
 
-    An invocation still running (or killed, which leaves it RUNNING) is passed over for the
-    newest one that ended; when none has ended, the newest is returned."""
+
+def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
+    """The newest parent run of a study (optionally of one profile) that ran to its end, or
+    None.
+
+    An invocation interrupted, crashed, still running or killed (which leaves it RUNNING) is
+    passed over for the newest one that ran to its end, so that an empty or partial
+    invocation never shadows a whole one; when none did, the newest that ended at all, else
+    the newest."""
     client = _client(uri)
     experiment = client.get_experiment_by_name(study)
     if experiment is None:
@@ -287,8 +396,9 @@ def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
     runs = client.search_runs(
         [experiment.experiment_id], query, order_by=["attributes.start_time DESC"]
     )
+    whole = [run for run in runs if outcome_of(run) in RAN_TO_THE_END]
     ended = [run for run in runs if run.info.status != "RUNNING"]
-    return (ended or runs or [None])[0]
+    return (whole or ended or runs or [None])[0]
 
 
 def unit_runs(uri: str, parent_run_id: str, experiment_id: str, stage: str) -> pd.DataFrame:
