@@ -264,6 +264,32 @@ def only_seeds(study: Any, seeds: list[int]) -> Any:
     return study.model_copy(update={"seeds": [s for s in study.seeds if s in seeds]})
 
 
+@study_app.command("verify")
+def verify(
+    workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+    repair: bool = typer.Option(
+        False, "--repair", help="Set each broken unit aside, so the next run computes it again."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Digest every stored unit's files against its manifest; exit 1 if any is broken."""
+    ws = _workspace(workspace)
+    if not (ws.root / "units").is_dir():
+        raise RoughnavError(f"--workspace {ws.root}: no units/ folder there (not a workspace)")
+    checked, broken = ws.verify(repair=repair)
+    if as_json:
+        rows = [{"folder": str(f), "problem": p} for f, p in broken]
+        typer.echo(json.dumps({"workspace": str(ws.root), "checked": checked, "broken": rows}))
+    else:
+        for folder, problem in broken:
+            typer.echo(f"broken: {folder.relative_to(ws.root)}: {problem}")
+        verdict = f"{len(broken)} broken" if broken else "all whole"
+        done = "; set aside, the next run recomputes them" if broken and repair else ""
+        typer.echo(f"{ws.root}: {checked} units verified, {verdict}{done}")
+    if broken:
+        raise typer.Exit(1)
+
+
 @study_app.command("status")
 def status(
     name: str = typer.Argument(..., help="A study name or a path to a study file."),
@@ -461,7 +487,7 @@ def _described(name: str, profile: str | None) -> dict[str, Any]:
     """What the study file tells a report: title, claims, paper table, training mazes."""
     _, study, _ = _load(name, profile)
     return {
-        "title": f"{study.title} ({study.paper.section})",
+        "title": study.report_title,
         "claims": list(study.claims),
         "table_name": study.paper.table,
         "training": study.training_mazes(),

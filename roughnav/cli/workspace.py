@@ -42,11 +42,14 @@ def gc(
         typer.echo(json.dumps(record | {"removed": [i.as_dict() for i in items]}, indent=1))
         return
     for item in items:
-        what = "mid-run state of " if item.kind == "resume" else ""
+        what = {"resume": "mid-run state of ", "broken": "broken folder "}.get(item.kind, "")
         verb = "would remove" if dry_run else "remove"
         typer.echo(f"{verb} {what}{item.name} [{item.short}] ({item.reason})")
     counts = Counter(item.kind for item in items)
-    summary = f"{counts['unit']} units and {counts['resume']} mid-run states, {_megabytes(freed)}"
+    summary = (
+        f"{counts['unit']} units, {counts['resume']} mid-run states and {counts['broken']} "
+        f"broken folders, {_megabytes(freed)}"
+    )
     if not items:
         typer.echo(f"{ws.root}: nothing to remove")
         return

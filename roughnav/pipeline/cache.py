@@ -140,6 +140,24 @@ class Workspace:
         self.warn(f"roughnav: {why}; moved aside to {target.relative_to(self.root)}, recomputing")
         return target
 
+    def verify(self, repair: bool = False) -> tuple[int, list[tuple[Path, str]]]:
+        """Check every stored unit against its manifest, digesting every file: (units checked,
+        [(folder, problem)]); with ``repair`` each broken folder is set aside, so the next run
+        computes it again."""
+        checked, broken = 0, []
+        for folder in sorted((self.root / "units").glob("*/*")):
+            if folder.name.startswith(".") or not folder.is_dir():
+                continue
+            checked += 1
+            manifest, problem = check_folder(folder, full=True)
+            if manifest is not None and str(manifest.get("key", ""))[:16] != folder.name:
+                problem = f"{MANIFEST} names another key ({str(manifest.get('key'))[:16]})"
+            if problem is not None:
+                broken.append((folder, problem))
+                if repair:
+                    self.set_aside(folder, f"{folder.parent.name}/{folder.name}: {problem}")
+        return checked, broken
+
     def broken(self) -> list[Path]:
         """Folders set aside as broken (``workspace gc`` removes them)."""
         return sorted((self.root / "units").glob("*/.broken-*"))

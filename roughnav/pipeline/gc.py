@@ -9,7 +9,9 @@ expanding any study (tuning trials and a user's own study files count as much as
   can be theirs again;
 - units one of whose inputs is removed in the same pass (their key hashes that input's);
 - mid-run states (``resume/KEY.pt`` and its owner record) that are stale in the same sense
-  (their own code or libraries, or an input removed in the pass), or whose unit is stored.
+  (their own code or libraries, or an input removed in the pass), or whose unit is stored;
+- unit folders set aside as broken (``.broken-*``: an output or manifest that failed its
+  check).
 
 A digest it cannot compute here (a user's module that does not import) keeps the unit, as
 do a config this checkout's studies no longer name (another study or profile may) and a
@@ -40,7 +42,7 @@ CodeDigest = Callable[[str], "str | None"]
 class Stale:
     """One thing the collection removes."""
 
-    kind: str  # "unit" or "resume"
+    kind: str  # "unit", "resume" or "broken"
     stage: str
     name: str
     short: str
@@ -127,6 +129,9 @@ def plan(workspace: Workspace, code_digest: CodeDigest = current_code_digest) ->
     }
     out = [_with_heir(item, successor, stored) for item in out]
     out.extend(_resume_states(workspace, stored, removed, code_digest))
+    for folder in workspace.broken():  # set aside by a run or `study verify --repair`
+        short = folder.name.split("-")[1]
+        out.append(Stale("broken", folder.parent.name, folder.name, short, "broken", (folder,)))
     return [item for item in out if workspace.claim_holder(item.short) is None]
 
 

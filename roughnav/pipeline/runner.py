@@ -236,12 +236,17 @@ def run_study(
             _discard(workspace, unit)
     provenance = invocation_provenance()
     own_tracking = tracking is None and track
-    if own_tracking:
-        tracking = _start_tracking(study, workspace, units)
-    elif not track:
-        tracking = None
     own_pool = pool is None
     pool, closer, slots = make_executor(executor, workers, address) if pool is None else pool
+    if own_tracking:
+        try:
+            tracking = _start_tracking(study, workspace, units)
+        except BaseException:
+            if own_pool:
+                shutdown(pool, closer)
+            raise
+    elif not track:
+        tracking = None
     summary = RunSummary(parent_run_id=tracking and tracking["parent_run_id"])
     start = time.perf_counter()
     done: set[str] = set()
@@ -276,8 +281,6 @@ def run_study(
             if record and record.get("time", 0) > seen_progress.get(unit.key, 0):
                 seen_progress[unit.key] = record["time"]
                 event("progress", unit, record)
-
-    depth = _depths(units)  # the graph is fixed for the run: computed once, not every pass
 
     def pending(unit: Unit) -> bool:
         return unit.key not in done and unit.key not in dead and unit not in running.values()
@@ -329,6 +332,7 @@ def run_study(
 
     outcome = "crashed"
     try:
+        depth = _depths(units)  # the graph is fixed for the run: computed once, not every pass
         while len(done) + len(dead) < total:
             settle(stop is not None and stop())
             for unit in _start_order(units, workspace, depth):
@@ -523,9 +527,11 @@ def unit_status(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[
     older: dict[str, dict[str, dict[str, Any]]] = {}
     for unit in units:
         latest = record["statuses"].get(unit.name)
-        manifest = workspace.manifest(unit)
+        manifest, broken = workspace.check(unit)  # a look only: the next run sets it aside
         failure = workspace.failure(unit) if manifest is None else None
         info: dict[str, Any] = {"stage": unit.stage, "key": unit.key}
+        if broken is not None:
+            info["broken"] = f"{broken}: the next run computes it again"
         if manifest is not None:
             status = "done" if latest == "computed" else "cached"
             info["provenance"] = manifest.get("provenance", {})

@@ -364,6 +364,11 @@ class Study(Strict):
             }
         return data
 
+    @property
+    def report_title(self) -> str:
+        """The title of the study's report: its title and the paper section."""
+        return f"{self.title} ({self.paper.section})"
+
     def training_mazes(self) -> dict[str, int]:
         """The number of training mazes per group (0 for an untrained group)."""
         from roughnav.pipeline.registry import count_mazes

@@ -212,6 +212,7 @@ def expand(
                     evaluations.append(unit.key)
     report = {
         "study": study.name,
+        "title": study.report_title,
         "claims": list(study.claims),
         "table": study.paper.table,
         "training": study.training_mazes(),

@@ -557,6 +557,7 @@ def report_stage(
         spec["study"],
         out,
         tracking["parent_run_id"],
+        title=spec.get("title"),
         claims=spec.get("claims"),
         table_name=spec.get("table"),
         training=spec.get("training"),

@@ -1,0 +1,403 @@
+"""Faults injected into a study's workspace, tracking and process, and the behaviour each gets:
+nothing wrong is served, nothing interrupted reads as finished, every fault is one line."""
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from roughnav.cli import main
+from roughnav.pipeline import Workspace, expand, load_pipeline, resolve_study, run_study
+from roughnav.storage import atomic_write_text
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
+
+#: A study of untrained methods: a run takes seconds, and every fault below is its own.
+QUICK = {
+    "study": {
+        "name": "faults",
+        "title": "faults",
+        "paper": {"section": "5.1"},
+        "claims": ["seen-random"],
+        "groups": [{"name": "g5", "evaluate": ["5:0", "5:1"]}],
+        "methods": [{"name": "random"}, {"name": "scripted"}],
+        "seeds": [0, 1],
+        "evaluation": {"distances": [1, 2], "n_tasks": 4, "budget": 10},
+        "execution": {"threads": 1},
+    },
+    "default_profile": "smoke",
+    "profiles": {"smoke": {}},
+}
+
+#: A plug-in method that fails while its flag file exists: a transient fault.
+FLAKY = textwrap.dedent(
+    """
+    from dataclasses import dataclass
+    from pathlib import Path
+
+    from roughnav.evaluation.methods import RandomMethod
+
+
+    @dataclass(frozen=True)
+    class Flaky(RandomMethod):
+        name: str = "flaky"
+        flag: str = ""
+
+        def setup(self, maze, roughmap, panoramas, train_seed):
+            if Path(self.flag).exists():
+                raise RuntimeError("transient fault")
+            return super().setup(maze, roughmap, panoramas, train_seed)
+    """
+)
+
+
+def study_doc(**changes) -> dict:
+    doc = json.loads(json.dumps(QUICK))
+    doc["study"].update(changes)
+    return doc
+
+
+def write(folder: Path, doc: dict) -> Path:
+    path = folder / "faults.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def cli(*args: str, env: dict | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
+    """The roughnav command in a fresh process."""
+    return subprocess.run(
+        [sys.executable, "-m", "roughnav.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+    )
+
+
+def unit_folders(workspace: Path, stage: str) -> list[Path]:
+    return sorted(p for p in (workspace / "units" / stage).glob("*") if p.name[0] != ".")
+
+
+def report_text(folder: Path) -> str:
+    return (folder / "faults-success.md").read_text()
+
+
+@pytest.fixture()
+def ran(tmp_path):
+    """A finished run of the quick study: (study file, workspace, its report's Markdown)."""
+    path = write(tmp_path, QUICK)
+    workspace = tmp_path / "ws"
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    assert (
+        main(["report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r")])
+        == 0
+    )
+    return path, workspace, report_text(tmp_path / "r")
+
+
+# -- 1. a report built while an input had failed ------------------------------------------------
+def test_a_report_is_rebuilt_once_its_failed_input_is_rerun_and_stored(tmp_path, monkeypatch):
+    (tmp_path / "flaky_method.py").write_text(FLAKY)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    flag = tmp_path / "fail-now"
+    flag.touch()
+    doc = study_doc(
+        methods=[
+            {"name": "random"},
+            {"name": "flaky", "entry": "flaky_method:Flaky", "options": {"flag": str(flag)}},
+        ],
+        seeds=[0],
+    )
+    path = write(tmp_path, doc)
+    workspace = tmp_path / "ws"
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 1
+    stored = unit_folders(workspace, "report")[0] / "faults-success.md"
+    assert "Missing units" in stored.read_text() and "| flaky |" not in stored.read_text()
+    flag.unlink()  # the fault passes; the rerun computes the flaky unit
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    rebuilt = (unit_folders(workspace, "report")[0] / "faults-success.md").read_text()
+    assert "Missing units" not in rebuilt and "| flaky |" in rebuilt
+    out = tmp_path / "r"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    assert report_text(out) == rebuilt
+
+
+# -- 2. outputs changed after they were stored ---------------------------------------------------
+@pytest.mark.parametrize("damage", ["truncate", "delete", "same-size"])
+def test_a_damaged_output_is_recomputed_with_one_line_never_reused(ran, tmp_path, capsys, damage):
+    path, workspace, before = ran
+    target = unit_folders(workspace, "evaluate")[0] / "results.parquet"
+    if damage == "truncate":
+        os.truncate(target, 100)
+    elif damage == "delete":
+        target.unlink()
+    else:  # one byte flipped: the size holds, the digest does not
+        data = bytearray(target.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        target.write_bytes(bytes(data))
+    capsys.readouterr()
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "results.parquet" in err and "moved aside" in err and "recomputing" in err
+    pd.read_parquet(target)  # whole again
+    out = tmp_path / "again"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    assert report_text(out) == before
+
+
+def test_study_verify_digests_every_output_and_repair_sets_the_broken_aside(ran, capsys):
+    path, workspace, _ = ran
+    assert main(["study", "verify", "--workspace", str(workspace)]) == 0
+    assert "5 units verified" in capsys.readouterr().out
+    target = unit_folders(workspace, "evaluate")[1] / "results.parquet"
+    data = bytearray(target.read_bytes())
+    data[10] ^= 0xFF
+    target.write_bytes(bytes(data))
+    assert main(["study", "verify", "--workspace", str(workspace)]) == 1
+    out = capsys.readouterr().out
+    assert f"{target.parent.name}" in out and "does not match its recorded sha256" in out
+    assert main(["study", "verify", "--workspace", str(workspace), "--repair"]) == 1
+    assert not target.parent.exists() and Workspace(workspace).broken()
+    assert main(["study", "verify", "--workspace", str(workspace)]) == 0
+
+
+# -- 3 and 6. interrupted, killed and crashed invocations ----------------------------------------
+def _wait_for(workspace: Path, n: int, proc: subprocess.Popen, deadline_s: float = 180) -> None:
+    deadline = time.time() + deadline_s
+    while time.time() < deadline and proc.poll() is None:
+        if len(unit_folders(workspace, "evaluate")) >= n:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the study did not store units in time")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "kill-9"])
+def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_uninterrupted_one(
+    ran, tmp_path, how
+):
+    _, _, uninterrupted = ran
+    doc = study_doc(seeds=[0, 1, 2, 3, 4, 5])
+    path = write(tmp_path, doc)
+    workspace = tmp_path / "cut"
+    cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path)]
+    proc = subprocess.Popen(
+        [*cmd, "--workspace", str(workspace), "-q"],
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _wait_for(workspace, 2, proc)
+    sig = {"ctrl-c": signal.SIGINT, "sigterm": signal.SIGTERM, "kill-9": signal.SIGKILL}[how]
+    # Ctrl-C reaches a terminal's whole process group; kill and a cluster's SIGTERM the run.
+    if how == "ctrl-c":
+        os.killpg(proc.pid, sig)
+    else:
+        os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    if how == "kill-9":
+        os.killpg(proc.pid, signal.SIGKILL) if _alive(proc.pid) else None
+    else:
+        assert proc.returncode == 130, err
+        assert "interrupted:" in err and "units stored, rerun to resume" in err
+        assert len(err.strip().splitlines()) <= 3, err  # no traceback
+        assert not list((workspace / "failures").glob("*.json"))  # interrupted is not failed
+    report = cli("report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r"))
+    assert report.returncode == 1, report.stderr  # nothing ended whole: named, non-zero
+    assert "report incomplete" in report.stderr
+    text = report_text(tmp_path / "r")
+    expected = "never finished" if how == "kill-9" else "never started"
+    assert "Missing units" in text and expected in text
+    from roughnav.tracking import _client, tracking_uri
+
+    client = _client(tracking_uri(workspace))
+    experiment = client.get_experiment_by_name("faults").experiment_id
+    (cut,) = client.search_runs([experiment], "tags.role = 'study'")
+    assert cut.info.status == ("RUNNING" if how == "kill-9" else "KILLED")
+    # The rerun resumes; its report equals that of a run never interrupted (seeds 0-1 there).
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    out = tmp_path / "whole"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    narrowed = write(tmp_path, QUICK)
+    assert main(["study", "run", str(narrowed), "--workspace", str(workspace), "-q"]) == 0
+    assert main(["report", str(narrowed), "--workspace", str(workspace), "--out", str(out)]) == 0
+    assert report_text(out) == uninterrupted
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.killpg(pid, 0)
+    except OSError:
+        return False
+    return True
+
+
+def test_a_crashed_empty_invocation_never_shadows_a_whole_one(ran, tmp_path):
+    from roughnav.tracking import _client, end_invocation, start_parent, tracking_uri
+
+    path, workspace, before = ran
+    uri = tracking_uri(workspace)
+    experiment = _client(uri).get_experiment_by_name("faults").experiment_id
+    crashed = start_parent(uri, experiment, "faults", "smoke", {}, [])
+    end_invocation(uri, crashed, "crashed", {})
+    assert _client(uri).get_run(crashed).info.status == "FAILED"
+    out = tmp_path / "after"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    assert report_text(out) == before
+
+
+def test_a_crash_inside_the_run_ends_the_invocation_failed(ran, monkeypatch):
+    import roughnav.pipeline.runner as runner
+    from roughnav.tracking import _client, latest_parent_run, tracking_uri
+
+    path, workspace, _ = ran
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the harness broke")
+
+    monkeypatch.setattr(runner, "_depths", broken)
+    with pytest.raises(RuntimeError):
+        run_study(resolve_study(path), PIPELINE, Workspace(workspace))
+    uri = tracking_uri(workspace)
+    experiment = _client(uri).get_experiment_by_name("faults").experiment_id
+    newest = _client(uri).search_runs(
+        [experiment], "tags.role = 'study'", order_by=["attributes.start_time DESC"]
+    )[0]
+    assert newest.info.status == "FAILED" and newest.data.tags["outcome"] == "crashed"
+    assert latest_parent_run(uri, "faults").info.run_id != newest.info.run_id
+
+
+# -- 4. corrupt and missing records ---------------------------------------------------------------
+@pytest.mark.parametrize("damage", ["garbage", "deleted", "other-key"])
+def test_a_corrupt_or_missing_manifest_is_an_absent_unit_set_aside(ran, capsys, damage):
+    path, workspace, _ = ran
+    folder = unit_folders(workspace, "evaluate")[0]
+    manifest = folder / "unit.json"
+    if damage == "garbage":
+        manifest.write_text("{not json")
+    elif damage == "deleted":
+        manifest.unlink()
+    else:
+        record = json.loads(manifest.read_text())
+        manifest.write_text(json.dumps({**record, "key": "0" * 64}))
+    (workspace / "runs" / "faults" / "smoke.json").write_text("garbage")
+    capsys.readouterr()
+    assert main(["study", "status", str(path), "--workspace", str(workspace)]) == 0
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert folder.name in err and "unit.json" in err and "Traceback" not in err
+    json.loads(manifest.read_text())  # stored again, whole
+    broken = Workspace(workspace).broken()
+    assert len(broken) == 1
+    assert main(["workspace", "gc", "--workspace", str(workspace), "--yes"]) == 0
+    assert not Workspace(workspace).broken()
+
+
+# -- 5. a workspace or tracking store that cannot be used -----------------------------------------
+def test_an_unwritable_workspace_is_one_line(tmp_path, capsys):
+    path = write(tmp_path, QUICK)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert main(["study", "run", str(path), "--workspace", str(blocker / "ws")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("roughnav: error: workspace") and "not writable" in err
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes through a read-only mode")
+def test_a_read_only_workspace_is_one_line(ran, capsys):
+    path, workspace, _ = ran
+    modes = {p: p.stat().st_mode for p in [workspace, *workspace.rglob("*")]}
+    for p in modes:
+        p.chmod(stat.S_IMODE(modes[p]) & ~0o222)
+    try:
+        assert main(["study", "run", str(path), "--workspace", str(workspace)]) == 2
+    finally:
+        for p, mode in modes.items():
+            p.chmod(stat.S_IMODE(mode))
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not writable" in err
+
+
+def test_an_unreachable_tracking_server_is_one_line_within_seconds(tmp_path):
+    path = write(tmp_path, QUICK)
+    start = time.perf_counter()
+    done = cli(
+        "study",
+        "run",
+        str(path),
+        "--workspace",
+        str(tmp_path / "ws"),
+        env={"MLFLOW_TRACKING_URI": "http://127.0.0.1:9"},
+        timeout=120,
+    )
+    assert done.returncode == 2 and time.perf_counter() - start < 60
+    err = done.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "cannot use the MLflow tracking store http://127.0.0.1:9" in err
+    assert "MLFLOW_TRACKING_URI" in err
+
+
+def test_a_unit_whose_tracking_fails_stays_stored_and_is_not_failed(tmp_path, monkeypatch):
+    from roughnav.pipeline.worker import execute, unit_payload
+
+    monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
+    study = resolve_study(write(tmp_path, QUICK))
+    unit = next(u for u in expand(study, PIPELINE) if u.stage == "evaluate")
+    workspace = Workspace(tmp_path / "ws")
+    job = {
+        "unit": unit_payload(unit),
+        "run": PIPELINE.stage("evaluate").run,
+        "workspace": str(workspace.root),
+        "inputs": {},
+        "threads": 1,
+        # a server that went away after the run started
+        "tracking": {
+            "uri": "http://127.0.0.1:9",
+            "experiment_id": "1",
+            "parent_run_id": "0" * 32,
+            "tags": {},
+        },
+    }
+    outcome = execute(job)
+    assert outcome["status"] == "computed" and outcome["tracking_error"]
+    assert workspace.manifest(unit) is not None and workspace.failure(unit) is None
+
+
+def test_mlflows_view_run_lines_never_reach_standard_output(capsys):
+    from roughnav.tracking import _terminate
+
+    class Client:
+        def set_terminated(self, run_id, status):
+            print(f"View run {run_id} at: http://server/#/runs/{run_id}")
+
+    _terminate(Client(), "abc", "FINISHED")
+    captured = capsys.readouterr()
+    assert captured.out == "" and "View run abc" in captured.err
+
+
+# -- 7. file modes ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_written_files_take_the_users_umask(tmp_path, umask):
+    previous = os.umask(umask)
+    try:
+        written = atomic_write_text(tmp_path / "report.md", "x")
+        path = write(tmp_path, study_doc(methods=[{"name": "random"}], seeds=[0]))
+        assert main(["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "-q"]) == 0
+    finally:
+        os.umask(previous)
+    want = 0o666 & ~umask
+    assert stat.S_IMODE(written.stat().st_mode) == want
+    files = [tmp_path / "ws" / "mlflow.db", *(tmp_path / "ws" / "units").rglob("*.json")]
+    assert files and all(stat.S_IMODE(p.stat().st_mode) == want for p in files)
