@@ -8,7 +8,7 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -110,9 +110,11 @@ def plain(obj: object) -> object:
     return obj
 
 
-def load_checkpoint(path: str | os.PathLike[str], kind: str | None, what: str) -> dict:
-    """A torch checkpoint dict (saved with ``"kind": kind`` unless kind is None); a one-line
-    error otherwise.
+def load_checkpoint(
+    path: str | os.PathLike[str], kind: str | None, what: str, required: tuple[str, ...] = ()
+) -> dict:
+    """A torch checkpoint dict (saved with ``"kind": kind`` unless kind is None) holding the
+    ``required`` keys; a one-line error otherwise.
 
     Loaded with ``weights_only=True``: a checkpoint holds tensors and plain data only
     (numbers, strings, lists, tuples, dicts), so one fetched from a shared MLflow server
@@ -137,4 +139,21 @@ def load_checkpoint(path: str | os.PathLike[str], kind: str | None, what: str) -
         raise RoughnavError(f"cannot read {what} checkpoint {path}: {error}") from None
     if not isinstance(data, dict) or (kind is not None and data.get("kind", kind) != kind):
         raise RoughnavError(f"{path} is not a {what} checkpoint")
+    lacking = [key for key in required if key not in data]
+    if lacking:
+        raise RoughnavError(
+            f"{what} checkpoint {path} lacks {', '.join(map(repr, lacking))}: it is incomplete "
+            "or was not written by roughnav"
+        )
     return data
+
+
+def load_state(module: Any, state: Any, path: str | os.PathLike[str], what: str) -> None:
+    """``module.load_state_dict(state)``, a one-line error when the weights do not fit."""
+    from roughnav.errors import RoughnavError
+
+    try:
+        module.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as error:
+        first = str(error).strip().splitlines()[0][:200]
+        raise RoughnavError(f"{what} checkpoint {path}: its weights do not fit ({first})") from None

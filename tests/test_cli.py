@@ -35,6 +35,8 @@ def test_maze_show_prints_and_writes_png(tmp_path, capsys):
 
 def test_maze_show_takes_a_plugged_in_noise_kind(tmp_path, capsys, monkeypatch):
     (tmp_path / "cli_noise.py").write_text(
+        "from roughnav.plugins import noise_plugin\n\n\n"
+        "@noise_plugin\n"
         "def walled(grid, q, rng):\n"
         "    out = grid.copy()\n"
         "    out[1:-1, 1:-1] = 1\n"

@@ -46,8 +46,10 @@ FLAKY = textwrap.dedent(
     from pathlib import Path
 
     from roughnav.evaluation.methods import RandomMethod
+    from roughnav.plugins import method_plugin
 
 
+    @method_plugin
     @dataclass(frozen=True)
     class Flaky(RandomMethod):
         name: str = "flaky"

@@ -397,6 +397,7 @@ def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monke
             from dataclasses import dataclass, replace
 
             from roughnav.evaluation.methods import RandomMethod
+            from roughnav.plugins import method_plugin
 
 
             @dataclass(frozen=True)
@@ -407,11 +408,12 @@ def test_a_failing_unit_is_reported_and_does_not_stop_the_others(tmp_path, monke
                     raise RuntimeError("this method is broken")
 
 
+            @method_plugin
             def lazy(**options):
                 return replace(RandomMethod(), name="lazy")
 
 
-            broken = Broken()
+            broken = method_plugin(Broken())
             """
         )
     )
@@ -447,7 +449,9 @@ def test_editing_a_plugged_in_methods_module_rekeys_its_evaluations_only(tmp_pat
 
     module = tmp_path / "my_method.py"
     module.write_text(
-        "from roughnav.evaluation.methods import RandomMethod\nmine = RandomMethod()\n"
+        "from roughnav.evaluation.methods import RandomMethod\n"
+        "from roughnav.plugins import method_plugin\n"
+        "mine = method_plugin(RandomMethod())\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     doc = tiny_with(methods=[{"name": "mine", "entry": "my_method:mine"}, {"name": "random"}])
@@ -456,7 +460,7 @@ def test_editing_a_plugged_in_methods_module_rekeys_its_evaluations_only(tmp_pat
     mine = [n for n in units if n.startswith("evaluate/mine/")]
     assert mine and all("my_method" in units[n].deps["code"] for n in mine)
     assert not any("my_method" in u.deps["code"] for n, u in units.items() if n not in mine)
-    module.write_text(module.read_text() + "mine = RandomMethod(name='mine')\n")
+    module.write_text(module.read_text() + "mine = method_plugin(RandomMethod(name='mine'))\n")
     module_digest.cache_clear()  # a new process reads the file again
     after = {u.name: u.key for u in expand(study, PIPELINE)}
     changed = {n for n in units if units[n].key != after[n]}
@@ -1508,7 +1512,9 @@ def test_noise_realisations_are_a_unit_each_and_the_first_draw_keeps_its_key(tmp
 
 def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monkeypatch):
     (tmp_path / "my_noise.py").write_text(
+        "from roughnav.plugins import noise_plugin\n"
         "from roughnav.roughmap import NOISE_FUNCTIONS\n\n\n"
+        "@noise_plugin\n"
         "def again(grid, q, rng):\n"
         "    return NOISE_FUNCTIONS['flip'](grid, q, rng)  # the built-in kind, as a plug-in\n"
     )

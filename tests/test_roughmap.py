@@ -101,7 +101,10 @@ def test_unknown_noise_kind_is_rejected():
 PLUGIN = '''
 import numpy as np
 
+from roughnav.plugins import noise_plugin
 
+
+@noise_plugin
 def columns(grid, q, rng):
     """Walls across a proportion q of the interior columns (a plug-in kind)."""
     out = grid.copy()
@@ -111,17 +114,23 @@ def columns(grid, q, rng):
     return out
 
 
+@noise_plugin
 def holes(grid, q, rng):
     out = grid.copy()
     out[0, :] = 0  # opens the border
     return out
 
 
+@noise_plugin
 def halves(grid, q, rng):
     return grid * 0.5
 
 
-not_a_function = 3
+def undeclared(grid, q, rng):
+    return grid
+
+
+not_a_function = noise_plugin(type("Three", (), {})())
 '''
 
 
@@ -150,9 +159,11 @@ def test_a_plugged_in_noise_kind_runs_seeded_like_the_built_in_ones(plugin_modul
         ("my_noise:holes", "noise kind 'my_noise:holes' changed the map's border"),
         ("my_noise:halves", "returned values other than 0 and 1"),
         ("my_noise:not_a_function", r"is not a function \(grid, q, rng\) -> grid"),
+        ("my_noise:undeclared", "is not a declared roughnav noise plug-in: .*@roughnav"),
+        ("subprocess:getoutput", "is not a declared roughnav noise plug-in"),
         ("my_noise:absent", "'my_noise' has no 'absent'"),
         ("nowhere:columns", "cannot import 'nowhere'"),
-        ("fog", "unknown noise kind 'fog': use one of flip, .*'module:function'"),
+        ("fog", "unknown noise kind 'fog': use one of flip, .*a declared 'module:function'"),
     ],
 )
 def test_a_broken_noise_plug_in_gets_a_one_line_error(plugin_module, kind, message):
@@ -174,5 +185,7 @@ def test_a_package_registers_a_noise_kind_by_name(plugin_module):
     assert np.array_equal(named.occupancy, add_noise(rough, 0.4, "my_noise:columns", 3).occupancy)
     assert parse_noise_kind("columns") == "columns" and module_of("columns") == "my_noise"
     assert parse_noise_kind("flip") is NoiseKind.FLIP and module_of("flip") is None
-    with pytest.raises(RoughnavError, match="use one of flip, .*, columns, or 'module:function'"):
+    with pytest.raises(
+        RoughnavError, match="use one of flip, .*, columns, or a declared 'module:function'"
+    ):
         add_noise(rough, 0.1, "fog")

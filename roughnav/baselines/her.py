@@ -28,7 +28,7 @@ from roughnav.learned.precision import check_precision, resolve_precision
 from roughnav.learned.resume import Resume
 from roughnav.maze import Maze
 from roughnav.sim.settings import check_world, world_record
-from roughnav.storage import atomic_torch_save, load_checkpoint
+from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
 
 Progress = Callable[[int, int, dict[str, float]], None]
 ENVS = ("discrete", "continuous")
@@ -317,7 +317,9 @@ def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERT
     ``precision`` if given, else at the checkpoint config's, resolved on this CPU."""
     from stable_baselines3.dqn.policies import MultiInputPolicy
 
-    data = load_checkpoint(path, "her", "HER")
+    data = load_checkpoint(
+        path, "her", "HER", ("config", "resolution", "state_dict", "history", "mazes")
+    )
     check_world(data.get("render"), f"HER checkpoint {path}")
     config = HERConfig.from_dict(data["config"])
     observation_space, action_space = _spaces(int(data["resolution"]))
@@ -328,7 +330,7 @@ def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERT
         lr_schedule=lambda _: config.learning_rate,
         **_policy_kwargs(config, precision),
     )
-    policy.load_state_dict(data["state_dict"])
+    load_state(policy, data["state_dict"], path, "HER")
     _set_head_precision(policy, precision)
     policy.set_training_mode(False)
     return HERTrainResult(policy, config, data["history"], list(data["mazes"]), precision)

@@ -46,10 +46,9 @@ def gc(
         verb = "would remove" if dry_run else "remove"
         typer.echo(f"{verb} {what}{item.name} [{item.short}] ({item.reason})")
     counts = Counter(item.kind for item in items)
-    summary = (
-        f"{counts['unit']} units, {counts['resume']} mid-run states and {counts['broken']} "
-        f"broken folders, {_megabytes(freed)}"
-    )
+    parts = [f"{counts['unit']} units", f"{counts['resume']} mid-run states"]
+    parts += [f"{counts['broken']} broken folders"] if counts["broken"] else []
+    summary = f"{', '.join(parts[:-1])} and {parts[-1]}, {_megabytes(freed)}"
     if not items:
         typer.echo(f"{ws.root}: nothing to remove")
         return

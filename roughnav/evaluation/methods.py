@@ -404,6 +404,18 @@ class MapPlannerMethod:
         return MethodSetup(controller, None, self.navigator)
 
 
+#: Map Planner's planner settings a method's options may override.
+MAP_PLANNER_OPTIONS = (
+    "n_landmarks",
+    "initial_sample",
+    "clip",
+    "heat",
+    "iterations",
+    "goal_near",
+    "seed_states",
+)
+
+
 def _her(checkpoint: Any = None, epsilon: float = 0.0, name: str = "her") -> Method:
     return HERMethod(_checkpoint(checkpoint, "her"), float(epsilon), name)
 
@@ -415,8 +427,7 @@ def _map_planner(
 
     from roughnav.baselines.mapplanner import MapPlannerConfig
 
-    allowed = {"n_landmarks", "initial_sample", "clip", "heat", "iterations", "goal_near"}
-    allowed |= {"seed_states"}
+    allowed = set(MAP_PLANNER_OPTIONS)
     unknown = sorted(set(planner_options) - allowed)
     if unknown or not allowed <= {f.name for f in fields(MapPlannerConfig)}:
         raise RoughnavError(

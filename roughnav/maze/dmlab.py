@@ -46,14 +46,32 @@ def parse_dmlab(text: str, source: str = "<text>") -> Maze:
     return Maze(walls=walls, name=Path(source).stem, texture_seed=seed)
 
 
+#: The largest maze file read (a 101x101 maze is about 10 kB).
+MAX_FILE_BYTES = 256 * 2**10
+#: The most rows or columns a maze file may have.
+MAX_SIDE = 101
+
+
 def read_dmlab(path: str | os.PathLike[str]) -> Maze:
-    """Read a DeepMind Lab maze file."""
+    """Read a DeepMind Lab maze file (at most ``MAX_FILE_BYTES``, ``MAX_SIDE`` a side)."""
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise RoughnavError(
+                f"maze file {path}: {size} bytes, more than a maze ({MAX_FILE_BYTES} at most)"
+            )
         text = path.read_text()
     except OSError as exc:
-        raise RoughnavError(f"maze file {path}: cannot read ({exc.strerror})") from exc
-    return parse_dmlab(text, source=str(path))
+        raise RoughnavError(f"maze file {path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise RoughnavError(f"maze file {path}: not text (a DeepMind Lab maze is text)") from None
+    maze = parse_dmlab(text, source=str(path))
+    if max(maze.shape) > MAX_SIDE:
+        raise RoughnavError(
+            f"maze file {path}: {maze.shape[0]}x{maze.shape[1]}, larger than {MAX_SIDE} a side"
+        )
+    return maze
 
 
 def write_dmlab(maze: Maze, path: str | os.PathLike[str]) -> Path:

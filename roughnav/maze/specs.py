@@ -17,8 +17,12 @@ def parse_int_list(text: str, flag: str) -> tuple[int, ...]:
     return values
 
 
+#: The most mazes one reference may name (a study of thousands is a mistake, not a plan).
+MAX_SEEDS = 1000
+
+
 def parse_seed_range(text: str, flag: str) -> tuple[int, ...]:
-    """'0-4' or '0,2,5' or '3' to seeds."""
+    """'0-4' or '0,2,5' or '3' to seeds (non-negative, at most ``MAX_SEEDS``)."""
     if "-" in text:
         lo, _, hi = text.partition("-")
         try:
@@ -27,8 +31,18 @@ def parse_seed_range(text: str, flag: str) -> tuple[int, ...]:
             raise RoughnavError(f"{flag} seeds {text!r} are not LO-HI integers") from None
         if b < a:
             raise RoughnavError(f"{flag} seeds {text!r}: HI is below LO")
-        return tuple(range(a, b + 1))
-    return parse_int_list(text, flag)
+        seeds = tuple(range(a, min(b, a + MAX_SEEDS) + 1))
+        count = b - a + 1
+    else:
+        seeds = parse_int_list(text, flag)
+        count = len(seeds)
+    if count > MAX_SEEDS:
+        raise RoughnavError(
+            f"{flag} seeds {text!r} name {count} mazes: at most {MAX_SEEDS} a reference"
+        )
+    if min(seeds) < 0:
+        raise RoughnavError(f"{flag} seeds {text!r}: seeds are non-negative integers")
+    return seeds
 
 
 def parse_maze_spec(text: str, flag: str = "--mazes") -> tuple[int, tuple[int, ...]]:

@@ -1,9 +1,10 @@
 """What a study file names, resolved from registries: methods, maze sources, component configs.
 
 Methods: the evaluation registry (``roughnav.evaluation.METHODS``), then the
-``roughnav.methods`` Python entry-point group, then an importable ``module:object`` given as
-``entry`` in the study file (imported, never evaluated). Maze sources: ``SIZE:SEEDS`` (labmaze)
-and ``file:PATH`` (a DeepMind Lab text file). Map-noise kinds: ``roughnav.roughmap.NoiseKind``.
+``roughnav.methods`` Python entry-point group, then a ``module:object`` given as ``entry`` in
+the study file that its module declares a plug-in (``roughnav.plugins.method_plugin``). Maze
+sources: ``SIZE:SEEDS`` (labmaze) and ``file:PATH`` (a DeepMind Lab text file).
+Map-noise kinds: ``roughnav.roughmap.NoiseKind``.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import glob
 import inspect
+import types
+import typing
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -24,7 +27,7 @@ from roughnav.learned.controller import CONTROLLER_CONFIGS
 from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.maze import Maze, read_dmlab
 from roughnav.maze.specs import generated_mazes, parse_generated_ref
-from roughnav.plugins import group_entry_points, import_object
+from roughnav.plugins import check_protocol, declared_plugin, group_entry_points
 
 #: Named configs of every trainable component.
 COMPONENT_CONFIGS: dict[str, dict[str, Any]] = {
@@ -98,24 +101,116 @@ def noise_code(kind: str) -> dict[str, str]:
 
 
 def _user_factory(entry: str) -> Any:
-    obj = import_object(entry)
+    """What builds a declared method plug-in (``roughnav.plugins.method_plugin``): the
+    object itself (options ignored), or the class or factory called with the options."""
+    return _as_factory(declared_plugin(entry, "method"))
+
+
+def _as_factory(obj: Any) -> Any:
     if hasattr(obj, "setup") and not isinstance(obj, type):
         return lambda **options: obj
-    if callable(obj):
-        return obj
-    raise RoughnavError(f"entry {entry!r} is neither a method (with setup) nor a callable")
+    return obj
+
+
+def _entry_point_factory(name: str) -> Any:
+    """What builds an installed method plug-in (a ``roughnav.methods`` entry point), once it
+    fits the protocol."""
+    entry = _entry_point_methods()[name]
+    obj = entry.load()
+    check_protocol(obj, "method", entry.value)
+    return _as_factory(obj)
 
 
 def _check_options(factory: Any, options: dict[str, Any], label: str) -> None:
-    """A one-line error if the factory does not take these options (its own errors rise)."""
+    """A one-line error if the factory does not take these options, or one has the wrong
+    type for its annotation (its own errors rise when it is called)."""
     try:
         signature = inspect.signature(factory)
     except (TypeError, ValueError):  # a builtin or C callable: nothing to check up front
         return
     try:
-        signature.bind(**options)
+        signature.bind_partial(**options)
     except TypeError as error:
         raise RoughnavError(f"method {label!r}: bad options {sorted(options)}: {error}") from None
+    try:
+        hints = typing.get_type_hints(factory)
+    except Exception:  # noqa: BLE001 - annotations that do not resolve: nothing to check
+        return
+    for key, value in options.items():
+        if key in hints:
+            _check_type(hints[key], value, f"method {label!r}: option {key}")
+
+
+def _check_type(annotation: Any, value: Any, what: str) -> None:
+    """A one-line error unless value validates against a simple annotation (numbers,
+    strings, booleans, their unions and lists); other annotations are left to the factory."""
+    from pydantic import TypeAdapter, ValidationError
+
+    if annotation is Any or not _simple(annotation):
+        return
+    try:
+        TypeAdapter(annotation).validate_python(value)
+    except ValidationError as error:
+        message = error.errors()[0]["msg"]
+        raise RoughnavError(f"{what} {value!r}: {message[0].lower()}{message[1:]}") from None
+
+
+def _simple(annotation: Any) -> bool:
+    if annotation in (int, float, str, bool, type(None)):
+        return True
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType, list, tuple):
+        return all(_simple(a) for a in typing.get_args(annotation) if a is not Ellipsis)
+    return False
+
+
+#: Registry methods that run under a planner: their navigator settings are options too.
+PLANNING_METHODS = ("our-oracle", "our-pred", "scripted")
+
+
+def check_method_options(
+    name: str,
+    entry: str | None,
+    options: dict[str, Any],
+    label: str,
+    env: str = "discrete",
+    navigator: str | None = None,
+) -> None:
+    """A one-line error unless the method takes these options, with these types (the
+    navigator settings of a planning method included), checked before anything runs."""
+    from roughnav.evaluation.methods import MAP_PLANNER_OPTIONS, navigator_for
+
+    options = dict(options)
+    if entry is None and name in PLANNING_METHODS:
+        try:
+            navigator_for(env, options, profile=navigator)  # takes its keys out
+        except (RoughnavError, TypeError, ValueError) as error:
+            raise RoughnavError(f"method {label!r}: {error}") from None
+    if entry is None and name == "map-planner":
+        from roughnav.baselines.mapplanner import MapPlannerConfig
+
+        hints = typing.get_type_hints(MapPlannerConfig)
+        for key in [k for k in options if k in MAP_PLANNER_OPTIONS]:
+            value = options.pop(key)
+            if key in hints:
+                _check_type(hints[key], value, f"method {label!r}: option {key}")
+        unknown = sorted(set(options) - {"checkpoint", "name"})
+        if unknown:
+            allowed = ", ".join(MAP_PLANNER_OPTIONS)
+            raise RoughnavError(f"method {label!r}: unknown option {unknown[0]!r}: use {allowed}")
+    _check_options(_factory(name, entry), options, label)
+
+
+def _factory(name: str, entry: str | None) -> Any:
+    """What builds a method, resolved without calling it."""
+    if entry is not None:
+        return _user_factory(entry)
+    if name in METHODS:
+        return METHODS[name]
+    if name in _entry_point_methods():
+        return _entry_point_factory(name)
+    method_kind(name)  # raises the one-line error naming the known methods
+    raise AssertionError  # pragma: no cover
 
 
 def build_method(
@@ -146,14 +241,7 @@ def build_method(
         options["navigator"] = navigator_for(env, options, profile=navigator)
     elif entry is None and name in ("her", "map-planner") and name in checkpoints:
         options["checkpoint"] = checkpoints[name]
-    if entry is not None:
-        factory = _user_factory(entry)
-    elif name in METHODS:
-        factory = METHODS[name]
-    elif name in _entry_point_methods():
-        factory = _entry_point_methods()[name].load()
-    else:
-        method_kind(name)  # raises the one-line error naming the known methods
+    factory = _factory(name, entry)
     _check_options(factory, options, label)
     method = factory(**options)
     if not callable(getattr(method, "setup", None)):
@@ -214,9 +302,10 @@ def check_component_changes(component: str, name: str | None, changes: dict[str,
     component_config(component, name or next(iter(configs)), changes)
 
 
-def check_maze_ref(ref: str) -> None:
-    """Raise unless ref is 'SIZE:SEEDS' with a valid size or 'file:PATH' (checked on use)."""
-    resolve_maze_ref(ref, read_files=False)
+def check_maze_ref(ref: str, read_files: bool = False) -> None:
+    """Raise unless ref is 'SIZE:SEEDS' with a valid size or 'file:PATH' (with
+    ``read_files``, every file it names is read and checked as a maze)."""
+    resolve_maze_ref(ref, read_files=read_files, build=False)
 
 
 def maze_files(ref: str) -> list[Path]:
@@ -233,14 +322,15 @@ def maze_files(ref: str) -> list[Path]:
     return [Path(pattern)]
 
 
-def resolve_maze_ref(ref: str, read_files: bool = True) -> list[Maze]:
+def resolve_maze_ref(ref: str, read_files: bool = True, build: bool = True) -> list[Maze]:
     """The mazes of one reference: 'SIZE:SEEDS' (labmaze), 'STYLE:SIZE:SEEDS' (style
-    labmaze or paper) or 'file:PATH'."""
+    labmaze or paper) or 'file:PATH' (``read_files``: read them; ``build``: generate the
+    others, else only check the reference)."""
     if not isinstance(ref, str):
         raise RoughnavError(f"maze {ref!r} is not a string 'SIZE:SEEDS' or 'file:PATH'")
     if ref.startswith("file:"):
         return [read_dmlab(path) for path in maze_files(ref)] if read_files else []
-    if not read_files:
+    if not build:
         parse_generated_ref(ref)
         return []
     return generated_mazes(ref)

@@ -23,6 +23,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -34,6 +35,7 @@ from roughnav.pipeline.registry import (
     COMPONENT_CONFIGS,
     check_component_changes,
     check_maze_ref,
+    check_method_options,
     method_kind,
 )
 from roughnav.roughmap import NoiseKind, parse_noise_kind
@@ -41,14 +43,25 @@ from roughnav.roughmap import NoiseKind, parse_noise_kind
 DEFAULT_PROFILE = "quick"
 
 
-def _checked_refs(refs: list[str]) -> list[str]:
+def _checked_refs(refs: list[str], info: ValidationInfo) -> list[str]:
+    """Each reference checked; a ``file:`` path is resolved against the study file's folder
+    (the validation context's ``base``) and every file it names is read and checked."""
+    base = (info.context or {}).get("base")
+    out = []
     for ref in refs:
-        check_maze_ref(ref)
-    return refs
+        if isinstance(ref, str) and ref.startswith("file:") and base is not None:
+            ref = "file:" + str(Path(base) / Path(ref.removeprefix("file:")).expanduser())
+        check_maze_ref(ref, read_files=True)
+        out.append(ref)
+    return out
 
 
 #: Maze references ('SIZE:SEEDS', 'STYLE:SIZE:SEEDS', 'file:PATH'), each checked.
 MazeRefs = Annotated[list[str], AfterValidator(_checked_refs)]
+#: A seed: a non-negative integer (numpy's generators take no negative seed).
+Seed = Annotated[int, Field(ge=0)]
+#: A study's name: a plain identifier, since it names folders and MLflow experiments.
+STUDY_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
 
 
 class Strict(BaseModel):
@@ -109,7 +122,7 @@ class Group(Strict):
 
     name: str
     train: MazeRefs = []
-    evaluate: MazeRefs
+    evaluate: Annotated[MazeRefs, Field(min_length=1)]
 
 
 class Noise(Strict):
@@ -118,7 +131,7 @@ class Noise(Strict):
     proportion: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     kind: str = NoiseKind.FLIP.value
     """A built-in kind, ``module:function`` or a ``roughnav.noise`` entry point's name."""
-    seed: int | list[int] = 0
+    seed: Seed | list[Seed] = 0
     """The noise realisation(s): one seed, or a list of distinct seeds, each evaluated (a unit
     each) and pooled in the report, which also shows them one by one."""
 
@@ -147,16 +160,28 @@ class CVAEData(Strict):
     views: Annotated[int, Field(gt=0)] = 22_000
     mazes: MazeRefs = ["5:0-9", "7:0-9", "9:0-9", "11:0-9", "13:0-9"]
     held_out: MazeRefs = ["13:10-12"]
-    seed: int = 0
+    seed: Seed = 0
 
 
 class Evaluation(Strict):
     """The evaluation protocol (defaults: the paper's)."""
 
-    distances: list[Annotated[int, Field(gt=0)]] = [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]
-    n_tasks: Annotated[int, Field(gt=0)] = 50
-    budget: Annotated[int, Field(gt=0)] = 100
-    task_seed: int = 0
+    distances: Annotated[list[Annotated[int, Field(gt=0)]], Field(min_length=1)] = [
+        1,
+        5,
+        10,
+        15,
+        20,
+        25,
+        30,
+        35,
+        40,
+        45,
+        50,
+    ]
+    n_tasks: Annotated[int, Field(gt=0, le=100_000)] = 50
+    budget: Annotated[int, Field(gt=0, le=1_000_000)] = 100
+    task_seed: Seed = 0
 
 
 class Execution(Strict):
@@ -218,7 +243,7 @@ class TuneSampler(Strict):
     """Optuna's sampler: seeded TPE by default; a grid for a list of values; random."""
 
     kind: Literal["tpe", "grid", "random"] = "tpe"
-    seed: int = 0
+    seed: Seed = 0
 
 
 class TunePruner(Strict):
@@ -285,26 +310,27 @@ class Tune(Strict):
 class Study(Strict):
     """A resolved study (one profile applied)."""
 
-    name: str
+    name: Annotated[str, Field(pattern=STUDY_NAME)]
+    """Names the study's folders and MLflow experiment: letters, digits, '_', '.', '-'."""
     title: str
     paper: PaperRef
     claims: list[str]
     pipeline: str = "standard"
     env: Literal["discrete", "continuous"] = "discrete"
-    groups: list[Group]
-    noise: list[Noise] = [Noise()]
-    methods: list[MethodEntry]
-    components: dict[str, Component] = {}
-    cvae_data: CVAEData = CVAEData()
-    seeds: list[int] = [0]
-    evaluation: Evaluation = Evaluation()
-    execution: Execution = Execution()
-    tune: Tune | None = None
     navigator: Literal["paper", "authors"] | None = None
     """The named navigator of every planning method (a method's own ``navigator`` option
     wins): paper (delete at the first failure, a fresh map per task, z sampled per view) or
     authors (the authors' code); none: the env's defaults (the authors' counts, z as the CVAE
     config has it)."""
+    groups: Annotated[list[Group], Field(min_length=1)]
+    noise: Annotated[list[Noise], Field(min_length=1)] = [Noise()]
+    methods: Annotated[list[MethodEntry], Field(min_length=1)]
+    components: dict[str, Component] = {}
+    cvae_data: CVAEData = CVAEData()
+    seeds: Annotated[list[Seed], Field(min_length=1)] = [0]
+    evaluation: Evaluation = Evaluation()
+    execution: Execution = Execution()
+    tune: Tune | None = None
     navigator_options: dict[str, Any] = {}
     """Navigator settings for every planning method over the named navigator's
     (max_failures, persist_deletions, landmark_z, retry_epsilon, wall_cost); a method's options
@@ -383,6 +409,18 @@ class Study(Strict):
             if claim not in known:
                 raise ValueError(f"unknown claim id {claim!r}: use one of {', '.join(known)}")
         return ids
+
+    @field_validator("methods")
+    @classmethod
+    def _method_options(cls, methods: list[MethodEntry], info: ValidationInfo) -> list[MethodEntry]:
+        """Each method's options bound against what it takes, with their types, before any
+        unit runs (a navigator setting against the study's env and named navigator)."""
+        env, navigator = info.data.get("env", "discrete"), info.data.get("navigator")
+        for method in methods:
+            check_method_options(
+                method.registry_name, method.entry, method.options, method.name, env, navigator
+            )
+        return methods
 
     @field_validator("components")
     @classmethod
@@ -579,7 +617,7 @@ def resolve_study(path: str | os.PathLike[str], profile: str | None = None) -> S
     merged["profile"] = profile
     where = f"{path} (profile {profile})"
     try:
-        return Study.model_validate(merged)
+        return Study.model_validate(merged, context={"base": Path(path).resolve().parent})
     except ValidationError as error:
         raise RoughnavError(_one_line(error, where, file)) from None
     except RoughnavError as error:

@@ -19,9 +19,9 @@ from typing import Any
 
 from roughnav import __version__
 from roughnav.pipeline.cache import Workspace, inputs_match
-from roughnav.pipeline.registry import import_object
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
+from roughnav.plugins import import_object
 from roughnav.progress import ProgressFile, StopRequested
 from roughnav.sim import render_defaults, render_settings_from
 

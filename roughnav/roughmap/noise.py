@@ -55,23 +55,21 @@ def parse_noise_kind(name: str) -> NoiseKind | str:
 def noise_function(kind: str) -> NoiseFn:
     """The function of a noise kind: built-in, ``module:function``, or a ``roughnav.noise``
     entry point; a one-line error naming the kind and what is allowed otherwise."""
-    from roughnav.plugins import group_entry_points, import_object
+    from roughnav.plugins import check_protocol, declared_plugin, group_entry_points
 
     if kind in NOISE_FUNCTIONS:
         return NOISE_FUNCTIONS[kind]
     plugins = group_entry_points(ENTRY_POINT_GROUP)
     if kind in plugins:
         function = plugins[kind].load()
-    elif ":" in kind:
-        function = import_object(kind)
-    else:
-        allowed = ", ".join([k.value for k in NoiseKind] + sorted(plugins))
-        raise RoughnavError(
-            f"unknown noise kind {kind!r}: use one of {allowed}, or 'module:function'"
-        )
-    if not callable(function):
-        raise RoughnavError(f"noise kind {kind!r} is not a function (grid, q, rng) -> grid")
-    return function
+        check_protocol(function, "noise", plugins[kind].value)
+        return function
+    if ":" in kind:
+        return declared_plugin(kind, "noise")
+    allowed = ", ".join([k.value for k in NoiseKind] + sorted(plugins))
+    raise RoughnavError(
+        f"unknown noise kind {kind!r}: use one of {allowed}, or a declared 'module:function'"
+    )
 
 
 def plugin_module(kind: str) -> str | None:

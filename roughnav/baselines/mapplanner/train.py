@@ -35,7 +35,7 @@ from roughnav.maze import Maze
 from roughnav.maze.core import Cell
 from roughnav.sim.physics import MazePhysics
 from roughnav.sim.renderer import cell_centre
-from roughnav.storage import atomic_torch_save, load_checkpoint
+from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
 
 Progress = Callable[[int, int, dict[str, float]], None]
 
@@ -337,10 +337,15 @@ def save_map_planner(result: MapPlannerTrainResult, path: str | os.PathLike[str]
 
 def load_map_planner(path: str | os.PathLike[str]) -> MapPlannerTrainResult:
     """Read a checkpoint written by save_map_planner."""
-    data = load_checkpoint(path, "map-planner", "Map Planner")
+    data = load_checkpoint(
+        path,
+        "map-planner",
+        "Map Planner",
+        ("config", "state_dim", "state_dict", "pools", "mazes", "history"),
+    )
     config = MapPlannerConfig.from_dict(data["config"])
     network = UVFA(int(data["state_dim"]), config.hidden)
-    network.load_state_dict(data["state_dict"])
+    load_state(network, data["state_dict"], path, "Map Planner")
     network.eval()
     pools = {k: np.asarray(v, dtype=np.float32) for k, v in data["pools"].items()}
     return MapPlannerTrainResult(network, config, pools, list(data["mazes"]), data["history"])

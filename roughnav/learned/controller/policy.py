@@ -13,7 +13,7 @@ from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
 from roughnav.learned.precision import resolve_precision
 from roughnav.sim.settings import check_world, world_record
-from roughnav.storage import atomic_torch_save, load_checkpoint
+from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
 
 
 def _distinct(panoramas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,12 +88,14 @@ def load_controller(
 ) -> ControllerTrainResult:
     """Load a checkpoint written by save_controller; the network runs at ``precision`` if
     given, else at the config's, resolved on this CPU."""
-    data = load_checkpoint(path, "controller", "controller")
+    data = load_checkpoint(
+        path, "controller", "controller", ("config", "state_dict", "mazes", "history")
+    )
     check_world(data.get("render"), f"controller checkpoint {path}")
     config = ControllerConfig.from_dict(data["config"])
     chosen = resolve_precision(precision or config.precision)
     network = GoalQNetwork(pred=config.pred, precision=chosen)
-    network.load_state_dict(data["state_dict"])
+    load_state(network, data["state_dict"], path, "controller")
     network.eval()
     return ControllerTrainResult(
         network=network,

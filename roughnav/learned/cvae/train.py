@@ -29,7 +29,7 @@ from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.roughmap import N_DIRECTIONS, RoughMap, direction_one_hot
 from roughnav.sim.settings import check_world, world_record
-from roughnav.storage import atomic_torch_save, load_checkpoint
+from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
 
 
 @dataclass(frozen=True)
@@ -392,10 +392,10 @@ def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
 
 def load_cvae(path: str | os.PathLike[str]) -> CVAETrainResult:
     """Load a checkpoint written by save_cvae."""
-    data = load_checkpoint(path, "cvae", "CVAE")
+    data = load_checkpoint(path, "cvae", "CVAE", ("config", "state_dict", "history"))
     check_world(data.get("render"), f"CVAE checkpoint {path}")
     config = CVAEConfig.from_dict(data["config"])
     model = CVAE(config.arch)
-    model.load_state_dict(data["state_dict"])
+    load_state(model, data["state_dict"], path, "CVAE")
     model.eval()
     return CVAETrainResult(model=model, config=config, history=list(data["history"]))
