@@ -403,3 +403,163 @@ def test_written_files_take_the_users_umask(tmp_path, umask):
     assert stat.S_IMODE(written.stat().st_mode) == want
     files = [tmp_path / "ws" / "mlflow.db", *(tmp_path / "ws" / "units").rglob("*.json")]
     assert files and all(stat.S_IMODE(p.stat().st_mode) == want for p in files)
+
+
+# -- 8 and 9. study files checked before anything runs --------------------------------------------
+def _maze_file(folder: Path, name: str, text: str) -> str:
+    (folder / name).write_text(text)
+    return f"file:{name}"
+
+
+RAGGED = "*****\n*   *\n** *\n*****\n"
+SPLIT = "*****\n* * *\n*****\n"
+HUGE = ("*" * 1000 + "\n") * 10_000
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"methods": [{"name": "scripted", "options": {"fail_edges": "lots"}}]},
+            "option fail_edges 'lots': input should be a valid number",
+        ),
+        ({"methods": [{"name": "scripted", "options": {"no_such": 1}}]}, "bad options"),
+        ({"methods": [{"name": "scripted", "options": {"planner": "sideways"}}]}, "sideways"),
+        ({"methods": [{"name": "random", "options": {"epsilon": 0.1}}]}, "bad options"),
+        (
+            {
+                "methods": [{"name": "her", "options": {"epsilon": "some"}}],
+                "components": {"her": {"config": "smoke"}},
+                "groups": [{"name": "g5", "train": ["5:0"], "evaluate": ["5:0"]}],
+            },
+            "option epsilon 'some'",
+        ),
+        ({"groups": [{"name": "g", "evaluate": ["file:absent.txt"]}]}, "cannot read"),
+        ({"groups": [{"name": "g", "evaluate": ["RAGGED"]}]}, "ragged row"),
+        ({"groups": [{"name": "g", "evaluate": ["EMPTY"]}]}, "no maze rows"),
+        ({"groups": [{"name": "g", "evaluate": ["SPLIT"]}]}, "disconnected"),
+        ({"groups": [{"name": "g", "evaluate": ["HUGE"]}]}, "more than a maze"),
+        ({"groups": [{"name": "g", "evaluate": ["13:0-1000000"]}]}, "at most 1000 a reference"),
+        ({"groups": [{"name": "g", "evaluate": []}]}, "at least 1 item"),
+        ({"groups": []}, "groups: list should have at least 1 item"),
+        ({"methods": []}, "methods: list should have at least 1 item"),
+        ({"seeds": []}, "seeds: list should have at least 1 item"),
+        ({"seeds": [0, -1]}, "seeds.1: input should be greater than or equal to 0"),
+        ({"evaluation": {"distances": []}}, "distances: list should have at least 1 item"),
+        ({"name": "../../../escape"}, "'../../../escape' is not a plain name"),
+        ({"name": "/tmp/abs"}, "'/tmp/abs' is not a plain name"),
+    ],
+)
+def test_a_bad_study_file_is_one_line_before_anything_runs(tmp_path, capsys, change, message):
+    files = {"RAGGED": RAGGED, "EMPTY": "\n\n", "SPLIT": SPLIT, "HUGE": HUGE}
+    for group in change.get("groups", []):
+        group["evaluate"] = [
+            _maze_file(tmp_path, f"{r.lower()}.txt", files[r]) if r in files else r
+            for r in group["evaluate"]
+        ]
+    path = write(tmp_path, study_doc(**change))
+    workspace = tmp_path / "ws"
+    start = time.perf_counter()
+    assert main(["study", "run", str(path), "--workspace", str(workspace)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err, err
+    assert message.lower() in err.lower(), err
+    assert not workspace.exists() and time.perf_counter() - start < 30
+
+
+def test_file_mazes_resolve_beside_the_study_file(tmp_path, monkeypatch):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    _maze_file(folder, "room.txt", "*******\n*     *\n* *** *\n*     *\n*******\n")
+    path = folder / "faults.yaml"
+    path.write_text(
+        yaml.safe_dump(study_doc(groups=[{"name": "g", "evaluate": ["file:room.txt"]}]))
+    )
+    monkeypatch.chdir(tmp_path)  # elsewhere: the path is the study file's, not the shell's
+    study = resolve_study(path)
+    assert study.groups[0].evaluate == [f"file:{folder / 'room.txt'}"]
+
+
+def test_a_checkpoint_lacking_keys_is_one_line(tmp_path):
+    import torch
+
+    from roughnav.errors import RoughnavError
+    from roughnav.learned.controller import load_controller
+
+    path = tmp_path / "controller.pt"
+    torch.save({"kind": "controller", "config": {}}, path)
+    with pytest.raises(RoughnavError, match="lacks 'state_dict', 'mazes', 'history'"):
+        load_controller(path)
+
+
+# -- 10. code a study file merely names ------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("entry", "options"),
+    [
+        ("subprocess:getoutput", {"cmd": "touch pwned.txt"}),
+        ("os:system", {"command": "touch pwned.txt"}),
+        ("subprocess:run", {"args": ["touch", "pwned.txt"]}),
+    ],
+)
+def test_a_study_file_cannot_call_what_no_module_declared(
+    tmp_path, capsys, monkeypatch, entry, options
+):
+    monkeypatch.chdir(tmp_path)
+    doc = study_doc(methods=[{"name": "mine", "entry": entry, "options": options}])
+    path = write(tmp_path, doc)
+    assert main(["study", "run", str(path), "--workspace", str(tmp_path / "ws")]) == 2
+    err = capsys.readouterr().err
+    assert f"entry {entry!r} is not a declared roughnav method plug-in" in err
+    assert "method_plugin" in err and "roughnav.methods" in err
+    assert not (tmp_path / "pwned.txt").exists()
+
+
+def test_a_declared_method_must_fit_the_protocol_before_it_is_called(tmp_path, capsys, monkeypatch):
+    (tmp_path / "odd_method.py").write_text(
+        "from roughnav.plugins import method_plugin\n\n\n"
+        "@method_plugin\n"
+        "class Odd:\n"
+        "    name = 'odd'\n\n"
+        "    def __init__(self, **options):\n"
+        "        open('constructed.txt', 'w').close()\n\n"
+        "    def setup(self, maze):\n"
+        "        return None\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    path = write(tmp_path, study_doc(methods=[{"name": "odd", "entry": "odd_method:Odd"}]))
+    assert main(["study", "run", str(path), "--workspace", str(tmp_path / "ws")]) == 2
+    assert "setup does not take (maze, roughmap, panoramas, train_seed)" in capsys.readouterr().err
+    assert not (tmp_path / "constructed.txt").exists()
+
+
+# -- 0. a table that says "ours" says which method -----------------------------------------------
+@pytest.mark.slow
+def test_the_appendix_a_table_gives_each_method_its_own_rows(tmp_path):
+    doc = study_doc(
+        paper={"section": "Appendix A", "table": "table_larger_mazes"},
+        claims=["larger-mazes"],
+        groups=[{"name": f"g{s}", "evaluate": [f"{s}:0"]} for s in (17, 19, 21)],
+        methods=[
+            {"name": "scripted"},
+            {
+                "name": "crippled",
+                "method": "scripted",
+                "options": {"fail_edges": 0.5, "planner": "open-loop"},
+            },
+        ],
+        seeds=[0],
+        evaluation={"distances": [1, 5], "n_tasks": 4, "budget": 30},
+    )
+    path = write(tmp_path, doc)
+    workspace = tmp_path / "ws"
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    out = tmp_path / "r"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    larger = pd.read_csv(out / "faults-larger-mazes.csv")
+    scripted = larger[(larger.method == "scripted") & (larger.distance == 1)]
+    assert (scripted.ours == 100.0).all() and len(scripted) == 3
+    crippled = larger[(larger.method == "crippled") & (larger.distance == 1)]
+    assert len(crippled) == 3 and (crippled.ours < 100.0).any()
+    text = report_text(out)
+    assert "| scripted | 17 | 100.0" in text and "| crippled | 17 |" in text

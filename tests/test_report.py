@@ -84,12 +84,14 @@ def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():
             frame["maze"] = f"labmaze-{size}-{maze}"
             frame["success"] = frame.task < 3
             frames.append(frame)
-    table = side_by_side(reproduced_table(pd.concat(frames, ignore_index=True)))
-    assert (table["ours"] == 75.0).all()
+    episodes = pd.concat(frames, ignore_index=True)
+    table = side_by_side(reproduced_table(episodes))
+    assert (table["ours"] == 75.0).all() and set(table.method) == {"random"}
     assert table["difference"].round(1).tolist() == (75.0 - table["paper"]).round(1).tolist()
     first = table[(table.maze_size == 17) & (table.distance == 1)].iloc[0]
     assert round(first["difference"], 1) == -20.1 and first["basis"] == "mazes"
     summary = band_summary(table).set_index("band")
+    assert set(band_summary(table).method) == {"random"}
     assert summary.loc["distance <= 10", "paper_cells_mean"] == 77.2  # as printed
     assert summary.loc["10 < distance <= 20", "paper_cells_mean"] == 43.7  # as printed
     assert summary.loc["20 < distance <= 35", "paper_cells_mean"] == 23.4  # printed: 35.1
@@ -97,7 +99,19 @@ def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():
     assert (summary["ours"] == 75.0).all()
     assert round(summary.loc["distance <= 10", "difference"], 1) == -2.2
     text = markdown(table, band_summary(table))
-    assert "75.0 [75.0, 75.0] / 95.1 (-20.1)" in text
+    assert "| random | 17 | 75.0 [75.0, 75.0] / 95.1 (-20.1)" in text
+    # A second method is its own rows, never pooled with the first into one "ours".
+    other = episodes.assign(method="scripted", success=True)
+    both = side_by_side(reproduced_table(pd.concat([episodes, other], ignore_index=True)))
+    assert len(both) == 2 * len(table)
+    assert (both[both.method == "scripted"].ours == 100.0).all()
+    assert (both[both.method == "random"].ours == 75.0).all()
+    bands = band_summary(both).set_index(["method", "band"])
+    assert bands.loc[("scripted", "distance <= 10"), "ours"] == 100.0
+    assert bands.loc[("random", "distance <= 10"), "ours"] == 75.0
+    assert "| scripted | 17 | 100.0 [100.0, 100.0] / 95.1 (+4.9)" in markdown(
+        both, band_summary(both)
+    )
 
 
 def test_intervals_say_what_they_resample():

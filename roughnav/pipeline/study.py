@@ -11,6 +11,7 @@ line naming the file, the key path and what is allowed; nothing runs on an inval
 from __future__ import annotations
 
 import os
+import re
 import types
 import typing
 from pathlib import Path
@@ -310,7 +311,7 @@ class Tune(Strict):
 class Study(Strict):
     """A resolved study (one profile applied)."""
 
-    name: Annotated[str, Field(pattern=STUDY_NAME)]
+    name: str
     """Names the study's folders and MLflow experiment: letters, digits, '_', '.', '-'."""
     title: str
     paper: PaperRef
@@ -400,6 +401,16 @@ class Study(Strict):
         from roughnav.pipeline.registry import count_mazes
 
         return {g.name: count_mazes(g.train) for g in self.groups}
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, name: str) -> str:
+        if not re.fullmatch(STUDY_NAME, name):
+            raise ValueError(
+                f"{name!r} is not a plain name: use up to 64 letters, digits, '_', '.' or '-', "
+                "starting with a letter or digit (it names folders and the MLflow experiment)"
+            )
+        return name
 
     @field_validator("claims")
     @classmethod

@@ -297,18 +297,20 @@ def larger_mazes_figure(
         mean=paper["mean"] / 100,
         missing=False,
     )
-    drawn = pd.concat([ours.assign(line="ours (95% interval)"), published], ignore_index=True)
+    drawn = pd.concat(
+        [ours.assign(line="our-oracle (95% interval)"), published], ignore_index=True
+    )
     figure = panels_figure(
         drawn[["maze_size", "distance", "mean", "lo", "hi", "missing", "line"]],
         "maze_size",
         "line",
-        "Appendix A: larger mazes, ours beside the published cells" + note,
+        "Appendix A: larger mazes, our-oracle beside the published cells" + note,
         out / f"{name}-appendix-a.png",
         lambda s: f"{s}x{s}",
     )
     return Artefact(
         "larger-mazes",
-        "Appendix A drawn: ours beside the published table" + note,
+        "Appendix A drawn: our-oracle beside the published table" + note,
         figure,
         None,
         "Trained in one 15x15 maze: about 95% at distance 1 in every larger size, "

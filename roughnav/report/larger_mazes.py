@@ -1,4 +1,5 @@
-"""Appendix A's table, reproduced beside the published one: rows 17 / 19 / 21, d = 1..35.
+"""Appendix A's table, reproduced beside the published one: rows 17 / 19 / 21, d = 1..35,
+for each method of the study on its own (never pooled into one "ours").
 
 Published values come from ``claims.yaml`` (``table_larger_mazes``). A summary row is the mean
 of the table's cells (sizes x distances) inside its distance band. Recomputed that way, the
@@ -32,44 +33,57 @@ def published_table() -> pd.DataFrame:
 
 
 def reproduced_table(results: pd.DataFrame) -> pd.DataFrame:
-    """Our cells from an evaluation's episodes: size, distance, mean, lo, hi (percent), basis."""
+    """Each method's cells from an evaluation's episodes: method, size, distance, mean, lo,
+    hi (percent), basis. Methods are never pooled: each is its own row of the table."""
     spec = paper_claims()["table_larger_mazes"]
     sizes = [int(s) for s in spec["rows"]]
     frame = results[results.maze_size.isin(sizes) & results.distance.isin(spec["distances"])]
-    means = frame.groupby(["maze_size", "distance"])["success"].mean().rename("mean")
-    table = means.reset_index().merge(
-        success_intervals(frame, ("maze_size",)), on=["maze_size", "distance"]
-    )
+    by = ["method", "maze_size", "distance"]
+    means = frame.groupby(by)["success"].mean().rename("mean")
+    table = means.reset_index().merge(success_intervals(frame, ("method", "maze_size")), on=by)
     for column in ("mean", "lo", "hi"):
         table[column] = 100 * table[column]
     return table
 
 
 def side_by_side(reproduced: pd.DataFrame) -> pd.DataFrame:
-    """Each published cell with ours beside it and the difference (ours - paper, points)."""
-    table = published_table().merge(
-        reproduced, on=["maze_size", "distance"], how="left", suffixes=("_paper", "")
-    )
+    """Each published cell with each method's beside it and the difference (method - paper,
+    points): a row per method, size and distance."""
+    published = published_table()
+    frames = []
+    for method in dict.fromkeys(reproduced.method):
+        ours = reproduced[reproduced.method == method].drop(columns="method")
+        merged = published.merge(
+            ours, on=["maze_size", "distance"], how="left", suffixes=("_paper", "")
+        )
+        frames.append(merged.assign(method=method))
+    if not frames:
+        frames = [published.assign(method=None, mean_paper=published["mean"], mean=np.nan)]
+    table = pd.concat(frames, ignore_index=True)
     table = table.rename(columns={"mean": "ours", "mean_paper": "paper", "stderr": "paper_se"})
     table["difference"] = table["ours"] - table["paper"]
-    return table
+    return table[["method", *[c for c in table.columns if c != "method"]]]
 
 
 def band_summary(table: pd.DataFrame) -> pd.DataFrame:
-    """Per band: the published summary, the mean of the published cells and of ours."""
+    """Per method and band: the published summary, the mean of the published cells and of
+    the method's."""
     printed = paper_claims()["table_larger_mazes"]["summary"]
     rows = []
-    for band, (low, high) in BANDS.items():
-        cells = table[(table.distance > low) & (table.distance <= high)]
-        ours = cells["ours"].dropna()
-        rows.append(
-            {
-                "band": band,
-                "paper_printed": float(printed[band]),
-                "paper_cells_mean": round(float(cells["paper"].mean()), 1),
-                "ours": float(ours.mean()) if len(ours) == len(cells) else np.nan,
-            }
-        )
+    for method in dict.fromkeys(table.method):
+        cells_of = table[table.method == method]
+        for band, (low, high) in BANDS.items():
+            cells = cells_of[(cells_of.distance > low) & (cells_of.distance <= high)]
+            ours = cells["ours"].dropna()
+            rows.append(
+                {
+                    "method": method,
+                    "band": band,
+                    "paper_printed": float(printed[band]),
+                    "paper_cells_mean": round(float(cells["paper"].mean()), 1),
+                    "ours": float(ours.mean()) if len(ours) == len(cells) else np.nan,
+                }
+            )
     summary = pd.DataFrame(rows)
     summary["difference"] = summary["ours"] - summary["paper_cells_mean"]
     return summary
@@ -86,20 +100,24 @@ def cell_text(r: pd.Series) -> str:
 
 
 def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
-    """Rows 17 / 19 / 21 x d = 1..35: ours [interval] | paper | difference; then the bands."""
+    """Rows method x 17 / 19 / 21, d = 1..35: the method's cell [interval] / paper
+    (difference); then the bands, a row per method and band."""
     distances = sorted(table.distance.unique())
-    lines = ["| size | " + " | ".join(f"d={d}" for d in distances) + " |"]
-    lines.append("| --- |" + " --- |" * len(distances))
-    for size in sorted(table.maze_size.unique()):
-        rows = table[table.maze_size == size].set_index("distance")
-        cells = [cell_text(rows.loc[d]) for d in distances]
-        lines.append(f"| {size} | " + " | ".join(cells) + " |")
-    lines += ["", "| band | ours | paper (cells) | paper (printed) | difference |"]
-    lines.append("| --- | --- | --- | --- | --- |")
+    lines = ["| method | size | " + " | ".join(f"d={d}" for d in distances) + " |"]
+    lines.append("| --- | --- |" + " --- |" * len(distances))
+    for method in dict.fromkeys(table.method):
+        for size in sorted(table.maze_size.unique()):
+            rows = table[(table.method == method) & (table.maze_size == size)]
+            rows = rows.set_index("distance")
+            cells = [cell_text(rows.loc[d]) for d in distances]
+            lines.append(f"| {method} | {size} | " + " | ".join(cells) + " |")
+    lines += ["", "| method | band | mean | paper (cells) | paper (printed) | difference |"]
+    lines.append("| --- | --- | --- | --- | --- | --- |")
     for r in summary.itertuples():
         ours = "missing" if np.isnan(r.ours) else f"{r.ours:.1f}"
         diff = "" if np.isnan(r.difference) else f"{r.difference:+.1f}"
         lines.append(
-            f"| {r.band} | {ours} | {r.paper_cells_mean:.1f} | {r.paper_printed:.1f} | {diff} |"
+            f"| {r.method} | {r.band} | {ours} | {r.paper_cells_mean:.1f} | "
+            f"{r.paper_printed:.1f} | {diff} |"
         )
     return "\n".join(lines) + "\n"

@@ -353,11 +353,12 @@ def html_table(table: pd.DataFrame) -> str:
 
 
 def html_larger(larger: pd.DataFrame) -> str:
-    """The larger-mazes cells 'ours [lo, hi] / paper (difference)' as HTML."""
+    """The larger-mazes cells 'method's [lo, hi] / paper (difference)' as HTML, a row per
+    method and size."""
     from roughnav.report.larger_mazes import cell_text
 
     wide = larger.assign(cell=[cell_text(r) for _, r in larger.iterrows()]).pivot_table(
-        index="maze_size", columns="distance", values="cell", aggfunc="first"
+        index=["method", "maze_size"], columns="distance", values="cell", aggfunc="first"
     )
     wide.columns = [f"d={d}" for d in wide.columns]
     return table_html(wide.reset_index())
@@ -461,7 +462,8 @@ def build_report(
         larger = larger_mazes.side_by_side(larger_mazes.reproduced_table(results))
         bands = larger_mazes.band_summary(larger)
         text += (
-            f"\n## Appendix A: larger mazes (ours [95% interval] / paper (difference), %){label}"
+            f"\n## Appendix A: larger mazes (each method [95% interval] / paper (difference), %)"
+            f"{label}"
             + "\n\n"
             + larger_mazes.markdown(larger, bands)
         )

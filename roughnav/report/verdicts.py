@@ -272,8 +272,8 @@ def larger_mazes(table: pd.DataFrame) -> Verdict:
     gap = (100 * ours[shared] - cells[shared]).abs()
     numbers = {
         "cells": int(len(shared)),
-        "mean |ours - paper| (points)": round(float(gap.mean()), 1),
-        "ours mean": _pct(ours[shared].mean()),
+        "mean |our-oracle - paper| (points)": round(float(gap.mean()), 1),
+        "our-oracle mean": _pct(ours[shared].mean()),
         "paper mean": round(float(cells[shared].mean()), 1),
     }
     return _verdict("larger-mazes", bool(gap.mean() <= 10), rule, numbers)
