@@ -1,3 +1,3 @@
 """roughnav: a reproducibility harness for hierarchical navigation with rough 2-D maps."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

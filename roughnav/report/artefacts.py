@@ -297,9 +297,7 @@ def larger_mazes_figure(
         mean=paper["mean"] / 100,
         missing=False,
     )
-    drawn = pd.concat(
-        [ours.assign(line="our-oracle (95% interval)"), published], ignore_index=True
-    )
+    drawn = pd.concat([ours.assign(line="our-oracle (95% interval)"), published], ignore_index=True)
     figure = panels_figure(
         drawn[["maze_size", "distance", "mean", "lo", "hi", "missing", "line"]],
         "maze_size",

@@ -463,9 +463,7 @@ def build_report(
         bands = larger_mazes.band_summary(larger)
         text += (
             f"\n## Appendix A: larger mazes (each method [95% interval] / paper (difference), %)"
-            f"{label}"
-            + "\n\n"
-            + larger_mazes.markdown(larger, bands)
+            f"{label}" + "\n\n" + larger_mazes.markdown(larger, bands)
         )
         write_table(larger, out / f"{study}-larger-mazes.csv")
     from roughnav.report.tuning import tracked_tuning
