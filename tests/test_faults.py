@@ -306,6 +306,17 @@ def test_a_corrupt_or_missing_manifest_is_an_absent_unit_set_aside(ran, capsys, 
     assert not Workspace(workspace).broken()
 
 
+def test_gc_removes_a_unit_folder_whose_manifest_is_unreadable(ran, capsys):
+    path, workspace, _ = ran
+    folder = unit_folders(workspace, "evaluate")[0]
+    (folder / "unit.json").write_text("garbage")
+    assert main(["workspace", "gc", "--workspace", str(workspace), "--dry-run"]) == 0
+    assert f"would remove broken folder {folder.name}" in capsys.readouterr().out
+    assert main(["workspace", "gc", "--workspace", str(workspace), "--yes"]) == 0
+    assert not folder.exists()
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+
+
 # -- 5. a workspace or tracking store that cannot be used -----------------------------------------
 def test_an_unwritable_workspace_is_one_line(tmp_path, capsys):
     path = write(tmp_path, QUICK)

@@ -1511,7 +1511,7 @@ def test_noise_realisations_are_a_unit_each_and_the_first_draw_keeps_its_key(tmp
 
 
 def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monkeypatch):
-    (tmp_path / "my_noise.py").write_text(
+    (tmp_path / "study_noise.py").write_text(
         "from roughnav.plugins import noise_plugin\n"
         "from roughnav.roughmap import NOISE_FUNCTIONS\n\n\n"
         "@noise_plugin\n"
@@ -1522,17 +1522,17 @@ def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monke
     doc = tiny_with(
         noise=[
             {"proportion": 0.0},
-            *({"proportion": 0.5, "kind": k} for k in ("flip", "my_noise:again")),
+            *({"proportion": 0.5, "kind": k} for k in ("flip", "study_noise:again")),
         ],
         methods=[{"name": "scripted"}],
         seeds=[0],
     )
     study = resolve_study(write_study(tmp_path, doc))
     units = {u.name: u for u in expand(study, PIPELINE)}
-    mine = [n for n in units if "my_noise" in n]
-    assert mine == ["evaluate/scripted/g5/q0.5-my_noise:again/seed0"]
-    assert "my_noise" in units[mine[0]].deps["code"]
-    assert all("my_noise" not in u.deps["code"] for n, u in units.items() if n not in mine)
+    mine = [n for n in units if "study_noise" in n]
+    assert mine == ["evaluate/scripted/g5/q0.5-study_noise:again/seed0"]
+    assert "study_noise" in units[mine[0]].deps["code"]
+    assert all("study_noise" not in u.deps["code"] for n, u in units.items() if n not in mine)
     workspace = Workspace(tmp_path / "ws")
     summary = run_study(study, PIPELINE, workspace, track=False, targets=("evaluate",))
     assert not summary.failed and summary.count("computed") == 3
@@ -1543,7 +1543,7 @@ def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monke
         (q, kind): rows[columns].sort_values(columns[:3]).reset_index(drop=True)
         for (q, kind), rows in results.groupby(["noise", "noise_kind"])
     }
-    pd.testing.assert_frame_equal(runs[(0.5, "flip")], runs[(0.5, "my_noise:again")])
+    pd.testing.assert_frame_equal(runs[(0.5, "flip")], runs[(0.5, "study_noise:again")])
     assert not runs[(0.5, "flip")].equals(runs[(0.0, "flip")])  # the noise reached the map
 
 

@@ -11,7 +11,7 @@ expanding any study (tuning trials and a user's own study files count as much as
 - mid-run states (``resume/KEY.pt`` and its owner record) that are stale in the same sense
   (their own code or libraries, or an input removed in the pass), or whose unit is stored;
 - unit folders set aside as broken (``.broken-*``: an output or manifest that failed its
-  check).
+  check), and unit folders whose manifest is missing or unreadable.
 
 A digest it cannot compute here (a user's module that does not import) keeps the unit, as
 do a config this checkout's studies no longer name (another study or profile may) and a
@@ -96,6 +96,22 @@ def _manifests(workspace: Workspace) -> list[tuple[Path, dict[str, Any]]]:
     return found
 
 
+def _unreadable(workspace: Workspace) -> list[Path]:
+    """Unit folders whose manifest is missing or unreadable."""
+    out = []
+    for folder in sorted((workspace.root / "units").glob("*/*")):
+        if folder.name.startswith(".") or not folder.is_dir():
+            continue
+        try:
+            record = _read_json(folder / MANIFEST)
+        except (OSError, ValueError):
+            out.append(folder)
+            continue
+        if not isinstance(record, dict):
+            out.append(folder)
+    return out
+
+
 def _read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
@@ -132,6 +148,17 @@ def plan(workspace: Workspace, code_digest: CodeDigest = current_code_digest) ->
     for folder in workspace.broken():  # set aside by a run or `study verify --repair`
         short = folder.name.split("-")[1]
         out.append(Stale("broken", folder.parent.name, folder.name, short, "broken", (folder,)))
+    for folder in _unreadable(workspace):  # a manifest missing or unreadable: never reused
+        out.append(
+            Stale(
+                "broken",
+                folder.parent.name,
+                folder.name,
+                folder.name,
+                "no readable manifest",
+                (folder,),
+            )
+        )
     return [item for item in out if workspace.claim_holder(item.short) is None]
 
 

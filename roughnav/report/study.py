@@ -104,7 +104,10 @@ def never_finished(uri: str, parent_run_id: str, runs: pd.DataFrame) -> pd.DataF
         if unit.get("stage") != "evaluate" or unit["name"] in logged:
             continue
         if statuses is None:
-            reason = "never finished: the invocation did not end (killed, or still running)"
+            reason = (
+                "never finished: the invocation recorded no result for it (it was killed, "
+                "a unit it needed failed, or it still runs)"
+            )
         else:
             status = statuses.get(unit["name"], "not started")
             reason = NO_RUN_REASONS.get(status, f"no result ({status})")
