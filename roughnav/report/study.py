@@ -78,8 +78,22 @@ def evaluate_runs(
         experiment_id = _given_parent(uri, study, parent_run_id, profile)
     runs = unit_runs(uri, parent_run_id, experiment_id, "evaluate")
     if runs.empty:
-        raise RoughnavError(f"study {study!r}: the tracked invocation has no evaluate runs")
+        raise RoughnavError(f"study {study!r}: {_no_results(uri, parent_run_id)}")
     return runs, parent_run_id, experiment_id
+
+
+def _no_results(uri: str, parent_run_id: str) -> str:
+    """Why an invocation has no evaluate results, and what to do, in one line."""
+    from roughnav.tracking import _client, invocation_units, outcome_of
+
+    expected, _ = invocation_units(uri, parent_run_id)
+    outcome = outcome_of(_client(uri).get_run(parent_run_id)) or "never ended"
+    wanted = [u for u in expected or [] if u.get("stage") == "evaluate"]
+    count = f"none of its {len(wanted)} evaluate units has results" if wanted else "no results"
+    return (
+        f"the newest tracked invocation ({parent_run_id[:12]}, {outcome}): {count}; "
+        "rerun `roughnav study run` to finish it"
+    )
 
 
 #: Why an evaluate unit has no run under its invocation, by its final status there.
