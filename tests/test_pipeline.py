@@ -330,7 +330,9 @@ def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_on
     assert json.loads(capsys.readouterr().out)["parent_run_id"] == ended
     # Named with --run, the running one is read, and it has no evaluations yet.
     assert main([*args, "--run", running]) == 2
-    assert "the tracked invocation has no evaluate runs" in capsys.readouterr().err
+    assert f"the tracked invocation {running[:12]} (never ended): no results" in (
+        capsys.readouterr().err
+    )
     assert main([*args, "--run", "0123abcd"]) == 2
     assert "--run 0123abcd: no such run" in capsys.readouterr().err
     assert main([*args, "--run", ended, "--profile", "paper"]) == 2

@@ -91,7 +91,7 @@ def _no_results(uri: str, parent_run_id: str) -> str:
     wanted = [u for u in expected or [] if u.get("stage") == "evaluate"]
     count = f"none of its {len(wanted)} evaluate units has results" if wanted else "no results"
     return (
-        f"the newest tracked invocation ({parent_run_id[:12]}, {outcome}): {count}; "
+        f"the tracked invocation {parent_run_id[:12]} ({outcome}): {count}; "
         "rerun `roughnav study run` to finish it"
     )
 
