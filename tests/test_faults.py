@@ -574,3 +574,77 @@ def test_the_appendix_a_table_gives_each_method_its_own_rows(tmp_path):
     assert len(crippled) == 3 and (crippled.ours < 100.0).any()
     text = report_text(out)
     assert "| scripted | 17 | 100.0" in text and "| crippled | 17 |" in text
+
+
+# -- what a user meets around a run --------------------------------------------------------------
+def test_errors_that_stop_a_command_create_nothing(tmp_path, capsys):
+    path = write(tmp_path, QUICK)
+    ws = tmp_path / "ws"
+    assert main(["study", "run", str(path), "--executor", "ray", "--workspace", str(ws)]) == 2
+    assert "unknown executor 'ray': use one of local, dask" in capsys.readouterr().err
+    assert main(["report", str(path), "--workspace", str(ws)]) == 2
+    assert f"no tracked runs at {ws}" in capsys.readouterr().err
+    assert main(["report", "--all", "--workspace", str(ws)]) == 2
+    assert not ws.exists()
+
+
+def test_the_report_lists_every_file_it_writes_and_says_smoke_numbers_mean_nothing(
+    ran, tmp_path, capsys
+):
+    path, workspace, text = ran
+    out = tmp_path / "listed"
+    capsys.readouterr()
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    listed = {line.removeprefix("wrote ") for line in capsys.readouterr().out.splitlines()}
+    assert {str(p) for p in out.iterdir()} <= listed and str(out / "faults-seeds.csv") in listed
+    assert text.splitlines()[2].startswith("**Smoke profile: tiny budgets")
+
+
+def test_a_distance_no_task_reaches_is_explained_not_shown_missing(tmp_path):
+    doc = study_doc(
+        methods=[{"name": "random"}],
+        seeds=[0],
+        evaluation={"distances": [1, 40], "n_tasks": 4, "budget": 10},
+    )
+    path = write(tmp_path, doc)
+    workspace = tmp_path / "ws"
+    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
+    out = tmp_path / "r"
+    assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
+    text = report_text(out)
+    assert "No task at d=40: no two free cells are that far apart" in text
+    assert "d=40 |" not in text and "| d=1 |" in text
+
+
+def test_a_studys_experiment_opens_on_its_runs_in_the_mlflow_ui(ran):
+    from roughnav.tracking import _client, tracking_uri
+
+    _, workspace, _ = ran
+    experiment = _client(tracking_uri(workspace)).get_experiment_by_name("faults")
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"
+
+
+@pytest.mark.slow
+def test_a_wheel_carries_every_study_file_and_stage_graph(tmp_path):
+    import shutil
+    import zipfile
+
+    source = tmp_path / "src"  # a copy: setuptools builds inside the source tree
+    source.mkdir()
+    for name in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for name in ("roughnav", "studies", "pipelines"):
+        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+    built = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
+        + ["-w", str(tmp_path), str(source)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert built.returncode == 0, built.stderr[-2000:]
+    (wheel,) = tmp_path.glob("roughnav-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for folder in ("studies", "pipelines"):
+        for path in (ROOT / folder).glob("*.yaml"):
+            assert f"roughnav/{folder}/{path.name}" in names

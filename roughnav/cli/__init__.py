@@ -26,7 +26,7 @@ app = typer.Typer(
     name="roughnav",
     help="Hierarchical robot navigation with rough 2-D maps: mazes, studies and reports.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 

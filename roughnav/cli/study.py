@@ -24,14 +24,20 @@ PROJECT = Path(roughnav.__file__).resolve().parents[1]
 PROFILE_HELP = "smoke | quick | paper | improved (where the study has one)."
 
 
+def _shipped(folder: str) -> Path:
+    """A checkout's top-level folder, else the copy an installed wheel carries."""
+    checkout = PROJECT / folder
+    return checkout if checkout.is_dir() else Path(roughnav.__file__).resolve().parent / folder
+
+
 def studies_dir() -> Path:
-    """$ROUGHNAV_STUDIES, else the project's studies/ folder."""
-    return Path(os.environ.get("ROUGHNAV_STUDIES", PROJECT / "studies"))
+    """$ROUGHNAV_STUDIES, else the checkout's studies/ folder (an installed wheel's copy)."""
+    return Path(os.environ.get("ROUGHNAV_STUDIES", _shipped("studies")))
 
 
 def pipelines_dir() -> Path:
-    """$ROUGHNAV_PIPELINES, else the project's pipelines/ folder."""
-    return Path(os.environ.get("ROUGHNAV_PIPELINES", PROJECT / "pipelines"))
+    """$ROUGHNAV_PIPELINES, else the checkout's pipelines/ folder (an installed wheel's copy)."""
+    return Path(os.environ.get("ROUGHNAV_PIPELINES", _shipped("pipelines")))
 
 
 def _load(name: str, profile: str | None):
@@ -466,11 +472,12 @@ def report(
             "verdicts": [v.to_dict() for v in result["verdicts"]],
             "missing_units": missing.to_dict(orient="records"),
             "files": {k: str(result[k]) for k in ("figure", "csv", "markdown", "html")},
+            "written": [str(p) for p in result["written"]],
         }
         typer.echo(json.dumps(payload))
     else:
-        for key in ("figure", "csv", "markdown", "html"):
-            typer.echo(f"wrote {result[key]}")
+        for path in result["written"]:
+            typer.echo(f"wrote {path}")
         for verdict in result["verdicts"]:
             typer.echo(f"{verdict.claim}: {verdict.status}")
     if len(missing):  # an incomplete report is written, and said to be incomplete

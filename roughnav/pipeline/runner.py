@@ -92,9 +92,8 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
 
     Units are submitted only as slots free up, so a unit reported as started is running.
     """
+    check_executor(kind, workers)
     if kind == "local":
-        if workers < 1:
-            raise RoughnavError(f"--workers {workers}: use 1 or more")
         context = multiprocessing.get_context("spawn")
         pool = cf.ProcessPoolExecutor(
             max_workers=workers,
@@ -106,7 +105,12 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
     if kind == "dask":
         if not address:
             raise RoughnavError("--executor dask needs --address tcp://HOST:PORT")
-        from distributed import Client
+        try:
+            from distributed import Client
+        except ImportError:
+            raise RoughnavError(
+                "--executor dask needs dask.distributed: pip install 'roughnav[dask]'"
+            ) from None
 
         try:
             client = Client(address, timeout=20)
@@ -114,7 +118,15 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
             raise RoughnavError(f"cannot reach the Dask scheduler at {address}: {error}") from None
         slots = max(1, sum(client.nthreads().values()))
         return client.get_executor(pure=False), client, slots
-    raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
+    raise AssertionError(kind)  # pragma: no cover - check_executor allows no other kind
+
+
+def check_executor(kind: str, workers: int) -> None:
+    """A one-line error for an unknown executor or a worker count below 1."""
+    if kind not in EXECUTORS:
+        raise RoughnavError(f"unknown executor {kind!r}: use one of {', '.join(EXECUTORS)}")
+    if kind == "local" and workers < 1:
+        raise RoughnavError(f"--workers {workers}: use 1 or more")
 
 
 def shutdown(pool: cf.Executor, closer: Any, now: bool = False) -> None:
@@ -228,6 +240,8 @@ def run_study(
     if targets:
         units = _needed(units, targets)
     by_key = {u.key: u for u in units}
+    if pool is None:
+        check_executor(executor, workers)  # before anything is created
     check_writable(workspace)
     workspace.sweep()
     forced = {s for stage in force for s in pipeline.downstream(stage)}

@@ -169,8 +169,9 @@ def _given_parent(uri: str, study: str, run_id: str, profile: str | None = None)
     error when it is not one."""
     from mlflow.exceptions import MlflowException
 
-    from roughnav.tracking import _client
+    from roughnav.tracking import _client, require_store
 
+    require_store(uri)
     client = _client(uri)
     try:
         run = client.get_run(run_id)
@@ -225,6 +226,20 @@ def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
             "libraries": libraries or "-",
         },
     }
+
+
+SMOKE_NOTE = (
+    "Smoke profile: tiny budgets that prove every stage runs end to end; its numbers say "
+    "nothing about the method or the paper's claims."
+)
+
+
+def profile_note(profiles: str) -> str | None:
+    """The warning at the top of a report whose runs are of the smoke profile, or go beyond
+    the paper; None otherwise."""
+    notes = [SMOKE_NOTE] if "smoke" in profiles.split(", ") else []
+    beyond = beyond_paper_note(profiles)
+    return " ".join([*notes, *([beyond] if beyond else [])]) or None
 
 
 def beyond_paper_profiles(profiles: str) -> list[str]:
@@ -333,7 +348,15 @@ def markdown_table(table: pd.DataFrame) -> str:
     lines = []
     if "basis" in table.columns and table.basis.notna().any():
         lines += [f"Success (%) with 95% bootstrap intervals over {basis_phrase(table)}.", ""]
-    distances = sorted(table.distance.unique())
+    empty = empty_distances(table)
+    if empty:
+        lines += [
+            f"No task at d={', '.join(map(str, empty))}: no two free cells are that far apart "
+            "in these mazes (the distances are left out; `missing.parquet` of each evaluation "
+            "lists them).",
+            "",
+        ]
+    distances = sorted(d for d in table.distance.unique() if d not in empty)
     for size in sorted(table.maze_size.unique()):
         lines += [f"### {size}x{size}", ""]
         lines.append("| series | " + " | ".join(f"d={d}" for d in distances) + " |")
@@ -353,6 +376,14 @@ def markdown_table(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def empty_distances(table: pd.DataFrame) -> list[int]:
+    """The distances with no episode in any series or maze size."""
+    if table.empty or "missing" not in table:
+        return []
+    flags = table.groupby("distance")["missing"].all()
+    return [int(d) for d, gone in flags.items() if bool(gone)]
+
+
 def _percent(frame: pd.DataFrame) -> pd.DataFrame:
     """Rates in [0, 1] as percent with one decimal (mean, lo, hi)."""
     return frame.assign(**{c: (100 * frame[c]).round(1) for c in ("mean", "lo", "hi")})
@@ -363,6 +394,7 @@ def html_table(table: pd.DataFrame) -> str:
     if table.empty:
         return "<p>No results.</p>"
     blocks = []
+    table = table[~table.distance.isin(empty_distances(table))]
     for size in sorted(table.maze_size.unique()):
         wide = wide_cells(table[table.maze_size == size], ["series"])
         blocks.append(f"<h3>{size}x{size}</h3>" + table_html(wide))
@@ -413,9 +445,10 @@ def build_report(
     else:
         table = summarise(results, missing)
     out = Path(out_dir)
+    extra: list[Path] = []  # the tables written besides the main ones
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
-    note = beyond_paper_note(provenance["table"]["profile"])
+    note = profile_note(provenance["table"]["profile"])
     text = f"# {title or study}\n\n" + (f"**{note}**\n\n" if note else "")
     text += markdown_table(table)
     from roughnav.report.curves import curves_figure, final_success, training_curves
@@ -454,7 +487,7 @@ def build_report(
             "\n## Noise realisations (success %, each draw alone; the tables above pool them)"
             "\n\n" + markdown_frame(drawn_cells)
         )
-        write_table(drawn, out / f"{study}-realisations.csv")
+        extra.append(write_table(drawn, out / f"{study}-realisations.csv"))
     seeds = per_seed(results, missing)
     seeds_cells = seeds_verdicts = None
     if seeds is not None:
@@ -471,7 +504,7 @@ def build_report(
         if by_claim:
             text += "\nVerdicts on each seed alone:\n\n"
             text += "".join(f"- {c}: {'; '.join(seen)}\n" for c, seen in by_claim.items())
-        write_table(seeds, out / f"{study}-seeds.csv")
+        extra.append(write_table(seeds, out / f"{study}-seeds.csv"))
     larger = bands = None
     if table_name == "table_larger_mazes" and len(results):
         from roughnav.report import larger_mazes
@@ -482,7 +515,7 @@ def build_report(
             f"\n## Appendix A: larger mazes (each method [95% interval] / paper (difference), %)"
             f"{label}" + "\n\n" + larger_mazes.markdown(larger, bands)
         )
-        write_table(larger, out / f"{study}-larger-mazes.csv")
+        extra.append(write_table(larger, out / f"{study}-larger-mazes.csv"))
     from roughnav.report.tuning import tracked_tuning
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -545,6 +578,7 @@ def build_report(
     )
     drawn = [a.figure for a in artefacts if a.figure is not None]
     files = [p for p in (figure, csv, md, html, curve_png, *drawn) if p]
+    written = [Path(p) for p in (*files, *extra)]
     log_artifacts(uri, parent, files, "report")
     return {
         "figure": figure,
@@ -559,6 +593,7 @@ def build_report(
         "provenance": provenance,
         "curves": curve_png,
         "artefacts": artefacts,
+        "written": written,
     }
 
 

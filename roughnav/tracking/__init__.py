@@ -56,6 +56,19 @@ def tracking_uri(workspace: str | os.PathLike[str]) -> str:
     return f"sqlite:///{Path(workspace).resolve() / 'mlflow.db'}"
 
 
+def require_store(uri: str) -> None:
+    """A one-line error when an embedded store does not exist (reading it would create an
+    empty ``mlflow.db`` in a folder that is not a workspace)."""
+    from roughnav.errors import RoughnavError
+
+    path = _sqlite_path(uri)
+    if path is not None and not path.is_file():
+        raise RoughnavError(
+            f"no tracked runs at {path.parent}: it has no mlflow.db (run `roughnav study run "
+            "NAME --workspace DIR` first, or pass the --workspace that holds the runs)"
+        )
+
+
 def _client(uri: str) -> Any:
     from mlflow.tracking import MlflowClient
 
@@ -183,8 +196,11 @@ def ensure_experiment(uri: str, name: str, workspace: str | os.PathLike[str]) ->
         location = (Path(workspace).resolve() / "mlartifacts" / name).as_uri()
     from mlflow.exceptions import MlflowException
 
+    # The MLflow UI opens an experiment without a kind on its GenAI "first trace" page; a
+    # study's experiment is model development, so it opens on its runs.
+    tags = {"mlflow.experimentKind": "custom_model_development"}
     try:
-        return client.create_experiment(name, artifact_location=location)
+        return client.create_experiment(name, artifact_location=location, tags=tags)
     except MlflowException:  # another process (a second `roughnav tune`) made it meanwhile
         experiment = client.get_experiment_by_name(name)
         if experiment is None:
@@ -358,6 +374,7 @@ def log_failure(
 
 def study_names(uri: str) -> list[str]:
     """The experiments (studies) of a store that hold at least one study invocation."""
+    require_store(uri)
     client = _client(uri)
     names = []
     for experiment in client.search_experiments():
@@ -386,6 +403,7 @@ def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
     passed over for the newest one that ran to its end, so that an empty or partial
     invocation never shadows a whole one; when none did, the newest that ended at all, else
     the newest."""
+    require_store(uri)
     client = _client(uri)
     experiment = client.get_experiment_by_name(study)
     if experiment is None:
