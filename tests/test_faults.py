@@ -648,3 +648,28 @@ def test_a_wheel_carries_every_study_file_and_stage_graph(tmp_path):
     for folder in ("studies", "pipelines"):
         for path in (ROOT / folder).glob("*.yaml"):
             assert f"roughnav/{folder}/{path.name}" in names
+
+
+def test_a_moved_workspace_reports_and_runs_in_its_new_place(ran, tmp_path):
+    path, workspace, before = ran
+    moved = tmp_path / "elsewhere" / "ws"
+    moved.parent.mkdir()
+    workspace.rename(moved)
+    out = tmp_path / "after-move"
+    # fresh processes, as a user's next commands are (MLflow caches a run's artifact place)
+    assert cli("report", str(path), "--workspace", str(moved), "--out", str(out)).returncode == 0
+    assert report_text(out) == before
+    assert cli("study", "run", str(path), "--workspace", str(moved), "-q").returncode == 0
+    assert not workspace.exists()  # nothing written back to where it was
+    assert list((moved / "mlartifacts").rglob("results.parquet"))
+
+
+def test_a_narrowed_run_says_so_in_its_report(ran, tmp_path):
+    path, workspace, _ = ran
+    args = ["--workspace", str(workspace)]
+    assert main(["study", "run", str(path), *args, "--method", "random", "--seed", "1", "-q"]) == 0
+    out = tmp_path / "narrow"
+    assert main(["report", str(path), *args, "--out", str(out)]) == 0
+    text = report_text(out)
+    assert "Narrowed run: this invocation ran only methods random; seeds 1 of the study" in text
+    assert "| scripted |" not in text

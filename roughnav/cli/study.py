@@ -177,6 +177,7 @@ def run(
                 address,
                 tuple(force or ()),
                 on_event=on_event,
+                narrowed=narrowing(method, seed),
             )
     counts = {s: summary.count(s) for s in ("computed", "cached", "failed", "blocked")}
     if as_json:
@@ -239,6 +240,16 @@ def with_threads(study: Any, threads: int | None) -> Any:
         return study
     execution = study.execution.model_copy(update={"threads": threads})
     return study.model_copy(update={"execution": execution})
+
+
+def narrowing(methods: list[str] | None, seeds: list[int] | None) -> str | None:
+    """What --method and --seed keep, in words ('methods random, her; seeds 0'), or None."""
+    parts = []
+    if methods:
+        parts.append(f"methods {', '.join(methods)}")
+    if seeds:
+        parts.append(f"seeds {', '.join(map(str, seeds))}")
+    return "; ".join(parts) or None
 
 
 def narrowed(study: Any, methods: list[str] | None, seeds: list[int] | None) -> Any:

@@ -219,6 +219,7 @@ def run_study(
     tracking: dict[str, Any] | None = None,
     record: bool = True,
     pool: tuple[cf.Executor, Any, int] | None = None,
+    narrowed: str | None = None,
 ) -> RunSummary:
     """Run every unit of a study that is not finished yet; return what happened.
 
@@ -230,7 +231,9 @@ def run_study(
     stop file (``roughnav.progress.stop_path``) stops it as "stopped". ``tracking``: log the
     units under this parent run (a tuning trial's) instead of opening one; ``record``: write
     the study's run record (``roughnav study status``); ``pool``: an executor from
-    ``make_executor`` kept open by the caller (a tuner reuses one across trials).
+    ``make_executor`` kept open by the caller (a tuner reuses one across trials);
+    ``narrowed``: what a run restricted to some methods or seeds ran (``--method a; --seed
+    0``), tagged on the invocation so that its report says so.
     """
     for stage in force:
         if stage not in pipeline.order:
@@ -254,7 +257,7 @@ def run_study(
     pool, closer, slots = make_executor(executor, workers, address) if pool is None else pool
     if own_tracking:
         try:
-            tracking = _start_tracking(study, workspace, units)
+            tracking = _start_tracking(study, workspace, units, narrowed)
         except BaseException:
             if own_pool:
                 shutdown(pool, closer)
@@ -462,7 +465,9 @@ def check_writable(workspace: Workspace) -> None:
         ) from None
 
 
-def _start_tracking(study: Study, workspace: Workspace, units: list[Unit]) -> dict[str, Any]:
+def _start_tracking(
+    study: Study, workspace: Workspace, units: list[Unit], narrowed: str | None = None
+) -> dict[str, Any]:
     from roughnav.tracking import (
         base_tags,
         check_reachable,
@@ -484,6 +489,7 @@ def _start_tracking(study: Study, workspace: Workspace, units: list[Unit]) -> di
             study.profile,
             study.model_dump(mode="json"),
             expected,
+            {"narrowed": narrowed} if narrowed else {},
         )
     except Exception as error:  # noqa: BLE001 - a store or server that fails: one line
         raise tracking_error(uri, error) from None

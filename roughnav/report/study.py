@@ -242,6 +242,13 @@ def profile_note(profiles: str) -> str | None:
     return " ".join([*notes, *([beyond] if beyond else [])]) or None
 
 
+def invocation_tag(uri: str, run_id: str, tag: str) -> str | None:
+    """One tag of a study invocation's parent run, or None."""
+    from roughnav.tracking import _client
+
+    return _client(uri).get_run(run_id).data.tags.get(tag)
+
+
 def beyond_paper_profiles(profiles: str) -> list[str]:
     """Those of the runs' profiles (comma-separated) that go beyond the paper."""
     return sorted(set(profiles.split(", ")) & BEYOND_PAPER)
@@ -449,6 +456,16 @@ def build_report(
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
     note = profile_note(provenance["table"]["profile"])
+    narrowing = invocation_tag(uri, parent, "narrowed")
+    if narrowing:  # a run of some of the study's methods or seeds: said before anything else
+        note = " ".join(
+            [
+                f"Narrowed run: this invocation ran only {narrowing} of the study; the other "
+                "methods and seeds are not in this report (`roughnav report --run ID` reads "
+                "another invocation).",
+                *([note] if note else []),
+            ]
+        )
     text = f"# {title or study}\n\n" + (f"**{note}**\n\n" if note else "")
     text += markdown_table(table)
     from roughnav.report.curves import curves_figure, final_success, training_curves

@@ -58,7 +58,7 @@ def tracking_uri(workspace: str | os.PathLike[str]) -> str:
 
 def require_store(uri: str) -> None:
     """A one-line error when an embedded store does not exist (reading it would create an
-    empty ``mlflow.db`` in a folder that is not a workspace)."""
+    empty ``mlflow.db`` in a folder that is not a workspace); a moved one is relocated."""
     from roughnav.errors import RoughnavError
 
     path = _sqlite_path(uri)
@@ -67,6 +67,44 @@ def require_store(uri: str) -> None:
             f"no tracked runs at {path.parent}: it has no mlflow.db (run `roughnav study run "
             "NAME --workspace DIR` first, or pass the --workspace that holds the runs)"
         )
+    relocate_store(uri)
+
+
+def relocate_store(uri: str) -> int:
+    """Point a moved workspace's embedded store at its own artifacts; how many rows changed.
+
+    MLflow records absolute ``file:`` artifact locations (``OLD/mlartifacts/...``). When the
+    workspace folder is moved or copied elsewhere and the old folder is gone, every artifact
+    read would fail and every write would recreate the old folder; the locations under a
+    missing ``mlartifacts`` are rewritten to the store's own folder's."""
+    import sqlite3
+    from urllib.parse import unquote, urlparse
+
+    store = _sqlite_path(uri)
+    if store is None or not store.is_file():
+        return 0
+    here = (store.parent.resolve() / "mlartifacts").as_uri()
+    changed = 0
+    with contextlib.closing(sqlite3.connect(store)) as db, db:
+        roots = set()
+        for (location,) in db.execute("SELECT artifact_location FROM experiments"):
+            if not str(location).startswith("file:"):
+                continue
+            recorded = Path(unquote(urlparse(location).path))
+            if "mlartifacts" in recorded.parts:
+                index = len(recorded.parts) - 1 - recorded.parts[::-1].index("mlartifacts")
+                root = Path(*recorded.parts[: index + 1])
+                if not root.exists() and root.as_uri() != here:
+                    roots.add(root.as_uri())
+        for old in sorted(roots):
+            for table, column in (("experiments", "artifact_location"), ("runs", "artifact_uri")):
+                cursor = db.execute(
+                    f"UPDATE {table} SET {column} = ? || substr({column}, ?) "
+                    f"WHERE substr({column}, 1, ?) = ?",
+                    (here, len(old) + 1, len(old), old),
+                )
+                changed += cursor.rowcount
+    return changed
 
 
 def _client(uri: str) -> Any:
@@ -187,6 +225,7 @@ def prepare_store(uri: str, workspace: str | os.PathLike[str]) -> bool:
 def ensure_experiment(uri: str, name: str, workspace: str | os.PathLike[str]) -> str:
     """The experiment's id, created (with the store) if needed."""
     prepare_store(uri, workspace)
+    relocate_store(uri)
     client = _client(uri)
     experiment = client.get_experiment_by_name(name)
     if experiment is not None:
@@ -225,11 +264,12 @@ def start_parent(
     profile: str,
     params: dict,
     units: list[dict[str, str]] | None = None,
+    extra_tags: dict[str, str] | None = None,
 ) -> str:
     """Open the invocation's parent run, with the units it will run (``units.json``: name,
     stage, key) so that a report can name those that never finished; its id."""
     client = _client(uri)
-    tags = {**base_tags(study, profile), "role": "study"}
+    tags = {**base_tags(study, profile), "role": "study", **(extra_tags or {})}
     run = client.create_run(experiment_id, tags=tags, run_name=f"{study}-{profile}")
     _log_params(client, run.info.run_id, params)
     if units is not None:
@@ -260,7 +300,7 @@ def invocation_units(uri: str, run_id: str) -> tuple[list[dict] | None, dict[str
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("units.json", "statuses.json"):
             try:
-                path = _client(uri).download_artifacts(run_id, name, tmp)
+                path = download_artifact(uri, run_id, name, tmp)
                 found.append(json.loads(Path(path).read_text()))
             except Exception:  # noqa: BLE001 - absent or unreadable: not recorded
                 found.append(None)
