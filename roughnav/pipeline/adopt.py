@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from roughnav.errors import RoughnavError
-from roughnav.pipeline.cache import MANIFEST, Workspace
+from roughnav.pipeline.cache import MANIFEST, Workspace, inputs_match
 from roughnav.pipeline.changes import Change, as_stored, what_changed
 from roughnav.pipeline.fingerprint import code_fingerprint, git_state, subpackages
 from roughnav.pipeline.graph import Pipeline
@@ -248,7 +248,7 @@ def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list
             "spec": unit.spec,
             "inputs": list(unit.inputs),
             # every input, where the older unit had every one; else none (recomputed)
-            "inputs_present": list(unit.inputs) if _had_every_input(old) else [],
+            "inputs_present": list(unit.inputs) if inputs_match(old, old["inputs"]) else [],
             "deps": unit.deps,
             "adopted": {
                 "from": old["key"],
@@ -261,12 +261,6 @@ def _store(workspace: Workspace, unit: Unit, old: dict[str, Any], accepted: list
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-
-
-def _had_every_input(manifest: dict[str, Any]) -> bool:
-    """Whether a stored unit was computed with all of its inputs present."""
-    had = manifest.get("inputs_present", manifest.get("inputs", []))
-    return sorted(had) == sorted(manifest.get("inputs", []))
 
 
 def _link_or_copy(source: Any, target: Any) -> Any:

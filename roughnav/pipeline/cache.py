@@ -130,6 +130,15 @@ class Workspace:
             self.set_aside(self.unit_dir(unit), f"{unit.name}: {problem}")
         return manifest
 
+    def remove_unit(self, unit: Unit, why: str) -> None:
+        """Remove a stored unit: one rename (it stops counting as finished at once), then the
+        files (``sweep`` removes them if this is cut short)."""
+        folder = self.unit_dir(unit)
+        if folder.exists():
+            doomed = folder.with_name(f".tmp-{unit.short}-{why}-{os.getpid()}")
+            os.rename(folder, doomed)
+            shutil.rmtree(doomed, ignore_errors=True)
+
     def set_aside(self, folder: Path, why: str) -> Path | None:
         """Move a broken unit folder to ``.broken-*`` beside it (one rename); where it went."""
         target = folder.with_name(f".broken-{folder.name}-{uuid.uuid4().hex[:8]}")

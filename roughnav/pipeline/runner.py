@@ -12,7 +12,6 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 import platform
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -196,11 +195,7 @@ def oversubscription_warning(
 
 def _discard(workspace: Workspace, unit: Unit) -> None:
     workspace.clear_resume(unit)  # forced: start over, not resume
-    folder = workspace.unit_dir(unit)
-    if folder.exists():
-        doomed = folder.with_name(f".tmp-{unit.short}-forced-{os.getpid()}")
-        os.rename(folder, doomed)  # atomic: the unit stops counting as finished at once
-        shutil.rmtree(doomed, ignore_errors=True)
+    workspace.remove_unit(unit, "forced")
 
 
 def run_study(

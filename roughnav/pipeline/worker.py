@@ -91,11 +91,8 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
         done = _reusable(workspace, unit, job)
         if done is not None:
             return {"key": unit.key, "status": "cached", "manifest": done}
-        stale = workspace.unit_dir(unit)
-        if stale.exists():  # stored from other inputs (a report before an input was stored)
-            hidden = stale.with_name(f".tmp-{unit.short}-stale-{os.getpid()}")
-            os.rename(stale, hidden)
-            shutil.rmtree(hidden, ignore_errors=True)
+        # stored from other inputs (a report built before an input was stored): built again
+        workspace.remove_unit(unit, "stale")
         return _compute(job, workspace, unit)
 
 
