@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install browser clean constraints
+.PHONY: demo test lint install browser clean constraints reports docs
 
 $(STAMP): pyproject.toml setup.py constraints.txt Makefile
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -22,8 +22,13 @@ constraints: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/roughnav study run smoke
-	$(VENV)/bin/roughnav report smoke --out reports/smoke
-	@echo "report: reports/smoke/index.html (figure reports/smoke/smoke-success.png)"
+	$(VENV)/bin/roughnav report smoke --out demo/smoke
+	@echo "report: demo/smoke/index.html (figure demo/smoke/smoke-success.png)"
+
+# Rebuild every committed report under reports/ from its data/ export, the index and the
+# README's results table.
+reports: $(STAMP)
+	$(VENV)/bin/roughnav report --all --from reports --readme README.md
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check roughnav tests

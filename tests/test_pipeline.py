@@ -310,6 +310,78 @@ def test_the_report_shows_each_training_seed_alone_and_its_verdicts(finished, tm
     assert "<h2>Training seeds</h2>" in html and "seed 1: seen-random" in html
 
 
+def test_a_report_rebuilt_from_its_export_is_the_same_report(finished, tmp_path):
+    import roughnav
+    from roughnav.report.data import read_export
+    from roughnav.report.study import build_report, report_from_export
+    from roughnav.tracking import tracking_uri
+
+    _, workspace, _ = finished
+    uri, out = tracking_uri(workspace.root), tmp_path / "tiny" / "smoke"
+    report = build_report(uri, "tiny", out, claims=["seen-random"], title="tiny", export=True)
+    assert (out / "data" / "export.json") in report["written"]
+    data = read_export(out)
+    stages = {u["stage"] for u in data.units}
+    assert {"train", "evaluate", "report"} <= stages
+    trained = next(u for u in data.units if u["stage"] == "train")
+    assert trained["resolved"]["total_steps"] == "300" and trained["date"].startswith("20")
+    program = trained["provenance"]["command"].split()[0]
+    assert program and "/" not in program  # the program by its name, not a machine's path
+    assert "host" not in trained["provenance"]
+    # The export alone rebuilds the same Markdown and verdicts, without the workspace.
+    again = report_from_export(out, tmp_path / "again")
+    assert again["markdown"].read_text() == report["markdown"].read_text()
+    name = "tiny-verdicts.json"
+    assert (tmp_path / "again" / name).read_text() == (out / name).read_text()
+    assert json.loads((out / name).read_text())["verdicts"][0]["claim"] == "seen-random"
+    # The Python entry point reads the same episodes from the store and from the export.
+    tracked = roughnav.results("tiny", workspace=workspace.root)
+    exported = roughnav.results(export=out)
+    assert len(tracked) == len(exported) == len(data.results) > 0
+    assert sorted(exported.method.unique()) == ["map-planner", "random", "scripted"]
+
+
+def test_report_all_from_exports_rebuilds_each_and_writes_the_index(finished, tmp_path, capsys):
+    from roughnav.report.index import BLOCK_END, BLOCK_START
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    _, workspace, _ = finished
+    root = tmp_path / "reports"
+    build_report(
+        tracking_uri(workspace.root),
+        "tiny",
+        root / "tiny" / "smoke",
+        claims=["seen-random"],
+        export=True,
+    )
+    (root / "tiny" / "smoke" / "tiny-success.md").write_text("stale")
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# front\n\n{BLOCK_START}\nold\n{BLOCK_END}\n\nafter\n")
+    assert main(["report", "--all", "--from", str(root), "--readme", str(readme)]) == 0
+    assert (root / "tiny" / "smoke" / "tiny-success.md").read_text().startswith("# tiny")
+    index = (root / "README.md").read_text()
+    assert "| [tiny](tiny/smoke/tiny-success.md) | smoke | seen-random: " in index
+    front = readme.read_text()
+    assert "old" not in front and front.endswith("after\n")
+    assert "| `seen-random` | The random policy has success <= 10% at distance 10. |" in front
+    assert "[tiny](reports/tiny/smoke/tiny-success.md) (smoke) |" in front
+    # Bad input: one line, exit 2, nothing written.
+    capsys.readouterr()
+    assert main(["report", "--all", "--from", str(tmp_path / "none")]) == 2
+    assert "--from" in capsys.readouterr().err
+    assert main(["report", "--from", str(tmp_path)]) == 2
+    assert "not a report export" in capsys.readouterr().err
+    bad = root / "tiny" / "smoke" / "data" / "export.json"
+    bad.write_text(json.dumps({"format": 99}))
+    assert main(["report", "--from", str(root / "tiny" / "smoke")]) == 2
+    assert "export format 99; this roughnav reads format 1" in capsys.readouterr().err
+    readme.write_text("no markers\n")
+    bad.unlink()
+    assert main(["report", "--all", "--from", str(root), "--readme", str(readme)]) == 2
+    assert main(["report", "--readme", str(readme), "tiny"]) == 2
+
+
 def test_the_report_passes_over_an_invocation_still_running_and_takes_a_named_one(
     finished, tmp_path, capsys
 ):

@@ -1,7 +1,10 @@
 """The study report: tables and figures survive uneven groups and missing distances."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
+import pytest
 
 from roughnav.evaluation.results import COLUMNS
 from roughnav.report.study import markdown_table, success_figure, summarise
@@ -407,19 +410,17 @@ def test_continuous_reports_distance_one_beside_the_papers_her(tmp_path):
     assert rows.loc["our-oracle", "success d=1 (%)"] == "100.0 [100.0, 100.0]"
 
 
-def test_the_claims_the_studies_and_the_readme_agree():
+def test_the_claims_and_the_studies_agree():
     from pathlib import Path
 
     from roughnav.claims import paper_claims
     from roughnav.pipeline import load_study_file
 
     root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text()
     for claim in paper_claims()["claims"]:
         path = root / "studies" / f"{claim['study']}.yaml"
         assert path.is_file(), f"claim {claim['id']} names a study {claim['study']!r} with no file"
         assert claim["id"] in load_study_file(path).study["claims"], claim["id"]
-        assert f"`{claim['id']}`" in readme or f" {claim['id']}" in readme, claim["id"]
 
 
 def test_the_realisation_table_appears_only_where_a_setting_has_several_draws():
@@ -434,3 +435,52 @@ def test_the_realisation_table_appears_only_where_a_setting_has_several_draws():
     assert set(table.noise) == {0.1}  # the once-drawn 30% setting is not repeated here
     rates = table[table.distance == 5].set_index("noise_seed")["mean"]
     assert rates.to_dict() == {0: 0.5, 4: 1.0}
+
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = sorted((ROOT / "reports").glob("*/*/data/export.json"))
+
+
+@pytest.mark.parametrize("export", COMMITTED, ids=["/".join(p.parts[-4:-2]) for p in COMMITTED])
+def test_every_committed_report_is_what_its_data_gives_today(export, tmp_path):
+    from roughnav.report.study import report_from_export
+
+    folder = export.parent.parent
+    result = report_from_export(folder, tmp_path)
+    study = result["study"]
+    for name in (f"{study}-success.md", f"{study}-verdicts.json"):
+        assert (tmp_path / name).read_text() == (folder / name).read_text(), (
+            f"{folder / name} is not what its data gives today: run `make reports`"
+        )
+
+
+def test_the_reports_index_and_the_front_page_results_are_generated_from_the_exports(tmp_path):
+    import shutil
+
+    from roughnav.cli import main
+
+    assert any(p.parts[-4] == "smoke" for p in COMMITTED), "the smoke study's report is committed"
+    readme = tmp_path / "README.md"
+    shutil.copy(ROOT / "README.md", readme)
+    out = tmp_path / "reports"
+    assert (
+        main(
+            [
+                "report",
+                "--all",
+                "--from",
+                str(ROOT / "reports"),
+                "--out",
+                str(out),
+                "--readme",
+                str(readme),
+            ]
+        )
+        == 0
+    )
+    assert (out / "README.md").read_text() == (ROOT / "reports" / "README.md").read_text(), (
+        "reports/README.md is stale: run `make reports`"
+    )
+    assert readme.read_text() == (ROOT / "README.md").read_text(), (
+        "README.md's results table is stale: run `make reports`"
+    )

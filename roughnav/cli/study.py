@@ -53,7 +53,8 @@ def _load(name: str, profile: str | None):
 
 
 def report_folder(name: str, profile: str | None) -> Path:
-    """Where a study's report goes by default: reports/NAME, or reports/NAME/PROFILE."""
+    """Where a study's report goes by default: reports/NAME/PROFILE (reports/NAME when the
+    profile is not known)."""
     folder = Path("reports") / name
     return folder / profile if profile else folder
 
@@ -436,49 +437,91 @@ def adopt(
 
 def report(
     name: str | None = typer.Argument(
-        None, help="A study name or a path to a study file (or --all)."
+        None, help="A study name or a path to a study file (or --all, or --from)."
     ),
     out: Path | None = typer.Option(
-        None, "--out", help="Output folder (default reports/NAME, or reports/NAME/PROFILE)."
+        None, "--out", help="Output folder (default reports/NAME/PROFILE)."
     ),
     profile: str | None = typer.Option(None, "--profile", help="Only runs of this profile."),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print the verdicts as one JSON object."),
     every: bool = typer.Option(
-        False, "--all", help="Every tracked study's report, and reports/index.html."
+        False, "--all", help="Every report: each tracked study and profile, or every export."
     ),
     run_id: str | None = typer.Option(
         None, "--run", help="This invocation's parent run id (default: the newest that ended)."
     ),
+    source: Path | None = typer.Option(
+        None,
+        "--from",
+        help="Rebuild from an export: a report folder with data/ (with --all: every one under it).",
+    ),
+    readme: Path | None = typer.Option(
+        None, "--readme", help="With --all: write the results table into this Markdown file."
+    ),
 ) -> None:
-    """The figure, tables and claim verdicts of a study, from its tracked MLflow runs."""
-    from roughnav.report.study import build_report
+    """The figure, tables and claim verdicts of a study, from its tracked runs or an export."""
+    from roughnav.report.study import build_report, report_from_export
     from roughnav.tracking import tracking_uri
 
-    ws = _workspace(workspace)
+    if readme is not None and not every:
+        raise RoughnavError("roughnav report: --readme goes with --all")
     if every:
-        _report_all(ws, out or Path("reports"), profile, as_json)
+        if name is not None or run_id is not None:
+            raise RoughnavError("roughnav report --all: give no NAME and no --run")
+        if source is not None:
+            _rebuild_all(source, out, readme, as_json)
+        else:
+            _report_all(_workspace(workspace), out or Path("reports"), profile, readme, as_json)
+        return
+    if source is not None:
+        if name is not None or run_id is not None or profile is not None:
+            raise RoughnavError("roughnav report --from DIR: give no NAME, --run or --profile")
+        result = report_from_export(source, out)
+        _print_report(result, as_json)
         return
     if name is None:
-        raise RoughnavError("roughnav report: give a study NAME or --all")
+        raise RoughnavError("roughnav report: give a study NAME, --from DIR or --all")
+    ws = _workspace(workspace)
     tracked = tracked_name(name)
+    uri = tracking_uri(ws.root)
     try:
         described = _described(name, profile)
     except RoughnavError as error:  # the records are in MLflow; the file gives title and claims
         typer.echo(f"roughnav: note: {error}; the report is titled {tracked!r}", err=True)
         described = {"title": tracked}
     result = build_report(
-        tracking_uri(ws.root),
+        uri,
         tracked,
-        out or report_folder(tracked, profile),
+        out or report_folder(tracked, profile or _tracked_profile(uri, tracked, run_id)),
         parent_run_id=run_id,
         profile=profile,
+        export=True,
         **described,
     )
+    _print_report(result, as_json)
+
+
+def _tracked_profile(uri: str, study: str, run_id: str | None) -> str | None:
+    """The profile of the invocation a report reads (the newest that ended, or --run's)."""
+    from roughnav.tracking import _client, latest_parent_run, require_store
+
+    require_store(uri)
+    if run_id is not None:
+        try:
+            return _client(uri).get_run(run_id).data.tags.get("profile")
+        except Exception:  # noqa: BLE001 - the report names a bad --run in one line
+            return None
+    parent = latest_parent_run(uri, study)
+    return parent.data.tags.get("profile") if parent is not None else None
+
+
+def _print_report(result: dict[str, Any], as_json: bool) -> None:
+    """Say what a report wrote and its verdicts; exit 1 when it lacks units."""
     missing = result["failures"]
     if as_json:
         payload = {
-            "study": tracked,
+            "study": result["study"],
             "parent_run_id": result["parent_run_id"],
             "verdicts": [v.to_dict() for v in result["verdicts"]],
             "missing_units": missing.to_dict(orient="records"),
@@ -512,36 +555,82 @@ def _described(name: str, profile: str | None) -> dict[str, Any]:
     }
 
 
-def _report_all(ws, out: Path, profile: str | None, as_json: bool) -> None:
-    """Build every tracked study's report under out/NAME and an index at out/index.html."""
-    from roughnav.report.html import render_index
+def _report_all(ws, out: Path, profile: str | None, readme: Path | None, as_json: bool) -> None:
+    """Build every tracked study's report (each profile) under out/NAME/PROFILE, with its
+    export, and the index."""
+    from roughnav.report.index import index_row
     from roughnav.report.study import build_report
-    from roughnav.tracking import study_names, tracking_uri
+    from roughnav.tracking import study_names, study_profiles, tracking_uri
 
     uri = tracking_uri(ws.root)
     rows = []
     for study_name in study_names(uri):
-        try:
-            described = _described(study_name, profile)
-        except RoughnavError:  # a study file no longer on disk: its records still report
-            described = {"title": study_name}
-        try:
-            result = build_report(uri, study_name, out / study_name, profile=profile, **described)
-        except RoughnavError as error:
-            typer.echo(f"roughnav: {study_name}: {error}", err=True)
-            continue
-        commit = result["provenance"]["table"]["git commit"]
-        rows.append(
-            {
-                "study": study_name,
-                "profile": result["provenance"]["table"]["profile"],
-                "commit": commit[:12],
-                "link": f"{study_name}/index.html",
-                "verdicts": [v.to_dict() for v in result["verdicts"]],
-            }
+        for ran in study_profiles(uri, study_name):
+            if profile is not None and ran != profile:
+                continue
+            try:
+                described = _described(study_name, ran)
+            except RoughnavError:  # a study file no longer on disk: its records still report
+                described = {"title": study_name}
+            folder = out / study_name / ran
+            try:
+                result = build_report(
+                    uri, study_name, folder, profile=ran, export=True, **described
+                )
+            except RoughnavError as error:
+                typer.echo(f"roughnav: {study_name} ({ran}): {error}", err=True)
+                continue
+            rows.append(index_row(result, folder, out))
+    _finish_index(out, rows, readme, as_json)
+
+
+def _rebuild_all(source: Path, out: Path | None, readme: Path | None, as_json: bool) -> None:
+    """Rebuild every report under source from its export (into out, same layout), and the
+    index."""
+    from roughnav.report.data import find_exports
+    from roughnav.report.index import index_row
+    from roughnav.report.study import report_from_export
+
+    if not source.is_dir():
+        raise RoughnavError(f"--from {source}: no such folder")
+    root = out or source
+    rows = []
+    for folder in find_exports(source):
+        target = root / folder.relative_to(source)
+        result = report_from_export(folder, target)
+        rows.append(index_row(result, target, root))
+    if not rows:
+        raise RoughnavError(f"--from {source}: no report exports (STUDY/PROFILE/data/export.json)")
+    _finish_index(root, rows, readme, as_json)
+
+
+def _finish_index(root: Path, rows: list[dict[str, Any]], readme: Path | None, as_json: bool):
+    """Write the reports' index and, when asked, the results table into a Markdown file."""
+    from roughnav.report.index import (
+        BLOCK_END,
+        BLOCK_START,
+        results_markdown,
+        update_block,
+        write_index,
+    )
+
+    written = write_index(root, rows)
+    if readme is not None:
+        rows = sorted(rows, key=lambda r: (r["study"], r["profile"]))
+        block = results_markdown(
+            [{**r, "markdown": _relative(root / r["markdown"], readme.parent)} for r in rows]
         )
-    index = render_index(out / "index.html", rows)
+        if not update_block(readme, block):
+            raise RoughnavError(f"--readme {readme}: no {BLOCK_START} ... {BLOCK_END} markers")
+        written.append(readme)
     if as_json:
-        typer.echo(json.dumps({"index": str(index), "reports": rows}))
+        typer.echo(json.dumps({"index": [str(p) for p in written], "reports": rows}))
     else:
-        typer.echo(f"wrote {index} ({len(rows)} studies)")
+        for path in written:
+            typer.echo(f"wrote {path}")
+        typer.echo(f"{len(rows)} reports")
+
+
+def _relative(path: Path, start: Path) -> str:
+    """path relative to start, as a link."""
+    return Path(os.path.relpath(path, start)).as_posix()

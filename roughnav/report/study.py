@@ -9,6 +9,7 @@ per maze size. The figure and a CSV and Markdown table are written and logged ba
 from __future__ import annotations
 
 import base64
+import json
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -430,20 +431,55 @@ def build_report(
     claims: list[str] | None = None,
     table_name: str | None = None,
     training: dict[str, int] | None = None,
+    export: bool = False,
 ) -> dict[str, Any]:
     """Write the figure and tables of a tracked study into out_dir and log them to MLflow.
 
     ``claims``: the claim ids whose verdicts the report gives, and whose paper artefacts it
     regenerates (``report.artefacts``); ``table_name`` ``"table_larger_mazes"`` adds Appendix
     A's table beside the published one; ``training``: the number of training mazes per group
-    (for the one-against-five comparison).
+    (for the one-against-five comparison); ``export``: also write the data the report was
+    made from to ``out_dir/data`` (``roughnav.report.data``), from which it can be rebuilt.
     """
-    from roughnav.evaluation import write_table
-    from roughnav.report.verdicts import verdict_markdown, verdicts
+    from roughnav.report.data import tracked_data, write_export
     from roughnav.tracking import log_artifacts
 
-    results, missing, parent, failures, provenance = results_from_mlflow(
-        uri, study, parent_run_id, profile
+    described = {"title": title, "claims": claims, "table_name": table_name, "training": training}
+    data = tracked_data(uri, study, parent_run_id, profile, described, units=export)
+    result = write_report(data, out_dir)
+    if export:
+        result["written"] += write_export(data, Path(out_dir) / "data")
+    log_artifacts(uri, data.parent_run_id, result["logged"], "report")
+    return result
+
+
+def report_from_export(folder: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
+    """Rebuild a report from its export (``folder/data``, or an export folder), into
+    out_dir (default: the report folder the export is in)."""
+    from roughnav.report.data import read_export
+
+    folder = Path(folder)
+    data = read_export(folder)
+    if out_dir is None:
+        out_dir = folder.parent if folder.name == "data" else folder
+    return write_report(data, out_dir)
+
+
+def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
+    """Write a study's report (figures, CSV, Markdown, HTML) from its ``ReportData``."""
+    from roughnav.evaluation import write_table
+    from roughnav.report.verdicts import verdict_markdown, verdicts
+
+    study, profile, uri, parent = data.study, data.profile, data.tracking, data.parent_run_id
+    title = data.described.get("title")
+    claims = data.described.get("claims")
+    table_name = data.described.get("table_name")
+    training = data.described.get("training")
+    results, missing, failures, provenance = (
+        data.results,
+        data.missing,
+        data.failures,
+        data.provenance,
     )
     if results.empty:
         table = pd.DataFrame(
@@ -456,7 +492,7 @@ def build_report(
     figure = success_figure(table, title or study, out / f"{study}-success.png")
     csv = write_table(table, out / f"{study}-success.csv")
     note = profile_note(provenance["table"]["profile"])
-    narrowing = invocation_tag(uri, parent, "narrowed")
+    narrowing = data.narrowed
     if narrowing:  # a run of some of the study's methods or seeds: said before anything else
         note = " ".join(
             [
@@ -468,9 +504,9 @@ def build_report(
         )
     text = f"# {title or study}\n\n" + (f"**{note}**\n\n" if note else "")
     text += markdown_table(table)
-    from roughnav.report.curves import curves_figure, final_success, training_curves
+    from roughnav.report.curves import curves_figure, final_success
 
-    curves = training_curves(uri, parent, provenance["experiment_id"])
+    curves = data.curves
     curve_png = None
     if len(curves):  # Appendix D: one-step success during training, a line per controller
         curve_png = curves_figure(curves, title or study, out / f"{study}-training.png")
@@ -533,10 +569,7 @@ def build_report(
             f"{label}" + "\n\n" + larger_mazes.markdown(larger, bands)
         )
         extra.append(write_table(larger, out / f"{study}-larger-mazes.csv"))
-    from roughnav.report.tuning import tracked_tuning
-
-    with tempfile.TemporaryDirectory() as tmp:
-        tuning = tracked_tuning(uri, provenance["experiment_id"], Path(tmp))
+    tuning = data.tuning
     if tuning is not None:
         text += (
             f"\n## Tuning (MLflow run {tuning['run_id'][:12]})\n\n"
@@ -549,6 +582,18 @@ def build_report(
         )
         text += "\n"
     md = atomic_write_text(out / f"{study}-success.md", text)
+    judged = {
+        "study": study,
+        "verdicts": [v.to_dict() for v in found],
+        "seeds": {
+            str(seed): [v.to_dict() for v in on_seed]
+            for seed, on_seed in (seeds_verdicts or {}).items()
+        },
+        "missing_units": failures.to_dict(orient="records"),
+    }
+    verdicts_json = atomic_write_text(
+        out / f"{study}-verdicts.json", json.dumps(judged, indent=1, default=str) + "\n"
+    )
     bases = basis_phrase(table)
     html = render_report(
         out / "index.html",
@@ -594,9 +639,8 @@ def build_report(
         },
     )
     drawn = [a.figure for a in artefacts if a.figure is not None]
-    files = [p for p in (figure, csv, md, html, curve_png, *drawn) if p]
+    files = [p for p in (figure, csv, md, verdicts_json, html, curve_png, *drawn) if p]
     written = [Path(p) for p in (*files, *extra)]
-    log_artifacts(uri, parent, files, "report")
     return {
         "figure": figure,
         "csv": csv,
@@ -611,6 +655,9 @@ def build_report(
         "curves": curve_png,
         "artefacts": artefacts,
         "written": written,
+        "logged": files,
+        "study": study,
+        "units": data.units,
     }
 
 

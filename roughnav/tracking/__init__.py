@@ -424,6 +424,16 @@ def study_names(uri: str) -> list[str]:
     return sorted(names)
 
 
+def study_profiles(uri: str, study: str) -> list[str]:
+    """The profiles of a study's tracked invocations, sorted."""
+    client = _client(uri)
+    experiment = client.get_experiment_by_name(study)
+    if experiment is None:
+        return []
+    runs = client.search_runs([experiment.experiment_id], "tags.role = 'study'")
+    return sorted({r.data.tags.get("profile") for r in runs if r.data.tags.get("profile")})
+
+
 def outcome_of(run: Any) -> str | None:
     """How an invocation ended (``OUTCOMES``), None while it runs or after ``kill -9``; an
     invocation of an older roughnav has no tag: FINISHED reads as complete, FAILED as ran to
@@ -461,10 +471,15 @@ def latest_parent_run(uri: str, study: str, profile: str | None = None) -> Any:
 
 def unit_runs(uri: str, parent_run_id: str, experiment_id: str, stage: str) -> pd.DataFrame:
     """The parent's nested runs of one stage as pandas (params.*, metrics.*, tags.*)."""
+    return nested_runs(uri, parent_run_id, experiment_id, f" and tags.stage = '{stage}'")
+
+
+def nested_runs(uri: str, parent_run_id: str, experiment_id: str, extra: str = "") -> pd.DataFrame:
+    """Every nested run of a parent (``extra``: more of the filter) as pandas."""
     import mlflow
     from mlflow.tracking._tracking_service import utils
 
-    query = f"tags.mlflow.parentRunId = '{parent_run_id}' and tags.stage = '{stage}'"
+    query = f"tags.mlflow.parentRunId = '{parent_run_id}'{extra}"
     # mlflow.search_runs reads the global tracking URI, and setting it also exports
     # $MLFLOW_TRACKING_URI: left set, every later workspace of this process would log here.
     previous, env = utils._tracking_uri, os.environ.get("MLFLOW_TRACKING_URI")
