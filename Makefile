@@ -31,8 +31,13 @@ reports: $(STAMP)
 	$(VENV)/bin/roughnav report --all --from reports --readme README.md
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check roughnav tests
-	$(VENV)/bin/ruff format --check roughnav tests
+	$(VENV)/bin/ruff check roughnav tests docs
+	$(VENV)/bin/ruff format --check roughnav tests docs
+	$(PY) tests/history_lint.py
+
+# The docs site, built strictly: a broken link or a missing page fails.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 DISABLE_MKDOCS_2_WARNING=true $(VENV)/bin/mkdocs build --strict --quiet
 
 # The report's browser test opens a page in Debian's chromium: installed here when missing
 # (apt-get as root, else sudo). Where there is no apt-get, the test is skipped with a note.
@@ -45,9 +50,9 @@ browser:
 	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium >/dev/null; \
 	else echo "note: no chromium and no apt-get: install Chromium for the browser test"; fi
 
-test: lint browser
+test: lint docs browser
 	ROUGHNAV_REQUIRE_BROWSER=$$(command -v apt-get >/dev/null 2>&1 && echo 1 || echo 0) \
 	  $(VENV)/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
 
 clean:
-	rm -rf $(VENV) demo .pytest_cache .ruff_cache
+	rm -rf $(VENV) demo site .pytest_cache .ruff_cache

@@ -7,10 +7,10 @@ study:
   paper: {section: "5.4", figure: "Figure 6"}
   claims: [ablation]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
-  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (docs/findings.md).
   navigator: authors
   groups:
     - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
@@ -32,7 +32,7 @@ profiles:
       controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
-  quick: {seeds: [0, 1, 2]}  # three training seeds (issue 15: a unit costs minutes)
+  quick: {seeds: [0, 1, 2]}  # three training seeds
   paper:
     navigator: paper  # as the text says: delete at the first failure, fresh map per task
     components:
@@ -40,15 +40,15 @@ profiles:
       controller: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}
-  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # BEYOND THE PAPER (docs/deviations.md): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap"). The dynamic map is built fresh for each
+  # measured bottleneck: docs/findings.md). The dynamic map is built fresh for each
   # task (persist_deletions: false): kept, its false deletions left 16-31% of the tasks at
-  # d = 10..30 without a route, below open-loop following (README, session 12).
+  # d = 10..30 without a route, below open-loop following (docs/findings.md).
   improved:
     seeds: [0, 1, 2]
     title: "Ablations of the topological map (improved: beyond the paper)"

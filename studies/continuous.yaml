@@ -6,7 +6,7 @@ study:
   paper: {section: "5.5", figure: "Figure 7"}
   claims: [continuous-her]
   env: continuous
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   # quick: the authors' navigator (more than 3 failures in the continuous env, kept in a
   # block, z sampled per view); paper: the paper's.
@@ -46,6 +46,6 @@ profiles:
       map-planner: {config: continuous-quick, changes: {total_steps: 1000000}}
     seeds: [0, 1, 2, 3, 4]
     # A perfect instrument needs about 5.5 continuous steps a tile (`roughnav evaluate --method
-    # scripted --env continuous`, session 28): a budget of 100 ends every episode near d = 17,
+    # scripted --env continuous`): a budget of 100 ends every episode near d = 17,
     # so the paper's distances get 6 steps a tile at d = 50 (the paper names no budget).
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50, budget: 300}

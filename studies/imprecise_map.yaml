@@ -7,16 +7,16 @@ study:
   paper: {section: "5.3", figure: "Figure 5"}
   claims: [imprecise-10, imprecise-scenarios]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
-  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (docs/findings.md).
   navigator: authors
   groups:
     - {name: seen-15, train: ["15:0"], evaluate: ["15:0"]}
   # 10% flips in five realisations of the noise (a unit each, pooled in the report and shown
   # one by one): on this corridor maze the draw decides how many needed corridors a fake wall
-  # cuts (the scripted ceiling at d = 15 is 0.42 on draw 0 and 1.00 on draws 3 and 4, README).
+  # cuts (docs/findings.md).
   noise:
     - {proportion: 0.1, kind: flip, seed: [0, 1, 2, 3, 4]}
     - {proportion: 0.3, kind: flip}
@@ -41,7 +41,7 @@ profiles:
       controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
-  quick: {seeds: [0, 1, 2]}  # three training seeds (issue 15: a unit costs minutes)
+  quick: {seeds: [0, 1, 2]}  # three training seeds
   paper:
     navigator: paper  # as the text says: delete at the first failure, fresh map per task
     groups: [{name: seen-15, train: ["15:0"], evaluate: ["15:0"]}]
@@ -62,18 +62,18 @@ profiles:
       controller: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}
-  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # BEYOND THE PAPER (docs/deviations.md): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap"). The map may try believed walls when its
+  # measured bottleneck: docs/findings.md). The map may try believed walls when its
   # free cells have no route left (wall_cost 1000: a fallback; roughnav.planning.topomap): at
   # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. The map is
   # built fresh for each task (persist_deletions: false; the believed walls stand in for the
   # start and goal cells the authors' kept map collects), so one task's false deletions do
-  # not cut the next task's route. Both chosen on noise realisations 1 and 2 (README), so of
+  # not cut the next task's route. Both chosen on noise realisations 1 and 2 (docs/findings.md), so of
   # the five 10% flip draws only 0, 3 and 4 are held out for improved.
   improved:
     seeds: [0, 1, 2]

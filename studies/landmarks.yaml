@@ -1,4 +1,4 @@
-# Which landmarks (issue 15), BEYOND THE PAPER: the improved profiles' goal images, decoded by
+# Which landmarks, BEYOND THE PAPER: the improved profiles' goal images, decoded by
 # the CVAE (the method: z sampled per view; or at z = 0, lm-cvae-z0) or retrieved (the true view of another maze's cell whose 5x5 rough-map
 # window matches best, drawn with temperature 2; roughnav.planning.retrieval), with one
 # controller and CVAE shared by both (the improved profiles' components: five training mazes,
@@ -7,7 +7,7 @@
 # larger_mazes), each with the exact map and with 10% flips. Both methods carry the
 # imprecise_map improved navigator options (believed walls as a fallback route, a fresh map
 # per task). Not a figure of the paper: the measurement behind the improved profiles' choice
-# of retrieval, which was made in the per-face world (README, "Closing the gap").
+# of retrieval, which was made in the per-face world (docs/findings.md).
 study:
   name: landmarks
   title: "Landmarks: decoded by the CVAE against retrieved (beyond the paper)"
@@ -34,9 +34,8 @@ study:
     - name: lm-cvae
       method: our-oracle
       options: {landmarks: cvae, wall_cost: 1000, persist_deletions: false}
-    # Decoded at z = 0 rather than with a z sampled per view (session 15: `roughnav probe`
-    # crosses 94% of the seen maze's edges in one step with these, 81% with retrieved, 64% with
-    # z-sampled ones; README).
+    # Decoded at z = 0 rather than with a z sampled per view (`roughnav probe` crosses more
+    # of the seen maze's edges in one step with these than with z-sampled ones).
     - name: lm-cvae-z0
       method: our-oracle
       options: {landmarks: cvae, landmark_z: zero, wall_cost: 1000, persist_deletions: false}

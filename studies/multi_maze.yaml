@@ -6,7 +6,7 @@ study:
   paper: {section: "Appendix A", figure: "multi-maze training"}
   claims: [multi-maze]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   groups:
     - {name: one-13, train: ["13:0"], evaluate: ["13:10-14"]}

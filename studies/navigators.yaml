@@ -1,4 +1,4 @@
-# Which navigator (issue 15): the paper's as written against the authors' code, each with
+# Which navigator: the paper's as written against the authors' code, each with
 # landmarks decoded at z = 0 or with z sampled per view, on unseen paper-style 13x13 mazes
 # (one controller and CVAE shared by all four; only the evaluation differs). Not a figure of
 # the paper: the measurement behind the quick profiles' choice of the authors' navigator.

@@ -12,7 +12,7 @@ study:
   paper: {section: "Appendix D", figure: "relabel proportion"}
   claims: [relabel-50]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}

@@ -6,10 +6,10 @@ study:
   paper: {section: "5.1", figure: "Figure 3"}
   claims: [seen-ordering, seen-random, seen-her-greedy, oracle-vs-pred]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
-  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (docs/findings.md).
   navigator: authors
   groups:
     - {name: seen-13, train: ["13:0"], evaluate: ["13:0"]}
@@ -55,7 +55,7 @@ profiles:
       map-planner: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50], n_tasks: 50, budget: 100}
-  # What the authors' code ran where it disagrees with the paper's text (NOTES 1): the CVAE
+  # What the authors' code ran where it disagrees with the paper's text (docs/field-notes.md): the CVAE
   # with BatchNorm, lr 1e-3, 10 epochs and KL weight = epoch; the controller with lr 1e-3,
   # batch 64, buffer 20k, hard target updates every 1000 steps, 50k steps.
   authors:
@@ -64,14 +64,14 @@ profiles:
       controller: {config: authors}
       her: {config: quick}
       map-planner: {config: quick}
-  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # BEYOND THE PAPER (docs/deviations.md): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap"). The map is built fresh for each task
-  # (persist_deletions: false), as in unseen's improved profile (README, session 13).
+  # measured bottleneck: docs/findings.md). The map is built fresh for each task
+  # (persist_deletions: false), as in unseen's improved profile (docs/findings.md).
   improved:
     seeds: [0, 1, 2]
     title: "Seen mazes (improved: beyond the paper)"
@@ -81,9 +81,9 @@ profiles:
     methods:
       - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
       - {name: our-pred, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
-      # The same controllers with the CVAE's landmarks decoded at z = 0 (session 15: in this
-      # world the noise-augmented CVAE's z = 0 views are crossed on 91-97% of the edges in one
-      # step, retrieved ones on 44-83%, z-sampled ones on 33-68%: `roughnav probe`, README).
+      # The same controllers with the CVAE's landmarks decoded at z = 0 (`roughnav probe`:
+      # the noise-augmented CVAE's z = 0 views are crossed in one step more often than
+      # retrieved or z-sampled ones).
       - {name: our-oracle-z0, method: our-oracle, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
       - {name: our-pred-z0, method: our-pred, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
       - {name: her}

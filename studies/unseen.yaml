@@ -6,10 +6,10 @@ study:
   paper: {section: "5.2", figure: "Figure 4"}
   claims: [unseen-short, unseen-mapplanner]
   env: discrete
-  # The paper's corridor mazes (issue 15) for training, the CVAE's data and evaluation.
+  # The paper's corridor mazes for training, the CVAE's data and evaluation.
   maze_style: paper
   # quick and improved: the authors' navigator (more than 10 failures, kept in a block, z
-  # sampled per view); measured on unseen 13x13 it beats the paper's as written (README).
+  # sampled per view); measured on unseen 13x13 it beats the paper's as written (docs/findings.md).
   navigator: authors
   groups:
     - {name: unseen-13, train: ["13:0"], evaluate: ["13:1-9"]}
@@ -52,15 +52,15 @@ profiles:
       map-planner: {config: paper}
     seeds: [0, 1, 2, 3, 4]
     evaluation: {distances: [1, 2, 3, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]}
-  # BEYOND THE PAPER (issue 15): quick plus roughnav's levers, not the paper's method. The
+  # BEYOND THE PAPER (docs/deviations.md): quick plus roughnav's levers, not the paper's method. The
   # CVAE learns from noisy patches (patch_noise 0.05 ~ flip 0.1); the controller trains on
   # five mazes, on goals 1..3 tiles away, with hindsight goals and a noisy relabel pool, for
   # 6,000 steps, three seeds; the navigator is quick's (authors). Landmarks are retrieved, not
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
-  # measured bottleneck: README, "Closing the gap"). The map is built fresh for each task
+  # measured bottleneck: docs/findings.md). The map is built fresh for each task
   # (persist_deletions: false): kept, its false deletions left 28% of the tasks at d = 20
-  # without a route (66.2% success against 89.5 fresh; README, session 13).
+  # without a route (docs/findings.md).
   improved:
     title: "Unseen mazes (improved: beyond the paper)"
     seeds: [0, 1, 2]
@@ -68,7 +68,7 @@ profiles:
       - {name: unseen-13, train: ["13:0", "13:10-13"], evaluate: ["13:1-9"]}
     methods:
       - {name: our-oracle, options: {landmarks: retrieval, retrieval_radius: 2, retrieval_temperature: 2.0, persist_deletions: false}}
-      # The same controllers with the CVAE's landmarks decoded at z = 0 (session 15, README).
+      # The same controllers with the CVAE's landmarks decoded at z = 0 (docs/findings.md).
       - {name: our-oracle-z0, method: our-oracle, options: {landmarks: cvae, landmark_z: zero, persist_deletions: false}}
       - {name: her}
       - {name: map-planner, options: {seed_states: 50}}

@@ -162,7 +162,7 @@ def test_pred_head_learns_a_toy_problem():
         feats = network.encode(panoramas)
         return network.reach_logits(feats[obs], feats[goal])
 
-    # Measured (session 19): held-out accuracy 0.885 / 0.945 / 0.988 after 50 / 75 / 100
+    # Measured: held-out accuracy 0.885 / 0.945 / 0.988 after 50 / 75 / 100
     # updates, the same with the AVX2-only branch forced.
     for _ in range(100):
         obs, goal, label = pairs(64)
@@ -221,7 +221,7 @@ def test_training_on_a_small_maze_learns_one_step_moves():
     config = _tiny_config(total_steps=1_000, batch_size=32, eval_every=1_000, eval_tasks=50)
     result = train_controller(mazes, config)
     # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35. Measured
-    # (session 19, float32): 0.98 / 1.00 for seeds 0 / 1 at 1,000 steps, 0.70 / 0.84 at 750.
+    # (float32): 0.98 / 1.00 for seeds 0 / 1 at 1,000 steps, 0.70 / 0.84 at 750.
     assert result.history[-1]["eval/one_step_success_true_goal"] >= 0.6
 
 

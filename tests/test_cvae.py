@@ -97,7 +97,7 @@ def test_dataset_round_trips(tmp_path):
 @pytest.mark.slow
 def test_tiny_cvae_overfits_a_handful_of_views():
     ds = collect_views(((7, 0),), n_views=16, seed=0)
-    # Measured (session 19): after / before 0.642 at 100 epochs, 0.641 at 300 (AVX2 forced:
+    # Measured: after / before 0.642 at 100 epochs, 0.641 at 300 (AVX2 forced:
     # 0.644 at 100): the error has stopped falling by 100.
     config = CVAEConfig(lr=2e-3, batch_size=16, epochs=100, beta=0.01)
     before = reconstruction_error(CVAE(config.arch), ds)

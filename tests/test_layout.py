@@ -53,3 +53,27 @@ def test_subpackages_import_only_upstream(package):
 def test_every_subpackage_is_placed_in_the_order():
     packages = {p.name for p in ROOT.iterdir() if p.is_dir() and not p.name.startswith("__")}
     assert packages <= set(ORDER)
+
+
+def test_the_repository_speaks_of_the_software_not_of_its_history(tmp_path):
+    import history_lint
+
+    assert history_lint.findings() == [], "\n".join(history_lint.findings())
+    bad = tmp_path / "notes.md"
+    bad.write_text(
+        "fine line\n"
+        + "measured in sess"
+        + "ion 12\n"
+        + "see NO"
+        + "TES 3\n"
+        + "the workspace /wo"
+        + "rk/ws23 held it\n"
+        + "tmp_path / 'work' and https://example.org/home/x are not machine paths\n"
+    )
+    found = history_lint.findings([bad])
+    assert [line.split(": ")[1] for line in found] == [
+        "a development-history reference",
+        "a citation of notes outside the repository",
+        "an absolute machine path",
+    ]
+    assert found[0].startswith(f"{bad}:2: ")

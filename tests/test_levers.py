@@ -1,4 +1,4 @@
-"""The levers beyond the paper (issue 15): map-noise augmentation, a noisy relabel pool,
+"""The levers beyond the paper: map-noise augmentation, a noisy relabel pool,
 hindsight relabelling."""
 
 from dataclasses import replace

@@ -109,7 +109,7 @@ def test_cells_on_walls_are_rejected():
 
 
 # -- maze styles: the paper's corridor mazes -------------------------------------------------
-# Issue 15's measurements of the paper's style over 5 mazes a size: free fraction of the
+# Measurements of the paper's style over 5 mazes a size: free fraction of the
 # interior 0.61-0.64, all-free 2x2 blocks 0.02-0.08 per free tile, dead ends 4-6% of free
 # tiles, and about 6 / 12 / 15 / 25 / 23 independent cycles at sizes 13 / 15 / 17 / 19 / 21.
 PAPER_CYCLES = {13: 6, 15: 12, 17: 15, 19: 25, 21: 23}

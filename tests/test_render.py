@@ -87,7 +87,9 @@ def test_adjacent_cells_differ_more_than_a_jittered_cell(mode):
 @pytest.mark.slow
 def test_nearest_panorama_retrieval_survives_jitter_on_21x21_with_per_face_textures():
     maze = generate_maze(21, 0)
-    settings = RenderSettings(wall_textures="per-face")  # the theme aliases places (README)
+    settings = RenderSettings(
+        wall_textures="per-face"
+    )  # the theme aliases places (docs/findings.md)
     exact = PanoramaCache(use_disk=False).get(maze, settings).reshape(len(maze.free_cells), -1)
     exact = exact.astype(np.float32)
     with PanoramaRenderer(maze, settings) as renderer:

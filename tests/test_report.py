@@ -410,6 +410,21 @@ def test_continuous_reports_distance_one_beside_the_papers_her(tmp_path):
     assert rows.loc["our-oracle", "success d=1 (%)"] == "100.0 [100.0, 100.0]"
 
 
+def test_every_claim_has_its_study_and_a_docs_page_that_states_it():
+    import importlib.util
+
+    from roughnav.claims import paper_claims
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("gen_pages", root / "docs" / "gen_pages.py")
+    pages = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pages)
+    for claim in paper_claims()["claims"]:
+        page = pages.study_page(root / "studies" / f"{claim['study']}.yaml", [])
+        assert f"**`{claim['id']}`**: {claim['text']}" in page, claim["id"]
+        assert "*Rule:*" in page.split(f"**`{claim['id']}`**", 1)[1].split("\n- ", 1)[0]
+
+
 def test_the_claims_and_the_studies_agree():
     from pathlib import Path
 

@@ -1,4 +1,4 @@
-"""The retrieval landmark generator (issue 15, beyond the paper): real views by rough-map window."""
+"""The retrieval landmark generator (beyond the paper): real views by rough-map window."""
 
 import numpy as np
 import pytest

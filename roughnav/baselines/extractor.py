@@ -1,5 +1,5 @@
 """An SB3 features extractor with our controller's per-view encoder (SB3's NatureCNN needs
-at least 36x36 images; ours are 32x32; NOTES 3)."""
+at least 36x36 images; ours are 32x32)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The HER baseline: stable-baselines3 DQN with HerReplayBuffer on the goal-conditioned envs.
 
 Observation and goal are panoramas; the features extractor is our controller's per-view
-encoder (SB3's NatureCNN needs >= 36x36). Pitfalls measured here (NOTES 3): learning_starts
+encoder (SB3's NatureCNN needs >= 36x36). Pitfalls measured here: learning_starts
 must exceed the episode length; a float ``n_sampled_goal = p / (1 - p)`` gives relabel ratio
 p; SB3's DQN is not double DQN. Checkpoints hold the policy's weights and our config only, so
 they load without the training env (SB3's own loader needs one for HerReplayBuffer).
@@ -46,7 +46,7 @@ class HERConfig:
     switch_every: int = 100
     """Multi-maze training: episodes before the next maze."""
     buffer_size: int = 5_000
-    """Transitions; about 147 KB each as SB3 stores pixels (NOTES 3)."""
+    """Transitions; about 147 KB each as SB3 stores pixels."""
     batch_size: int = 32
     learning_rate: float = 1e-4
     gamma: float = 0.99

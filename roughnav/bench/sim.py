@@ -1,4 +1,5 @@
-"""``roughnav bench sim``: rendering and env stepping speeds (issue 2's targets)."""
+"""``roughnav bench sim``: rendering and env stepping speeds (the targets are in
+docs/benchmarks.md)."""
 
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ def world(
         "theme",
         "--wall-textures",
         help="the simulator's wall textures for train, evaluate and navigate: theme (one look "
-        "in every maze, the default), per-maze or per-face (roughnav before session 10); "
+        "in every maze, the default), per-maze or per-face (a texture per wall face); "
         "studies set theirs with `render:`",
     ),
 ) -> None:

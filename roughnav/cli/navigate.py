@@ -126,7 +126,10 @@ def navigate(
 
 def evaluate(
     method: str = typer.Option(
-        ..., "--method", help="random | scripted | our-oracle | our-pred | her | map-planner."
+        ...,
+        "--method",
+        help="random | scripted | our-oracle | our-pred | her | map-planner, or a declared "
+        "plug-in module:object.",
     ),
     mazes: list[str] = typer.Option(
         ..., "--mazes", help="SIZE:SEEDS (e.g. 15:0-4) or file:PATH (a glob too); repeatable."
@@ -289,7 +292,9 @@ def evaluate(
     )
     if navigator is not None and method not in ("scripted", "our-oracle", "our-pred"):
         raise RoughnavError("--navigator applies to --method scripted, our-oracle or our-pred")
-    built = build_method(method, None, method, options, env, checkpoints, navigator=navigator)
+    entry = method if ":" in method else None  # a declared plug-in, as a study's entry:
+    label = method.rpartition(":")[2] if entry else method
+    built = build_method(label, entry, label, options, env, checkpoints, navigator=navigator)
     result = run_evaluation(built, maze_list, config, seeds)
     if diagnose_out is not None:
         from roughnav.evaluation.diagnosis import diagnose

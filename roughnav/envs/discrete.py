@@ -3,7 +3,7 @@
 Observations are the 8-view panorama at the agent's tile, taken from the maze's panorama cache
 (``naive_render=True`` renders every step instead, for the benchmark). A move into a wall leaves
 the agent in place. Reward is 0 on reaching the goal tile, which ends the episode, and -1
-otherwise; the step budget truncates it (NOTES 1).
+otherwise; the step budget truncates it (docs/field-notes.md).
 """
 
 from __future__ import annotations

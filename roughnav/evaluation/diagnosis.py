@@ -1,4 +1,4 @@
-"""Why navigation fails: outcomes per distance, per-edge success, false deletions (issue 15).
+"""Why navigation fails: outcomes per distance, per-edge success, false deletions.
 
 Read from an evaluation's two tables: the per-episode results (``outcome``: goal, budget,
 no-path, no-route) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COLUMNS``).

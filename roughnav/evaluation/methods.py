@@ -97,7 +97,7 @@ def navigator_for(
     (paper, authors) whose settings the other keys override. With none named, the env's
     defaults: one step per landmark and deletion after more than 10 failures for tiles; about
     20 steps per landmark and more than 3 failures for continuous control (the authors' code,
-    NOTES 1), deletions kept in a block, z as the CVAE's config has it.
+    docs/field-notes.md), deletions kept in a block, z as the CVAE's config has it.
     """
     from roughnav.planning import parse_choice
     from roughnav.planning.navigator import NAVIGATOR_PROFILES, LandmarkZ

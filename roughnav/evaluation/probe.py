@@ -1,5 +1,5 @@
 """The landmark probe: a controller's one-step calls on every edge of a maze, with the
-landmarks a method's navigator would ask for (issue 15's diagnosis, without navigating).
+landmarks a method's navigator would ask for (the diagnosis, without navigating).
 
 For every directed edge (n -> c) of the true maze, one landmark of c is drawn from the
 method's generator (decoded, retrieved or true, from the rough map the navigator holds), and

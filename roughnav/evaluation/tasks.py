@@ -2,7 +2,8 @@
 
 For each distance, N pairs are drawn uniformly among all unordered pairs of free cells at
 exactly that shortest-path distance, with a fixed seed, and each is reversed with probability
-0.5 (the authors' code, NOTES 1). When a maze has fewer such pairs than N, they are drawn with
+0.5 (the authors' code, docs/field-notes.md). When a maze has fewer such pairs than N, they are
+drawn with
 replacement; a distance the maze lacks is reported as missing, never silently dropped.
 """
 

@@ -2,7 +2,7 @@
 
 Conv(3->32, 5) - MaxPool(2) - ReLU - Conv(32->64, 3) - MaxPool(2) - ReLU - Conv(64->128, 3) -
 MaxPool(2) - ReLU gives 128x2x2 = 512 features for a 32x32 view (claims.yaml ``cvae.layers``).
-The authors' code added BatchNorm after each pool (NOTES 1): ``batch_norm=True``.
+The authors' code added BatchNorm after each pool (docs/field-notes.md): ``batch_norm=True``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
 """Numeric precision chosen by the hardware: bf16 only where the CPU runs it natively.
 
-bf16 products are the fast path on CPUs with AMX tiles or AVX512-BF16 (one (75 x 4096) @
-(4096 x 1024) product: 1.4 ms bf16 against 5.6 ms float32 on a Sapphire Rapids here). On an
-AVX2-only CPU bf16 is emulated (NOTES 5: 101 ms against 13.9 ms on an AMD EPYC; the encoder's
-fwd + bwd over 600 views, forced AVX2 here: 1,819 ms bf16 against 241 ms float32), so ``auto``
-picks float32 there and keeps every other lever (deduplication, projections, target caching,
+bf16 products are the fast path on CPUs with AMX tiles or AVX512-BF16 (several times faster
+than float32 there). On an AVX2-only CPU bf16 is emulated and several times slower than
+float32 (``roughnav bench train --precision bfloat16`` shows it), so ``auto`` picks float32
+there and keeps every other lever (deduplication, projections, target caching,
 compact replay, channels_last, fused Adam).
 
 The probe reads torch's CPU capability (which honours ``ATEN_CPU_CAPABILITY``), the CPU flags

@@ -21,8 +21,8 @@ from roughnav.storage import atomic_torch_save, load_checkpoint
 
 #: Seconds between resume-state writes by default (a write takes seconds at most).
 DEFAULT_EVERY_S = 600.0
-#: The kind a resume file carries unless its trainer names another (the controller's, kept
-#: from session 21 so that its files stay readable).
+#: The kind a resume file carries unless its trainer names another (the controller's, the
+#: first trainer that resumed, so that its files stay readable).
 KIND = "controller-resume"
 
 

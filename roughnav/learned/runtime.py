@@ -13,8 +13,8 @@ def set_deterministic_algorithms(mode: bool) -> None:
     """``torch.use_deterministic_algorithms(mode)`` without its import of ``torch._inductor``.
 
     The public call imports ``torch._inductor.config`` (and with it torch._dynamo) to set the
-    compiler's own flag: 3.3 s a process here (torch 2.13, Xeon @ 2.00 GHz; torch itself imports
-    in 3.7 s). roughnav never compiles, so that flag has no reader. An evaluation process now
+    compiler's own flag: seconds of every process, about as long as importing torch itself.
+    roughnav never compiles, so that flag has no reader. An evaluation process now
     skips the import; a training one still pays it, since torch's optimisers import Dynamo on
     their first construction. Where inductor is loaded already, the public call sets both.
     """

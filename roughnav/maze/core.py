@@ -2,7 +2,8 @@
 
 Coordinates: a cell is (row, col); row 0 is the north edge. In the 3-D world one tile is one
 unit and the centre of tile (row, col) is x = col + 0.5, y = height - row - 0.5 (the authors'
-DeepMind Lab convention of x = col*100+50, y = (size-row-1)*100+50, divided by 100; NOTES 1).
+DeepMind Lab convention of x = col*100+50, y = (size-row-1)*100+50, divided by 100;
+docs/field-notes.md).
 """
 
 from __future__ import annotations

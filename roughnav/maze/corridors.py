@@ -1,7 +1,7 @@
 """Corridor mazes in the paper's style: a perfect maze on the odd lattice plus extra links.
 
 The paper's mazes (DeepMind Lab's corridor mazes) differ from labmaze's default rooms joined
-by corridors (issue 15): about 61-64% of the interior free at every size, few open 2x2
+by corridors: about 61-64% of the interior free at every size, few open 2x2
 blocks, 4-6% dead ends, and a handful of loops. This generator carves a perfect maze with a
 randomized depth-first search over the cells at odd coordinates, then knocks out
 ``extra_links`` of the walls between two cells (each adds a loop) and opens ``open_spots``
@@ -16,8 +16,8 @@ import numpy as np
 from roughnav.maze.core import Maze
 from roughnav.maze.generate import check_size
 
-#: Extra links: 0.2 per lattice cell less 3 (so loops grow with size, as issue 15 measured on
-#: the paper's style); open spots per 100 lattice cells. tests/test_maze.py checks the result.
+#: Extra links: 0.2 per lattice cell less 3 (so loops grow with size, as they do in the
+#: paper's mazes); open spots per 100 lattice cells. tests/test_maze.py checks the result.
 EXTRA_LINKS_PER_CELL = 0.2
 EXTRA_LINKS_OFFSET = 3
 OPEN_SPOTS_PER_100_CELLS = 3.0

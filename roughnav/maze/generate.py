@@ -1,4 +1,4 @@
-"""Mazes from labmaze, DeepMind Lab's own random maze generator (NOTES 3)."""
+"""Mazes from labmaze, DeepMind Lab's own random maze generator."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def generate_maze(size: int, seed: int) -> Maze:
     """A labmaze maze of size x size tiles (border included), deterministic in (size, seed).
 
     labmaze's defaults are kept (up to 4 rooms joined by 1-tile corridors); its spawn and goal
-    tokens are ignored, since tasks draw starts and goals themselves (NOTES 3).
+    tokens are ignored, since tasks draw starts and goals themselves.
     """
     size = check_size(size)
     if int(seed) < 0:

@@ -1,4 +1,5 @@
-"""Shape statistics of a maze: how corridor-like it is (issue 15's comparison of styles).
+"""Shape statistics of a maze: how corridor-like it is (how the corridor style was matched to the
+paper's).
 
 - ``free_fraction``: free tiles over the interior (the border excluded);
 - ``open_share``: all-free 2x2 blocks per free tile (each block counted once, at its top-left

@@ -189,7 +189,7 @@ def oversubscription_warning(
     return (
         f"{what} on {cores} cores: {workers} worker(s) x {threads} torch "
         "threads would oversubscribe them, and oversubscribed torch threads wait on each "
-        "other (README, Executors); pass --threads 1"
+        "other; pass --threads 1"
     )
 
 

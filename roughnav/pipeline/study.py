@@ -68,22 +68,27 @@ STUDY_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
 class Strict(BaseModel):
     """Unknown keys are errors."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
 
 class PaperRef(Strict):
     """Where in the paper a study's result appears."""
 
     section: str
+    """The paper section the study reproduces (e.g. "5.2", "Appendix A")."""
     figure: str | None = None
+    """The figure it regenerates, where it has one."""
     table: str | None = None
+    """The published table it is set beside (a key of ``claims.yaml``, e.g. table_larger_mazes)."""
 
 
 class Component(Strict):
     """A named config of a learned part, with changes."""
 
     config: str
+    """The named config (e.g. quick, paper, authors, default)."""
     changes: dict[str, Any] = {}
+    """Fields changed over the named config, e.g. ``{total_steps: 6000}``."""
 
 
 class MethodEntry(Strict):
@@ -122,14 +127,18 @@ class Group(Strict):
     """Training mazes and the mazes their results are measured on."""
 
     name: str
+    """The group label in unit names, tables and figures."""
     train: MazeRefs = []
+    """The training mazes: 'SIZE:SEEDS' (e.g. 13:0-4) or 'file:PATH'."""
     evaluate: Annotated[MazeRefs, Field(min_length=1)]
+    """The mazes its methods are evaluated on."""
 
 
 class Noise(Strict):
     """One map-noise setting of the evaluation."""
 
     proportion: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    """The map-noise proportion q in [0, 1] (0: the exact map)."""
     kind: str = NoiseKind.FLIP.value
     """A built-in kind, ``module:function`` or a ``roughnav.noise`` entry point's name."""
     seed: Seed | list[Seed] = 0
@@ -159,9 +168,13 @@ class CVAEData(Strict):
     """The CVAE's random-policy data (Appendix B) and its held-out quality mazes."""
 
     views: Annotated[int, Field(gt=0)] = 22_000
+    """Views collected by random-policy episodes (the paper: 22,000)."""
     mazes: MazeRefs = ["5:0-9", "7:0-9", "9:0-9", "11:0-9", "13:0-9"]
+    """The mazes the views come from (each maze a share in proportion to its cells)."""
     held_out: MazeRefs = ["13:10-12"]
+    """Mazes the CVAE never sees, on which its patch fidelity is measured."""
     seed: Seed = 0
+    """The seed of the data collection."""
 
 
 class Evaluation(Strict):
@@ -180,9 +193,13 @@ class Evaluation(Strict):
         45,
         50,
     ]
+    """The start-goal distances (shortest path, in tiles) evaluated."""
     n_tasks: Annotated[int, Field(gt=0, le=100_000)] = 50
+    """Tasks a distance and maze."""
     budget: Annotated[int, Field(gt=0, le=1_000_000)] = 100
+    """Env steps an episode may take."""
     task_seed: Seed = 0
+    """The seed of the task sets."""
 
 
 class Execution(Strict):
@@ -200,11 +217,17 @@ class SearchParam(Strict):
     """One tuned field: a float or int range, or a list of choices."""
 
     type: Literal["float", "int", "categorical"]
+    """float, int or categorical."""
     low: float | None = None
+    """The lower end of a range."""
     high: float | None = None
+    """The upper end of a range."""
     step: float | None = None
+    """A range's step (a discretised search)."""
     log: bool = False
+    """Sample the range on a log scale."""
     choices: list[Any] | None = None
+    """The values of a categorical parameter (what a grid visits)."""
 
     @model_validator(mode="after")
     def _shape(self) -> SearchParam:
@@ -236,6 +259,7 @@ class TuneObjective(Strict):
     training (its 50 sampled one-step tasks, Appendix D); navigation: mean success at
     ``distances`` on ``mazes``."""
     distances: list[Annotated[int, Field(gt=0)]] = [1, 5, 10]
+    """The distances of the navigation objective."""
     mazes: MazeRefs = []
     """Validation mazes for navigation (default: each group's evaluation mazes)."""
 
@@ -244,15 +268,20 @@ class TuneSampler(Strict):
     """Optuna's sampler: seeded TPE by default; a grid for a list of values; random."""
 
     kind: Literal["tpe", "grid", "random"] = "tpe"
+    """Optuna's sampler: tpe, grid or random."""
     seed: Seed = 0
+    """The sampler's seed."""
 
 
 class TunePruner(Strict):
     """Optuna's pruner over the trial's intermediate one-step success."""
 
     kind: Literal["median", "threshold", "none"] = "median"
+    """median, threshold or none."""
     n_startup_trials: Annotated[int, Field(ge=0)] = 2
+    """Trials that are never pruned (median)."""
     n_warmup_steps: Annotated[int, Field(ge=0)] = 0
+    """Training steps before a trial may be pruned."""
     lower: float | None = None
     """threshold: prune when an intermediate value is below this."""
 
@@ -271,17 +300,24 @@ class Tune(Strict):
     space: dict[str, SearchParam]
     """'component.field' -> its range or choices, e.g. controller.relabel_proportion."""
     objective: TuneObjective = TuneObjective()
+    """What a trial scores."""
     direction: Literal["maximize", "minimize"] = "maximize"
+    """maximize or minimize the objective."""
     n_trials: Annotated[int, Field(gt=0)] = 8
+    """Trials to complete or prune (earlier invocations' trials count)."""
     seeds_per_trial: Annotated[int, Field(gt=0)] = 3
+    """Training seeds a trial trains; its value is their mean."""
     sampler: TuneSampler = TuneSampler()
+    """Optuna's sampler."""
     pruner: TunePruner = TunePruner()
+    """Optuna's pruner."""
     heartbeat_s: Annotated[float, Field(gt=0)] = 10.0
     """How often a running trial says it is alive."""
     grace_s: Annotated[float, Field(gt=0)] = 60.0
     """A running trial silent this long (or whose process on this host is gone) is failed
     and retried."""
     max_retry: Annotated[int, Field(ge=0)] = 3
+    """How often a failed trial is retried with the same values."""
 
     @model_validator(mode="after")
     def _space(self) -> Tune:
@@ -314,24 +350,38 @@ class Study(Strict):
     name: str
     """Names the study's folders and MLflow experiment: letters, digits, '_', '.', '-'."""
     title: str
+    """The title of the study's report and figures."""
     paper: PaperRef
+    """Where in the paper its result appears."""
     claims: list[str]
+    """The ``claims.yaml`` ids the report gives a verdict on."""
     pipeline: str = "standard"
+    """The stage graph, a file of the pipelines folder (not a path)."""
     env: Literal["discrete", "continuous"] = "discrete"
+    """discrete (tile moves) or continuous (accelerations, pybullet physics)."""
     navigator: Literal["paper", "authors"] | None = None
     """The named navigator of every planning method (a method's own ``navigator`` option
     wins): paper (delete at the first failure, a fresh map per task, z sampled per view) or
     authors (the authors' code); none: the env's defaults (the authors' counts, z as the CVAE
     config has it)."""
     groups: Annotated[list[Group], Field(min_length=1)]
+    """Training mazes and the mazes their results are measured on."""
     noise: Annotated[list[Noise], Field(min_length=1)] = [Noise()]
+    """The map-noise settings each evaluation runs under."""
     methods: Annotated[list[MethodEntry], Field(min_length=1)]
+    """The methods compared."""
     components: dict[str, Component] = {}
+    """Named configs of the learned parts: cvae, controller, her, map-planner."""
     cvae_data: CVAEData = CVAEData()
+    """The CVAE's training data."""
     seeds: Annotated[list[Seed], Field(min_length=1)] = [0]
+    """Training seeds (a statistic over seeds is over distinct trained models)."""
     evaluation: Evaluation = Evaluation()
+    """The evaluation protocol."""
     execution: Execution = Execution()
+    """How units run (threads, mid-run state writes); in no key."""
     tune: Tune | None = None
+    """An Optuna search for ``roughnav tune``."""
     navigator_options: dict[str, Any] = {}
     """Navigator settings for every planning method over the named navigator's
     (max_failures, persist_deletions, landmark_z, retry_epsilon, wall_cost); a method's options
@@ -343,6 +393,7 @@ class Study(Strict):
     """The style of the generated mazes a plain 'SIZE:SEEDS' names: labmaze's default rooms
     and corridors, or the paper's corridor mazes (``roughnav.maze.corridors``)."""
     profile: str = DEFAULT_PROFILE
+    """The profile applied (set by roughnav, not written in a file)."""
 
     @model_validator(mode="before")
     @classmethod
@@ -520,8 +571,11 @@ class StudyFile(Strict):
     """The file: a study's defaults plus its profiles."""
 
     study: dict[str, Any]
+    """The study's defaults (the keys of a study, below)."""
     default_profile: str = DEFAULT_PROFILE
+    """The profile a run takes without --profile."""
     profiles: dict[str, dict[str, Any]] = {}
+    """Profiles, each deep-merged over the defaults (dicts merge; lists and values replace)."""
 
     @model_validator(mode="after")
     def _default_exists(self) -> StudyFile:

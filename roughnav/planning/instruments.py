@@ -113,8 +113,8 @@ class ScriptedController:
     is adjacent (staying put), otherwise it takes another open move fixed per edge by the seed.
     A goal it cannot recognise (a fake corridor's blank view) is treated the same way. Inside
     the goal's tile (the continuous env, which counts a landmark reached within a radius of
-    the tile centre) it accelerates towards the centre; before session 28 it pushed north
-    there, and so crossed about half of a corridor maze's edges under momentum.
+    the tile centre) it accelerates towards the centre (pushing on in its last direction
+    there would carry it past the centre under momentum and fail about half of the edges).
     """
 
     def __init__(

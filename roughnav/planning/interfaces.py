@@ -64,7 +64,7 @@ class CellController(Protocol):
     """An instrument that acts on true cells: the robot's tile and the tile it is sent to.
 
     The navigator hands it the cells instead of asking it to recognise them in panoramas
-    (under one wall theme, places alias: README, "Simulator")."""
+    (under one wall theme, places alias: docs/findings.md)."""
 
     def act_from_cells(
         self,

@@ -3,7 +3,7 @@
 An episode is written as a Python generator that reads top to bottom like Algorithm 1. Each
 time it needs the controller it yields a request (an action, or a reach probability) and is
 sent the answer. ``run_lockstep`` drives many such episodes at once and batches their requests
-into one controller call, so a learned controller's forward pass is batched (NOTES 3).
+into one controller call, so a learned controller's forward pass is batched.
 
 Planners:
 - ``dynamic`` (our-dyna-map): replan with Dijkstra at every landmark; a failed landmark sends the
@@ -16,11 +16,12 @@ Planners:
 
 Every env step counts against the budget, the way back after a failure included.
 
-Named navigators (``NAVIGATOR_PROFILES``, issue 15):
+Named navigators (``NAVIGATOR_PROFILES``):
 - ``paper``: as the text says (Section 4.3, Algorithm 1): an edge is deleted at its first
   failure, the map is built fresh from the rough map for each task, and every landmark
   request samples a fresh z for each generated view.
-- ``authors``: the authors' code (NOTES 1): deleted after more than 10 failures (3 in the
+- ``authors``: the authors' code (docs/field-notes.md): deleted after more than 10 failures (3 in
+  the
   continuous env), failures and deletions kept across the tasks of a block, a fresh z per
   view.
 Each setting is also a method option (``wall_cost``, beyond the paper, lets the map try the
@@ -111,7 +112,7 @@ NAVIGATOR_PROFILES: dict[str, dict[str, Any]] = {
 
 @dataclass(frozen=True)
 class NavigatorConfig:
-    """Settings of the navigator (defaults: the authors' tile variant, NOTES 1)."""
+    """Settings of the navigator (defaults: the authors' tile variant, docs/field-notes.md)."""
 
     planner: Planner = Planner.DYNAMIC
     """dynamic (our-dyna-map), open-loop (our-2d-map) or none (our-no-map)."""

@@ -1,4 +1,4 @@
-"""A landmark generator that retrieves real views instead of decoding them (issue 15, beyond
+"""A landmark generator that retrieves real views instead of decoding them (beyond
 the paper).
 
 ``RetrievalGenerator`` imagines the panorama at a landmark by looking the landmark's rough-map

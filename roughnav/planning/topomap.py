@@ -4,9 +4,9 @@ Nodes are the cells the rough map shows free, each with its 3x3 local patch. Dir
 join 4-neighbours and start optimistic in both directions. Shortest paths use Dijkstra from
 scipy.sparse.csgraph and the map proposes only the next landmark. A traversal that fails more
 than ``max_failures`` times deletes its edge (the authors' code: more than 10 failures for
-tiles, more than 3 for continuous control; NOTES 1).
+tiles, more than 3 for continuous control; docs/field-notes.md).
 
-With ``wall_cost`` set (BEYOND THE PAPER, issue 15), the cells the rough map shows as walls
+With ``wall_cost`` set (BEYOND THE PAPER), the cells the rough map shows as walls
 (inside the border) are nodes too: entering one costs ``wall_cost`` instead of 1, so Dijkstra
 tries a believed wall only where it saves more than that detour, or where the free cells have
 no route left. A believed wall gets one try: an edge into one is deleted at its first failure.
@@ -26,7 +26,8 @@ from scipy.sparse.csgraph import dijkstra
 from roughnav.maze.core import MOVES, Cell
 from roughnav.roughmap import FREE, RoughMap
 
-#: Authors' code defaults (NOTES 1): edges go after more than this many failed traversals.
+#: Authors' code defaults (docs/field-notes.md): edges go after more than this many failed
+#: traversals.
 TILE_MAX_FAILURES = 10
 CONTINUOUS_MAX_FAILURES = 3
 

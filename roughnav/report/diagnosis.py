@@ -1,4 +1,4 @@
-"""The diagnosis as figures and Markdown: ``roughnav diagnose`` (issue 15)."""
+"""The diagnosis as figures and Markdown: ``roughnav diagnose``."""
 
 from __future__ import annotations
 

@@ -29,7 +29,7 @@ from roughnav.report.intervals import (
 from roughnav.storage import atomic_write_text
 
 SERIES = ("method", "noise", "noise_kind", "group")
-#: Profiles whose methods go beyond the paper (issue 15): their reports say so at the top.
+#: Profiles whose methods go beyond the paper: their reports say so at the top.
 BEYOND_PAPER = {"improved"}
 BEYOND_PAPER_NOTE = (
     "Beyond the paper: the {profile} profile adds roughnav's levers (map-noise augmented "

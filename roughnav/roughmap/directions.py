@@ -1,7 +1,8 @@
 """The 8 view directions, in the one order used everywhere in roughnav.
 
 Order: E, NE, N, NW, W, SW, S, SE, i.e. yaw 0, 45, ..., 315 degrees counter-clockwise from east,
-which is the panorama order of the authors' code (NOTES 1). The CVAE's direction one-hot uses
+which is the panorama order of the authors' code (docs/field-notes.md). The CVAE's direction
+one-hot uses
 this same order (the authors' CVAE used [NW, N, NE, W, E, SW, S, SE]; we do not).
 """
 

@@ -155,7 +155,7 @@ NOISE_FUNCTIONS: dict[str, NoiseFn] = {
 
 def noisy_patches(patches: np.ndarray, p: float, rng: np.random.Generator) -> np.ndarray:
     """Flattened 3x3 patches with each entry flipped with probability p (map-noise
-    augmentation, issue 15): the flip kind at proportion q gets a patch entry wrong with
+    augmentation): the flip kind at proportion q gets a patch entry wrong with
     probability q / 2, so p = 0.05 mirrors flip 0.1."""
     p = check_proportion(p)
     patches = np.asarray(patches)

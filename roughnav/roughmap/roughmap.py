@@ -1,7 +1,7 @@
 """The rough 2-D map: a binary occupancy grid and the 3x3 local patch of every cell.
 
 Convention: 1 = occupied (wall), 0 = free, as the paper states (its authors' code used
-1 = free; NOTES 1). Outside the grid counts as occupied.
+1 = free; docs/field-notes.md). Outside the grid counts as occupied.
 """
 
 from __future__ import annotations

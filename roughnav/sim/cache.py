@@ -1,7 +1,7 @@
 """Per-maze panorama cache: every free cell's panorama rendered once, in memory and on disk.
 
 In the discrete env every observation is one of the maze's cell panoramas, so rendering them
-all once (about 0.3 s for a 21x21 maze) replaces a render per step (NOTES 3). The disk cache
+all once (about 0.3 s for a 21x21 maze) replaces a render per step. The disk cache
 is keyed by the maze's content hash, its texture seed and the render settings, and each file
 is written atomically, so concurrent processes can share one cache directory.
 """

@@ -1,6 +1,6 @@
 """The whole maze as one textured triangle mesh (pure geometry, no pybullet).
 
-One mesh with a texture atlas renders about twice as fast as one body per wall (NOTES 3).
+One mesh with a texture atlas renders about twice as fast as one body per wall.
 Only wall faces that border a free cell are built, each facing into that cell, each with a
 texture (one theme for every maze by default, or drawn from the maze's texture seed per maze
 or per face); every free cell gets a floor quad.

@@ -1,8 +1,8 @@
 """Continuous-control physics: a sphere in the maze, pushed by acceleration actions.
 
 Its own pybullet client holds the walls' collision boxes and the sphere, and nothing that is
-rendered; rendering happens in a PanoramaRenderer's separate client (NOTES 3: about 2.5x faster
-than rendering in the physics client). Gravity is off and the sphere is kept in its plane.
+rendered; rendering happens in a PanoramaRenderer's separate client (a client renders
+slower with bodies it does not draw). Gravity is off and the sphere is kept in its plane.
 """
 
 from __future__ import annotations
@@ -65,9 +65,8 @@ class MazePhysics:
         p.setTimeStep(s.time_step, physicsClientId=cid)
         boxes = wall_boxes(maze)
         # pybullet keeps only the first 16 children of a compound shape (a longer array is cut
-        # without a word: before session 27 chunks of 64 left every wall run after the 16th
-        # without collision, so in a 13x13 maze the sphere went through the lower walls), so
-        # walls go in chunks of 16 static bodies.
+        # without a word, leaving every wall run after the 16th without collision), so walls
+        # go in chunks of 16 static bodies.
         for start in range(0, len(boxes), COMPOUND_CHILDREN):
             chunk = boxes[start : start + COMPOUND_CHILDREN]
             shape = p.createCollisionShapeArray(

@@ -1,7 +1,7 @@
 """First-person panoramas of a maze, drawn by pybullet's CPU ("tiny") renderer.
 
 Each renderer owns a DIRECT pybullet client that holds only the maze mesh: every body in a
-client costs time per image even when out of view (NOTES 3), so physics lives elsewhere.
+client costs time per image even when out of view, so physics lives elsewhere.
 """
 
 from __future__ import annotations

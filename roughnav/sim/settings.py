@@ -33,7 +33,7 @@ class RenderSettings:
     """'theme': one wall and one floor texture in every maze, as a DeepMind Lab level's theme
     (the default; the CVAE can then draw a landmark's view as it is); 'per-maze': one wall
     texture a maze, drawn from its texture seed; 'per-face': a texture drawn for every wall
-    face (roughnav's world before session 10: nearly unique views, unpredictable from a map)."""
+    face (nearly unique views, unpredictable from a map; docs/findings.md)."""
     near: float = 0.01
     """Near clipping plane, in tiles."""
     far: float = 40.0
@@ -45,7 +45,8 @@ class RenderSettings:
     light_diffuse: float = 0.45
     """Diffuse light coefficient."""
     yaw_offset_rad: float = 1e-3
-    """Yaw offset that keeps mesh vertices off the camera plane (the renderer bug in NOTES 3)."""
+    """Yaw offset that keeps mesh vertices off the camera plane (pybullet's tiny renderer drops
+    triangles whose vertices lie on it)."""
     eye_offset: float = 1e-3
     """Eye offset in tiles, for the same bug."""
 

@@ -2,7 +2,7 @@
 
 Default store: ``sqlite:///WORKSPACE/mlflow.db`` with artifacts under ``WORKSPACE/mlartifacts``
 (created by the parent process before any fan-out: two processes creating a fresh database at
-once crash, NOTES 3). ``MLFLOW_TRACKING_URI`` points the same commands at a shared server.
+once crash). ``MLFLOW_TRACKING_URI`` points the same commands at a shared server.
 Reports read results back from here, not from process memory.
 """
 

@@ -1,4 +1,5 @@
-"""Map Planner (Huang, Liu and Su, NeurIPS 2019) in PyTorch, after its authors' code (NOTES 2)."""
+"""Map Planner (Huang, Liu and Su, NeurIPS 2019) in PyTorch, after its authors' code
+(docs/field-notes.md)."""
 
 from roughnav.baselines.mapplanner.config import (
     MAP_PLANNER_CONFIGS,

@@ -1,4 +1,5 @@
-"""Map Planner's settings: the UVFA trained with HER and the landmark planner (NOTES 2)."""
+"""Map Planner's settings: the UVFA trained with HER and the landmark planner
+(docs/field-notes.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Map Planner's landmark graph and planner (Huang, Liu and Su 2019; NOTES 2), in numpy.
+"""Map Planner's landmark graph and planner (Huang, Liu and Su 2019; docs/field-notes.md), in numpy.
 
 Everything here takes a distance table or a distance function, so it can be checked against a
 hand-built one: landmarks by farthest-point sampling, edge weights read from the value, edges

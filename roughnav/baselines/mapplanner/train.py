@@ -1,4 +1,5 @@
-"""Training Map Planner's UVFA with HER on true states (NOTES 2), discrete or continuous.
+"""Training Map Planner's UVFA with HER on true states (docs/field-notes.md), discrete or
+continuous.
 
 Episodes start and aim anywhere in the maze, epsilon-greedy on Q. Replay keeps whole
 episodes; a sampled transition's goal is, with proportion k/(k+1), a state achieved later in

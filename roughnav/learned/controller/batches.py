@@ -1,4 +1,4 @@
-"""The speed machinery of a controller update, behind one small interface (NOTES 3).
+"""The speed machinery of a controller update, behind one small interface.
 
 A batch names its panoramas by key instead of carrying pixels: (maze, cell, slot), where slot
 -1 (``TRUE_VIEW``) is the cell's rendered panorama, k >= 0 is entry k of the cell's pool of

@@ -51,11 +51,11 @@ class ControllerConfig:
     relabel_proportion: float = 0.5
     """Proportion p of sampled goals replaced by a generated panorama of the goal's patch."""
     pool_noise: float = 0.0
-    """Relabel pool from noisy patches (issue 15, beyond the paper): each patch entry is
+    """Relabel pool from noisy patches (beyond the paper): each patch entry is
     flipped with this probability before the CVAE generates the pool (0 = exact patches)."""
     pool_source: str = "cvae"
     """Where relabel goals come from: cvae (the paper: the CVAE decodes each cell's patch) or
-    retrieval (issue 15, beyond the paper: the true view of another maze's cell whose rough-map
+    retrieval (beyond the paper: the true view of another maze's cell whose rough-map
     window matches, as ``landmarks: retrieval`` draws them when navigating), so the controller
     and its reach head train on the kind of goal image they are later given."""
     pool_retrieval_radius: int = 2
@@ -63,7 +63,7 @@ class ControllerConfig:
     pool_retrieval_temperature: float = 2.0
     """pool_source retrieval: draw temperature (as the improved profiles' landmarks)."""
     hindsight: float = 0.0
-    """Hindsight relabelling (issue 15, beyond the paper; discrete env): this proportion of
+    """Hindsight relabelling (beyond the paper; discrete env): this proportion of
     sampled transitions gets the cell the move reached as its goal (0 = the paper)."""
     pool_size: int = 4
     """Generated panoramas kept per cell for relabelling."""
@@ -116,7 +116,7 @@ CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
     # Appendix D: 1M steps, update every 10, soft target tau 0.05, memory 100K, gamma 0.99,
     # batch 128, Adam 1e-4.
     "paper": ControllerConfig(),
-    # NOTES 1: what the authors' code ran.
+    # What the authors' code ran (docs/field-notes.md).
     "authors": ControllerConfig(
         lr=1e-3,
         batch_size=64,
@@ -128,7 +128,7 @@ CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
         eps_fraction=0.5,
         eval_every=2_500,
     ),
-    # roughnav's CPU profile (NOTES 3 feasibility run): short local episodes, lr 1e-3, hard
+    # roughnav's CPU profile: short local episodes, lr 1e-3, hard
     # target every 250 updates, 2 env steps an update; about 10 minutes on 2 cores. (Measured:
     # one-step success 1.0 by 3,000 steps on a 13x13 maze, with or without the reach head.)
     "quick": ControllerConfig(

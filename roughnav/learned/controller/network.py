@@ -3,9 +3,9 @@
 One ViewEncoder is shared over the 8 views of the observation and of the goal (512 features a
 view, 4096 a panorama). State and goal features are concatenated (8192) -> FC 1024 -> 4
 Q-values. The ``pred`` variant adds a head 8192 -> 1024 -> 2 predicting that the observation
-is the goal (the authors' code, NOTES 1).
+is the goal (the authors' code, docs/field-notes.md).
 
-Speed (NOTES 3): the encoder runs channels_last, under bf16 autocast where the CPU has native
+Speed: the encoder runs channels_last, under bf16 autocast where the CPU has native
 bf16 (``precision``, chosen by ``roughnav.learned.precision``); callers encode each distinct
 panorama once and index the features (``encode``, then ``q_values``). Each head's first
 layer acts on [observation, goal] and is kept as two weights (``PairLinear``), so a panorama is

@@ -3,7 +3,7 @@
 Discrete env (``IndexReplay``): every observation is one of a maze's cached panoramas, so a
 transition is a handful of integers: maze, cell, action, next cell, goal cell. That is about
 40 bytes a transition where SB3's Dict buffer holds two observations and two goals in pixels
-(~147 KB; NOTES 3). Goal relabelling happens at sampling time.
+(about 147 KB). Goal relabelling happens at sampling time.
 
 Continuous env (``PixelReplay``): observations are rendered at arbitrary positions, so pixels
 are stored, uint8, each frame once: a transition points at its frame and the next frame.

@@ -1,4 +1,4 @@
-"""Generator quality: held-out reconstruction error and patch fidelity (issue 4).
+"""Generator quality: held-out reconstruction error and patch fidelity .
 
 Patch fidelity: generate the panorama of every cell of a held-out maze from its 3x3 patch; it
 counts when its nearest true panorama (L2) among all cells of that maze has the same patch.

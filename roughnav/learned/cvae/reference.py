@@ -2,7 +2,8 @@
 
 It returns the mean training view of each (patch, direction); a patch never seen in training
 falls back to the mean view of that direction. It serves the same interface as the CVAE.
-Measured in NOTES 3: patch fidelity 0.85 (chance 0.04), where the paper's CVAE reached 0.12.
+It reaches a high patch fidelity where the paper's CVAE, trained as specified at CPU scale,
+stays near chance (docs/findings.md).
 """
 
 from __future__ import annotations

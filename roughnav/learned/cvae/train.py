@@ -2,11 +2,12 @@
 
 Named configs (``CVAE_CONFIGS``):
 - ``paper``: the paper's table and Appendix B: Adam lr 1e-4, batch 8, 100 epochs, plain ELBO.
-- ``authors``: what the authors' code ran (NOTES 1): BatchNorm in the encoder, Adam lr 1e-3 with
+- ``authors``: what the authors' code ran (docs/field-notes.md): BatchNorm in the encoder, Adam lr
+  1e-3 with
   weight decay 5e-4, batch 8, 10 epochs, KL weight = the epoch index (their warm-up bug).
 - ``default``: roughnav's: conditions fed into every decoder layer and a strong KL weight, so
-  the geometry cannot hide in z and the decoder must read the patch (NOTES 3 measured the paper's
-  CVAE ignoring its conditions); generation decodes at z = 0.
+  the geometry cannot hide in z and the decoder must read the patch (the paper's CVAE,
+  trained as specified, ignores its conditions at CPU scale); generation decodes at z = 0.
 """
 
 from __future__ import annotations
@@ -56,9 +57,9 @@ class CVAEConfig:
     """Generate at z = 0 (the prior's mean) instead of z ~ N(0, I)."""
     mean_weight: float = 0.0
     """Weight of a regression term: the decoder at z = 0 fits the view (BCE), which makes
-    decode(0, c) the conditional mean of the views given c (NOTES 3's lead; 0 = the paper)."""
+    decode(0, c) the conditional mean of the views given c (0 = the paper)."""
     patch_noise: float = 0.0
-    """Map-noise augmentation (issue 15, beyond the paper): each entry of a training pair's
+    """Map-noise augmentation (beyond the paper): each entry of a training pair's
     patch is flipped with this probability, so the CVAE learns the true view from a noisy
     patch (0.05 mirrors the flip noise at 0.1; 0 = the paper)."""
     max_updates: int | None = None
