@@ -158,6 +158,9 @@ def study_page(path: Path, images: list[tuple[Path, str]]) -> str:
         lines += [f"- **`{claim_id}`**: {text}"]
         if rule is not None and rule.__doc__:
             lines += [f"    *Rule:* {' '.join(rule.__doc__.split())}"]
+    table = paper.get("table")
+    if table:
+        lines += ["", *published_table(table)]
     lines += ["", "## Profiles", ""]
     lines += [
         "| profile | units (by stage) | training seeds | title |",
@@ -207,6 +210,30 @@ def study_page(path: Path, images: list[tuple[Path, str]]) -> str:
             "",
         ]
     return "\n".join(lines)
+
+
+def published_table(name: str) -> list[str]:
+    """A published table of ``claims.yaml`` (mean success %, standard error), as Markdown."""
+    from roughnav.claims import paper_claims
+
+    table = paper_claims()[name]
+    distances = table["distances"]
+    lines = [
+        "## Published",
+        "",
+        f"The paper's table ({table.get('method', '')}; trained on {table.get('trained_on', '')},"
+        f" tested on {table.get('tested_on', '')}): success % (standard error).",
+        "",
+        "| size | " + " | ".join(f"d={d}" for d in distances) + " |",
+        "| --- |" + " --- |" * len(distances),
+    ]
+    for size, row in table["rows"].items():
+        cells = [f"{m} ({e})" for m, e in zip(row["mean"], row["stderr"], strict=True)]
+        lines.append(f"| {size}x{size} | " + " | ".join(cells) + " |")
+    bands = table.get("summary") or {}
+    if bands:
+        lines += ["", "Bands as printed: " + "; ".join(f"{k}: {v}" for k, v in bands.items()) + "."]
+    return lines
 
 
 def studies_index() -> str:

@@ -595,8 +595,13 @@ def test_the_report_lists_every_file_it_writes_and_says_smoke_numbers_mean_nothi
     out = tmp_path / "listed"
     capsys.readouterr()
     assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
-    listed = {line.removeprefix("wrote ") for line in capsys.readouterr().out.splitlines()}
-    assert {str(p) for p in out.iterdir()} <= listed and str(out / "faults-seeds.csv") in listed
+    lines = capsys.readouterr().out.splitlines()
+    listed = {line.removeprefix("wrote ") for line in lines if line.startswith("wrote ")}
+    on_disk = {str(p) for p in out.rglob("*") if p.is_file()}
+    assert on_disk == listed and str(out / "faults-seeds.csv") in listed
+    assert (
+        str(out / "data" / "export.json") in listed and str(out / "faults-verdicts.json") in listed
+    )
     assert text.splitlines()[2].startswith("**Smoke profile: tiny budgets")
 
 

@@ -1387,10 +1387,14 @@ def test_the_html_report_and_the_index_of_every_study(finished, tmp_path, capsys
     args = ["report", "--all", "--workspace", str(workspace.root), "--out", str(tmp_path / "all")]
     assert main(args) == 0
     index = (tmp_path / "all" / "index.html").read_text()
-    assert 'href="tiny/index.html"' in index
-    assert (tmp_path / "all" / "tiny" / "index.html").is_file()
+    assert 'href="tiny/smoke/index.html"' in index  # a report per study and profile
+    assert (tmp_path / "all" / "tiny" / "smoke" / "index.html").is_file()
+    assert (tmp_path / "all" / "tiny" / "smoke" / "data" / "export.json").is_file()
+    assert "| [tiny](tiny/smoke/tiny-success.md) | smoke |" in (
+        (tmp_path / "all" / "README.md").read_text()
+    )
     assert main(["report", "--workspace", str(workspace.root)]) == 2
-    assert "give a study NAME or --all" in capsys.readouterr().err
+    assert "give a study NAME, --from DIR or --all" in capsys.readouterr().err
 
 
 def test_maze_style_paper_names_every_generated_maze_of_the_study_in_that_style(tmp_path):
