@@ -269,8 +269,8 @@ def test_a_crash_inside_the_run_ends_the_invocation_failed(ran, monkeypatch):
         raise RuntimeError("the harness broke")
 
     monkeypatch.setattr(runner, "_depths", broken)
-    with pytest.raises(RuntimeError):
-        run_study(resolve_study(path), PIPELINE, Workspace(workspace))
+    with pytest.raises(RuntimeError):  # the report forced: not a rerun of a tracked invocation
+        run_study(resolve_study(path), PIPELINE, Workspace(workspace), force=("report",))
     uri = tracking_uri(workspace)
     experiment = _client(uri).get_experiment_by_name("faults").experiment_id
     newest = _client(uri).search_runs(

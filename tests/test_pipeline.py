@@ -252,8 +252,23 @@ def test_bad_profiles_and_yaml(tmp_path, capsys):
 def test_tiny_study_runs_and_a_rerun_computes_nothing(finished):
     path, workspace, summary = finished
     assert summary.count("computed") == 9 and not summary.failed
+    from roughnav.tracking import _client, latest_parent_run, tracking_uri
+
+    client = _client(tracking_uri(workspace.root))
+    experiment = client.get_experiment_by_name("tiny").experiment_id
+    before = len(client.search_runs([experiment]))
     again = run_study(resolve_study(path), PIPELINE, workspace)
     assert again.count("computed") == 0 and again.count("cached") == 9
+    # Every unit stored and tracked already: the rerun adds no runs, and names the invocation
+    # that holds them (the newest complete one).
+    assert again.reused_invocation and len(client.search_runs([experiment])) == before
+    assert (
+        again.parent_run_id == latest_parent_run(tracking_uri(workspace.root), "tiny").info.run_id
+    )
+    # Once a unit must be computed again, the rerun is a new invocation with every unit's run.
+    forced = run_study(resolve_study(path), PIPELINE, workspace, force=("report",))
+    assert not forced.reused_invocation and forced.parent_run_id != again.parent_run_id
+    assert len(client.search_runs([experiment])) == before + 1 + 9
 
 
 def test_force_recomputes_a_stage_and_its_consumers(finished):
@@ -1319,8 +1334,9 @@ def test_status_says_why_a_unit_is_pending_and_cached_runs_keep_their_commit(
     )
     run_study(resolve_study(path), PIPELINE, ws)
     monkeypatch.setattr(runner, "invocation_provenance", real)
-    second = run_study(resolve_study(path), PIPELINE, ws)  # everything cached
-    assert set(second.statuses.values()) == {"cached"}
+    # A new invocation (the report forced) logs the cached units with their own commit.
+    second = run_study(resolve_study(path), PIPELINE, ws, force=("report",))
+    assert {s for n, s in second.statuses.items() if n != "report/tiny"} == {"cached"}
     uri = tracking_uri(ws.root)
     from mlflow.tracking import MlflowClient
 

@@ -190,6 +190,7 @@ def run(
                     "units": counts,
                     "failed": summary.errors,
                     "parent_run_id": summary.parent_run_id,
+                    "reused_invocation": summary.reused_invocation,
                     "seconds": round(summary.seconds, 1),
                     "workspace": str(ws.root),
                 }
@@ -201,6 +202,12 @@ def run(
             + ", ".join(f"{v} {k}" for k, v in counts.items())
             + f" in {summary.seconds:.0f} s; workspace {ws.root}"
         )
+        if summary.reused_invocation:
+            typer.echo(
+                f"every unit was stored and tracked already: invocation "
+                f"{summary.parent_run_id[:12]} is current (no new MLflow runs; --force report "
+                "records a new one)"
+            )
         for unit, error in summary.errors.items():
             last = error.strip().splitlines()[-1] if error else ""
             typer.echo(f"{summary.statuses[unit]}: {unit}: {last}")

@@ -45,6 +45,9 @@ class RunSummary:
     """unit name -> why a stored unit could not be logged to MLflow (a rerun logs it)."""
     parent_run_id: str | None = None
     seconds: float = 0.0
+    reused_invocation: bool = False
+    """True when every unit was stored and already tracked by ``parent_run_id``, the study's
+    newest complete invocation, so this one opened no runs."""
 
     def count(self, status: str) -> int:
         """Units with a status."""
@@ -248,6 +251,17 @@ def run_study(
             _discard(workspace, unit)
     provenance = invocation_provenance()
     own_tracking = tracking is None and track
+    current = _current_invocation(study, workspace, units, narrowed) if own_tracking else None
+    if current is not None:  # every unit stored and already tracked: nothing new to record
+        summary = RunSummary(parent_run_id=current, reused_invocation=True)
+        for i, unit in enumerate(units):
+            summary.statuses[unit.name] = "cached"
+            if on_event is not None:
+                on_event("cached", unit, i + 1, len(units), {})
+        if record:
+            _write_record(workspace, study, summary, units, "complete")
+        workspace.sweep()  # what a killed run's dying workers left meanwhile
+        return summary
     own_pool = pool is None
     pool, closer, slots = make_executor(executor, workers, address) if pool is None else pool
     if own_tracking:
@@ -458,6 +472,47 @@ def check_writable(workspace: Workspace) -> None:
             f"workspace {workspace.root} is not writable ({reason}): pass --workspace with a "
             "folder you can write, or set ROUGHNAV_WORKSPACE"
         ) from None
+
+
+def _current_invocation(
+    study: Study, workspace: Workspace, units: list[Unit], narrowed: str | None
+) -> str | None:
+    """The tracked invocation a rerun would only repeat, or None.
+
+    That is the study's newest invocation of this profile when it ended complete, ran these
+    very units (names and keys, narrowed the same way), and every unit is stored and passes
+    its check now: a fully cached rerun then adds no runs to MLflow, and its report is that
+    invocation's."""
+    from roughnav.tracking import (
+        _sqlite_path,
+        invocation_units,
+        latest_parent_run,
+        outcome_of,
+        tracking_uri,
+    )
+
+    uri = tracking_uri(workspace.root)
+    path = _sqlite_path(uri)
+    if path is not None and not path.is_file():
+        return None
+    for unit in units:
+        manifest = workspace.manifest(unit)
+        if manifest is None or not inputs_match(manifest, list(unit.inputs)):
+            return None
+    try:
+        parent = latest_parent_run(uri, study.name, study.profile)
+        if parent is None or outcome_of(parent) != "complete":
+            return None
+        if parent.data.tags.get("narrowed") != narrowed:
+            return None
+        expected, _ = invocation_units(uri, parent.info.run_id)
+    except Exception:  # noqa: BLE001 - an unreadable store: run as usual, which names it
+        return None
+    mine = [{"name": u.name, "stage": u.stage, "key": u.key} for u in units]
+    by_name = lambda rows: sorted(rows, key=lambda r: r["name"])  # noqa: E731
+    if expected is None or by_name(expected) != by_name(mine):
+        return None
+    return parent.info.run_id
 
 
 def _start_tracking(
