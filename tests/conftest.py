@@ -8,6 +8,9 @@ import shutil
 import tempfile
 
 import pytest
+from helpers import PIPELINE, TINY, write_study
+
+from roughnav.pipeline import Workspace, resolve_study, run_study
 
 # Under pytest-xdist (`make test` runs `-n auto --dist worksteal`) each worker is pinned to its
 # own share of the cores (one core each on 2 cores) before torch is imported: its torch threads,
@@ -33,3 +36,13 @@ atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
 def cache_root() -> str:
     """The cache directory the test session shares."""
     return _CACHE
+
+
+@pytest.fixture(scope="session")
+def finished(tmp_path_factory):
+    """A finished tiny study: (study file, workspace, first summary)."""
+    folder = tmp_path_factory.mktemp("tiny")
+    path = write_study(folder, TINY)
+    workspace = Workspace(folder / "ws")
+    summary = run_study(resolve_study(path), PIPELINE, workspace)
+    return path, workspace, summary

@@ -307,17 +307,6 @@ def test_soft_update_moves_the_target_by_tau_and_hard_update_copies():
         assert torch.equal(a, b)
 
 
-def test_the_training_bench_trains_our_side_as_the_config_does():
-    from roughnav.bench.train import RELABEL, ours_stepper
-
-    steps, info = ours_stepper(7, "quick", "float32")
-    # Relabelled goals in the configured proportion, from the generated pool.
-    assert info["relabelled_fraction_of_goals"] == pytest.approx(RELABEL, abs=0.03)
-    assert info["replay_bytes_per_transition"] == 20
-    assert info["encoder_work_ratio"] > 1
-    steps(2)  # the real update runs
-
-
 def test_train_controller_without_a_cvae_says_it_trains_with_p_zero(tmp_path, capsys):
     from roughnav.cli import main
 

@@ -14,30 +14,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from helpers import PIPELINE, ROOT, UNTRAINED, study_copy, write_study
 
 from roughnav.cli import main
-from roughnav.pipeline import Workspace, expand, load_pipeline, resolve_study, run_study
+from roughnav.pipeline import Workspace, expand, resolve_study, run_study
 from roughnav.storage import atomic_write_text
-
-ROOT = Path(__file__).resolve().parents[1]
-PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
-
-#: A study of untrained methods: a run takes seconds, and every fault below is its own.
-QUICK = {
-    "study": {
-        "name": "faults",
-        "title": "faults",
-        "paper": {"section": "5.1"},
-        "claims": ["seen-random"],
-        "groups": [{"name": "g5", "evaluate": ["5:0", "5:1"]}],
-        "methods": [{"name": "random"}, {"name": "scripted"}],
-        "seeds": [0, 1],
-        "evaluation": {"distances": [1, 2], "n_tasks": 4, "budget": 10},
-        "execution": {"threads": 1},
-    },
-    "default_profile": "smoke",
-    "profiles": {"smoke": {}},
-}
 
 #: A plug-in method that fails while its flag file exists: a transient fault.
 FLAKY = textwrap.dedent(
@@ -64,15 +45,11 @@ FLAKY = textwrap.dedent(
 
 
 def study_doc(**changes) -> dict:
-    doc = json.loads(json.dumps(QUICK))
-    doc["study"].update(changes)
-    return doc
+    return study_copy(UNTRAINED, **changes)
 
 
 def write(folder: Path, doc: dict) -> Path:
-    path = folder / "faults.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
+    return write_study(folder, doc, "faults.yaml")
 
 
 def cli(*args: str, env: dict | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -97,7 +74,7 @@ def report_text(folder: Path) -> str:
 @pytest.fixture()
 def ran(tmp_path):
     """A finished run of the quick study: (study file, workspace, its report's Markdown)."""
-    path = write(tmp_path, QUICK)
+    path = write(tmp_path, UNTRAINED)
     workspace = tmp_path / "ws"
     assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
     assert (
@@ -231,7 +208,7 @@ def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_unint
     assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
     out = tmp_path / "whole"
     assert main(["report", str(path), "--workspace", str(workspace), "--out", str(out)]) == 0
-    narrowed = write(tmp_path, QUICK)
+    narrowed = write(tmp_path, UNTRAINED)
     assert main(["study", "run", str(narrowed), "--workspace", str(workspace), "-q"]) == 0
     assert main(["report", str(narrowed), "--workspace", str(workspace), "--out", str(out)]) == 0
     assert report_text(out) == uninterrupted
@@ -319,7 +296,7 @@ def test_gc_removes_a_unit_folder_whose_manifest_is_unreadable(ran, capsys):
 
 # -- 5. a workspace or tracking store that cannot be used -----------------------------------------
 def test_an_unwritable_workspace_is_one_line(tmp_path, capsys):
-    path = write(tmp_path, QUICK)
+    path = write(tmp_path, UNTRAINED)
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     assert main(["study", "run", str(path), "--workspace", str(blocker / "ws")]) == 2
@@ -344,7 +321,7 @@ def test_a_read_only_workspace_is_one_line(ran, capsys):
 
 
 def test_an_unreachable_tracking_server_is_one_line_within_seconds(tmp_path):
-    path = write(tmp_path, QUICK)
+    path = write(tmp_path, UNTRAINED)
     start = time.perf_counter()
     done = cli(
         "study",
@@ -366,7 +343,7 @@ def test_a_unit_whose_tracking_fails_stays_stored_and_is_not_failed(tmp_path, mo
     from roughnav.pipeline.worker import execute, unit_payload
 
     monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
-    study = resolve_study(write(tmp_path, QUICK))
+    study = resolve_study(write(tmp_path, UNTRAINED))
     unit = next(u for u in expand(study, PIPELINE) if u.stage == "evaluate")
     workspace = Workspace(tmp_path / "ws")
     job = {
@@ -578,7 +555,7 @@ def test_the_appendix_a_table_gives_each_method_its_own_rows(tmp_path):
 
 # -- what a user meets around a run --------------------------------------------------------------
 def test_errors_that_stop_a_command_create_nothing(tmp_path, capsys):
-    path = write(tmp_path, QUICK)
+    path = write(tmp_path, UNTRAINED)
     ws = tmp_path / "ws"
     assert main(["study", "run", str(path), "--executor", "ray", "--workspace", str(ws)]) == 2
     assert "unknown executor 'ray': use one of local, dask" in capsys.readouterr().err

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from roughnav.bench.bits import sampling_generator, short_controller_config
 from roughnav.errors import RoughnavError
 from roughnav.learned.controller import train_controller, with_changes
 from roughnav.learned.controller.resume import Resume
@@ -32,12 +31,40 @@ class Interrupted(Exception):
 
 
 def _config(**changes):
-    base = dict(relabel_proportion=0.5, hindsight=0.5)
-    return short_controller_config(**{**base, **changes})
+    """The quick controller cut to 150 steps on tiny batches, relabelling and hindsight on."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
+
+    base = dict(
+        total_steps=150,
+        learning_starts=40,
+        batch_size=8,
+        update_every=2,
+        target_period=30,
+        pool_refresh=50,
+        pool_size=2,
+        eval_every=50,
+        eval_tasks=6,
+        episode_length=5,
+        switch_every=3,
+        pred=True,
+        precision="float32",
+        relabel_proportion=0.5,
+        hindsight=0.5,
+    )
+    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
 
 
 def _generator():
-    return sampling_generator()
+    """An untrained CVAE generator, seeded, that samples z for each landmark (pools differ)."""
+    from dataclasses import replace
+
+    import torch
+
+    from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
+
+    torch.manual_seed(0)
+    cvae = replace(CVAE_CONFIGS["default"], decode_at_zero=False)
+    return CVAEGenerator(CVAE(cvae.arch), cvae)
 
 
 def _untimed(history):

@@ -12,64 +12,19 @@ from pathlib import Path
 
 import optuna
 import pytest
-import yaml
+from helpers import PIPELINE, P, study_copy, write_study
+from helpers import TUNING as TINY
 
 from roughnav.cli import main
-from roughnav.pipeline import Workspace, load_pipeline, resolve_study
+from roughnav.pipeline import Workspace, resolve_study
 from roughnav.pipeline.tuning import tune_study
-
-ROOT = Path(__file__).resolve().parents[1]
-PIPELINE = load_pipeline(ROOT / "pipelines" / "standard.yaml")
-P = "controller.relabel_proportion"
-
-# A few seconds a training unit: 5x5 maze, 80 env steps (40 updates of 8), a curve point every
-# 40. The tests assert the search's mechanics, not what it finds.
-TINY = {
-    "study": {
-        "name": "tiny_tune",
-        "title": "tiny tuning",
-        "paper": {"section": "Appendix D"},
-        "claims": ["relabel-50"],
-        "groups": [{"name": "g5", "train": ["5:0"], "evaluate": ["5:0"]}],
-        "methods": [{"name": "our-oracle"}],
-        "components": {
-            "cvae": {"config": "default", "changes": {"epochs": 1}},
-            "controller": {
-                "config": "quick",
-                "changes": {
-                    "total_steps": 80,
-                    "learning_starts": 40,
-                    "eval_every": 40,
-                    "eval_tasks": 10,
-                    "batch_size": 8,
-                    "pool_refresh": 80,
-                },
-            },
-        },
-        "cvae_data": {"views": 300, "mazes": ["5:0"], "held_out": ["5:1"]},
-        "evaluation": {"distances": [1], "n_tasks": 2, "budget": 10},
-        "execution": {"threads": 1},
-        "tune": {
-            "space": {P: {"type": "float", "low": 0.0, "high": 1.0}},
-            "n_trials": 3,
-            "seeds_per_trial": 2,
-            "sampler": {"kind": "tpe", "seed": 7},
-            "pruner": {"kind": "none"},
-        },
-    },
-    "default_profile": "smoke",
-    "profiles": {"smoke": {}},
-}
 
 
 def write(folder: Path, tune: dict | None = None, **study) -> Path:
-    doc = json.loads(json.dumps(TINY))
-    doc["study"].update(study)
+    doc = study_copy(TINY, **study)
     if tune:
         doc["study"]["tune"].update(tune)
-    path = folder / "tiny_tune.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
+    return write_study(folder, doc)
 
 
 def _trials(result):

@@ -1,4 +1,5 @@
-"""``roughnav bench bits``: one seed, the same bits in every process; other kernels, other bits."""
+"""`roughnav bench`: `bits` gives one seed the same bits in every process (other kernels, other
+bits); `train` trains our side as the config does."""
 
 import json
 import os
@@ -47,3 +48,14 @@ def test_a_seeded_training_gives_the_same_bits_in_another_process_and_other_bits
     other = _in_another_process(ATEN_CPU_CAPABILITY="default")
     assert other["cpu_capability"] == "DEFAULT"
     assert other["her_sha"] != here["her_sha"]  # only the kernels changed
+
+
+def test_the_training_bench_trains_our_side_as_the_config_does():
+    from roughnav.bench.train import RELABEL, ours_stepper
+
+    steps, info = ours_stepper(7, "quick", "float32")
+    # Relabelled goals in the configured proportion, from the generated pool.
+    assert info["relabelled_fraction_of_goals"] == pytest.approx(RELABEL, abs=0.03)
+    assert info["replay_bytes_per_transition"] == 20
+    assert info["encoder_work_ratio"] > 1
+    steps(2)  # the real update runs

@@ -1,0 +1,140 @@
+"""A real MLflow server and a real Dask cluster: the same results as the embedded store
+and the local executor."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from helpers import (
+    PIPELINE,
+    TINY,
+    tiny_with,
+    write_study,
+)
+
+from roughnav.pipeline import (
+    Workspace,
+    resolve_study,
+    run_study,
+)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_port(port: int, proc: subprocess.Popen, seconds: float) -> None:
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"process exited with {proc.returncode}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.3)
+    raise TimeoutError(f"nothing listening on {port}")
+
+
+def _bin(name: str) -> str:
+    return str(Path(sys.executable).with_name(name))
+
+
+@pytest.mark.slow
+def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_store(
+    tmp_path, monkeypatch
+):
+    from mlflow.tracking import MlflowClient
+
+    from roughnav.report.study import build_report
+    from roughnav.tracking import tracking_uri
+
+    port = _free_port()
+    server = subprocess.Popen(
+        [
+            _bin("mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+            "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+            "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1",
+        ],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        # MLflow 3's server also starts a job runner with about ten huey consumer processes
+        # (GenAI jobs roughnav never submits): on one core they tripled this test's time.
+        env={**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
+    )  # fmt: skip
+    try:
+        _wait_for_port(port, server, 90)
+        uri = f"http://127.0.0.1:{port}"
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+        doc = tiny_with(methods=[{"name": "random"}, {"name": "scripted"}], components={})
+        path = write_study(tmp_path, doc)
+        summary = run_study(resolve_study(path), PIPELINE, Workspace(tmp_path / "ws"))
+        assert not summary.failed
+        client = MlflowClient(uri)
+        experiment = client.get_experiment_by_name("tiny")
+        runs = client.search_runs([experiment.experiment_id])
+        nested = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == summary.parent_run_id]
+        assert len(nested) == 5  # 4 evaluate units and the report
+        evaluate = [r for r in nested if r.data.tags["stage"] == "evaluate"]
+        assert all("success/d1" in r.data.metrics for r in evaluate)
+        assert all(r.data.tags["roughnav_version"] for r in nested)
+        assert {a.path for a in client.list_artifacts(evaluate[0].info.run_id)} >= {
+            "results.parquet"
+        }
+        # The same study tracked in the embedded store reports the same tables and verdicts.
+        monkeypatch.delenv("MLFLOW_TRACKING_URI")
+        embedded = Workspace(tmp_path / "embedded")
+        assert not run_study(resolve_study(path), PIPELINE, embedded).failed
+        served = build_report(uri, "tiny", tmp_path / "served", claims=["seen-random"])
+        local = build_report(
+            tracking_uri(embedded.root), "tiny", tmp_path / "local", claims=["seen-random"]
+        )
+        pd.testing.assert_frame_equal(served["table"], local["table"])
+        assert served["verdicts"] == local["verdicts"]
+        assert served["markdown"].read_text() == local["markdown"].read_text()
+        assert served["provenance"]["table"] == local["provenance"]["table"]
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
+    port = _free_port()
+    scheduler = subprocess.Popen(
+        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+         "--dashboard-address", ":0", "--no-show"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    worker = None
+    try:
+        _wait_for_port(port, scheduler, 60)
+        address = f"tcp://127.0.0.1:{port}"
+        worker = subprocess.Popen(
+            [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+        path = write_study(tmp_path, TINY)
+        study = resolve_study(path)
+        local = run_study(study, PIPELINE, Workspace(tmp_path / "local"))
+        dask = run_study(study, PIPELINE, Workspace(tmp_path / "dask"), "dask", address=address)
+        assert local.count("computed") == dask.count("computed") == 9
+        tables = {}
+        for name in ("local", "dask"):
+            files = sorted((tmp_path / name / "units" / "evaluate").glob("*/results.parquet"))
+            tables[name] = [pd.read_parquet(f) for f in files]
+        assert len(tables["local"]) == 6
+        for a, b in zip(tables["local"], tables["dask"], strict=True):
+            pd.testing.assert_frame_equal(a, b)
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                os.killpg(proc.pid, signal.SIGTERM)
+                proc.wait(timeout=30)
