@@ -25,7 +25,7 @@ stages:
     code: [maze, roughmap, sim, envs, learned, baselines, planning, evaluation]
     description: run every method on the task sets
   - name: report
-    run: roughnav.report.study:report_stage
+    run: roughnav.pipeline.stages.report:report_stage
     consumes: [evaluate]
     code: [evaluation, tracking, report]
     tolerates_failed_inputs: true

@@ -35,7 +35,7 @@ def results(
     if study is None:
         raise TypeError("results(): give a study name, or export=FOLDER")
     from roughnav.pipeline import Workspace
-    from roughnav.report.study import results_from_mlflow
+    from roughnav.report.tracked import results_from_mlflow
     from roughnav.tracking import tracking_uri
 
     uri = tracking_uri(Workspace(Path(workspace) if workspace else None).root)

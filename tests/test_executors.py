@@ -53,7 +53,7 @@ def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_stor
 ):
     from mlflow.tracking import MlflowClient
 
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
     from roughnav.tracking import tracking_uri
 
     port = _free_port()

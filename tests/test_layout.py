@@ -17,8 +17,8 @@ ORDER = [
     "planning",
     "evaluation",
     "tracking",
+    "report",  # reads tracked runs; the pipeline's report stage calls it
     "pipeline",
-    "report",
     "bench",
     "cli",
 ]

@@ -83,7 +83,7 @@ def test_a_studys_own_noise_kind_is_evaluated_and_keys_its_units(tmp_path, monke
 
 @pytest.mark.slow
 def test_a_study_with_two_noise_draws_pools_them_and_reports_each(tmp_path):
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
     from roughnav.tracking import tracking_uri
 
     doc = tiny_with(

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from roughnav.evaluation.results import COLUMNS
-from roughnav.report.study import markdown_table, success_figure, summarise
+from roughnav.report.tables import markdown_table, success_figure, summarise
 
 
 def _episodes(group: str, size: int, distances: list[int]) -> pd.DataFrame:
@@ -439,7 +439,7 @@ def test_the_claims_and_the_studies_agree():
 
 
 def test_the_realisation_table_appears_only_where_a_setting_has_several_draws():
-    from roughnav.report.study import realisations
+    from roughnav.report.tables import realisations
 
     one = _noisy("flip", 0.1, 0.5).assign(noise_seed=0)
     assert realisations(one, pd.DataFrame()) is None
@@ -458,7 +458,7 @@ COMMITTED = sorted((ROOT / "reports").glob("*/*/data/export.json"))
 
 @pytest.mark.parametrize("export", COMMITTED, ids=["/".join(p.parts[-4:-2]) for p in COMMITTED])
 def test_every_committed_report_is_what_its_data_gives_today(export, tmp_path):
-    from roughnav.report.study import report_from_export
+    from roughnav.report.build import report_from_export
 
     folder = export.parent.parent
     result = report_from_export(folder, tmp_path)

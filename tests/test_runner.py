@@ -64,7 +64,7 @@ def test_force_recomputes_a_stage_and_its_consumers(finished):
 
 def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
 
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
     from roughnav.tracking import tracking_uri
 
     path, workspace, _ = finished
@@ -80,7 +80,7 @@ def test_the_report_comes_from_mlflow_records_alone(finished, tmp_path):
 
 
 def test_the_report_shows_each_training_seed_alone_and_its_verdicts(finished, tmp_path):
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
     from roughnav.tracking import tracking_uri
 
     _, workspace, _ = finished
@@ -109,8 +109,8 @@ def test_the_report_shows_each_training_seed_alone_and_its_verdicts(finished, tm
 
 def test_a_report_rebuilt_from_its_export_is_the_same_report(finished, tmp_path):
     import roughnav
+    from roughnav.report.build import build_report, report_from_export
     from roughnav.report.data import read_export
-    from roughnav.report.study import build_report, report_from_export
     from roughnav.tracking import tracking_uri
 
     _, workspace, _ = finished
@@ -139,8 +139,8 @@ def test_a_report_rebuilt_from_its_export_is_the_same_report(finished, tmp_path)
 
 
 def test_report_all_from_exports_rebuilds_each_and_writes_the_index(finished, tmp_path, capsys):
+    from roughnav.report.build import build_report
     from roughnav.report.index import BLOCK_END, BLOCK_START
-    from roughnav.report.study import build_report
     from roughnav.tracking import tracking_uri
 
     _, workspace, _ = finished
@@ -631,7 +631,7 @@ def test_a_two_seed_study_trains_two_different_models(finished):
 
 
 def test_the_html_report_and_the_index_of_every_study(finished, tmp_path, capsys):
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
     from roughnav.tracking import tracking_uri
 
     path, workspace, _ = finished

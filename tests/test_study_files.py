@@ -249,7 +249,7 @@ def test_the_papers_studies_use_its_maze_style_and_its_navigator_in_paper():
                     assert m.options["landmarks"] == "cvae" and m.options["landmark_z"] == "zero"
             for profile in (quick, paper):
                 assert all("landmarks" not in m.options for m in profile.methods), name
-    from roughnav.report.study import beyond_paper_note
+    from roughnav.report.build import beyond_paper_note
 
     assert "Beyond the paper: the improved profile" in beyond_paper_note("improved, quick")
     assert beyond_paper_note("quick") is None and beyond_paper_note("-") is None

@@ -161,7 +161,7 @@ def test_a_trial_below_the_pruners_floor_is_pruned_mid_training(tmp_path, warm):
     assert len(pruned) == 1 and pruned[0].data.tags["state"] == "PRUNED"
     # Only tuning runs are tracked here: the study report says where the tuning report is.
     from roughnav.errors import RoughnavError
-    from roughnav.report.study import build_report
+    from roughnav.report.build import build_report
 
     with pytest.raises(RoughnavError, match="tuning report"):
         build_report(tracking_uri(workspace.root), "tiny_tune", tmp_path / "r")

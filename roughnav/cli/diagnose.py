@@ -55,7 +55,7 @@ def diagnose(
     from roughnav.cli.study import _workspace, report_folder, tracked_name
     from roughnav.evaluation.diagnosis import diagnose as run_diagnosis
     from roughnav.report.diagnosis import diagnosis_markdown, write_diagnosis
-    from roughnav.report.study import evaluate_runs, unit_tables
+    from roughnav.report.tracked import evaluate_runs, unit_tables
     from roughnav.tracking import tracking_uri
 
     name = tracked_name(name)

@@ -468,7 +468,7 @@ def report(
     ),
 ) -> None:
     """The figure, tables and claim verdicts of a study, from its tracked runs or an export."""
-    from roughnav.report.study import build_report, report_from_export
+    from roughnav.report.build import build_report, report_from_export
     from roughnav.tracking import tracking_uri
 
     if readme is not None and not every:
@@ -565,8 +565,8 @@ def _described(name: str, profile: str | None) -> dict[str, Any]:
 def _report_all(ws, out: Path, profile: str | None, readme: Path | None, as_json: bool) -> None:
     """Build every tracked study's report (each profile) under out/NAME/PROFILE, with its
     export, and the index."""
+    from roughnav.report.build import build_report
     from roughnav.report.index import index_row
-    from roughnav.report.study import build_report
     from roughnav.tracking import study_names, study_profiles, tracking_uri
 
     uri = tracking_uri(ws.root)
@@ -594,9 +594,9 @@ def _report_all(ws, out: Path, profile: str | None, readme: Path | None, as_json
 def _rebuild_all(source: Path, out: Path | None, readme: Path | None, as_json: bool) -> None:
     """Rebuild every report under source from its export (into out, same layout), and the
     index."""
+    from roughnav.report.build import report_from_export
     from roughnav.report.data import find_exports
     from roughnav.report.index import index_row
-    from roughnav.report.study import report_from_export
 
     if not source.is_dir():
         raise RoughnavError(f"--from {source}: no such folder")

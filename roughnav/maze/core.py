@@ -19,6 +19,22 @@ from scipy.sparse.csgraph import shortest_path
 
 from roughnav.errors import RoughnavError
 
+#: Maze sizes (borders included): odd, from MIN_SIZE to MAX_SIZE tiles.
+MIN_SIZE = 5
+MAX_SIZE = 21
+
+
+def check_size(size: int) -> int:
+    """Return size if it is an odd integer in MIN_SIZE..MAX_SIZE, else raise a one-line error."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise RoughnavError(f"maze size {size!r} is not an integer: use an odd size 5..21")
+    if size < MIN_SIZE or size > MAX_SIZE or size % 2 == 0:
+        raise RoughnavError(
+            f"maze size {size} is invalid: use an odd size from {MIN_SIZE} to {MAX_SIZE}"
+        )
+    return int(size)
+
+
 Cell = tuple[int, int]
 
 #: The four grid moves, in action order: up (north), down (south), left (west), right (east).

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from roughnav.maze.core import Maze
-from roughnav.maze.generate import check_size
+from roughnav.maze.core import Maze, check_size
 
 #: Extra links: 0.2 per lattice cell less 3 (so loops grow with size, as they do in the
 #: paper's mazes); open spots per 100 lattice cells. tests/test_maze.py checks the result.

@@ -6,23 +6,11 @@ import labmaze
 import numpy as np
 
 from roughnav.errors import RoughnavError
-from roughnav.maze.core import Maze
+from roughnav.maze.core import Maze, check_size
+from roughnav.maze.corridors import corridor_maze
 
-MIN_SIZE = 5
-MAX_SIZE = 21
 #: Maze styles: labmaze's default rooms-and-corridors, or the paper's corridor mazes.
 STYLES = ("labmaze", "paper")
-
-
-def check_size(size: int) -> int:
-    """Return size if it is an odd integer in MIN_SIZE..MAX_SIZE, else raise a one-line error."""
-    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
-        raise RoughnavError(f"maze size {size!r} is not an integer: use an odd size 5..21")
-    if size < MIN_SIZE or size > MAX_SIZE or size % 2 == 0:
-        raise RoughnavError(
-            f"maze size {size} is invalid: use an odd size from {MIN_SIZE} to {MAX_SIZE}"
-        )
-    return int(size)
 
 
 def generate_maze(size: int, seed: int) -> Maze:
@@ -56,8 +44,6 @@ def make_maze(size: int, seed: int, style: str = "labmaze") -> Maze:
     if style == "labmaze":
         return generate_maze(size, seed)
     if style == "paper":
-        from roughnav.maze.corridors import corridor_maze
-
         if int(seed) < 0:
             raise RoughnavError(f"maze seed {seed} is invalid: use a non-negative integer")
         return corridor_maze(size, seed)

@@ -61,7 +61,7 @@ def tracked_data(
     """A study invocation's report data, read from a tracking store (``units``: also every
     unit run's resolved config and provenance, as an export records them)."""
     from roughnav.report.curves import training_curves
-    from roughnav.report.study import invocation_tag, results_from_mlflow
+    from roughnav.report.tracked import invocation_tag, results_from_mlflow
     from roughnav.report.tuning import tracked_tuning
 
     results, missing, parent, failures, provenance = results_from_mlflow(
