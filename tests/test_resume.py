@@ -321,9 +321,9 @@ def flaky_stage(spec, inputs, out, resume, **context):
 
 
 def test_the_worker_hands_a_unit_its_resume_file_and_removes_it_once_stored(tmp_path):
-    from roughnav.pipeline.cache import Workspace
     from roughnav.pipeline.units import Unit, unit_key
     from roughnav.pipeline.worker import execute, unit_payload
+    from roughnav.pipeline.workspace import Workspace
 
     workspace = Workspace(tmp_path / "ws")
     unit = Unit("train", "train/flaky", {"x": 1}, (), unit_key("train", {"x": 1}, ()))

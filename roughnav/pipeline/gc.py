@@ -30,8 +30,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from roughnav.pipeline.cache import MANIFEST, Workspace
 from roughnav.pipeline.fingerprint import library_versions, module_digest, package_digest
+from roughnav.pipeline.workspace import MANIFEST, Workspace
 
 #: The current digest of a ``deps.code`` entry ('roughnav/learned' or a module name), or
 #: None where it cannot be computed here.

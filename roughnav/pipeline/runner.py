@@ -19,12 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from roughnav.errors import Interrupted, RoughnavError
-from roughnav.pipeline.cache import Workspace, inputs_match
 from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.study import Study
 from roughnav.pipeline.units import Unit, expand
 from roughnav.pipeline.worker import execute, unit_payload, watch_parent
+from roughnav.pipeline.workspace import Workspace, inputs_match
 from roughnav.progress import read_progress, stop_path
 
 EXECUTORS = ("local", "dask")

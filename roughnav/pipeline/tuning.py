@@ -40,11 +40,11 @@ from typing import Any
 import numpy as np
 
 from roughnav.errors import RoughnavError
-from roughnav.pipeline.cache import Workspace
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.runner import make_executor, run_study, shutdown
 from roughnav.pipeline.study import SearchParam, Study, Tune
 from roughnav.pipeline.units import Unit
+from roughnav.pipeline.workspace import Workspace
 from roughnav.progress import stop_path
 
 ONE_STEP = "eval/one_step_success"

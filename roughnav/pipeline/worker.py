@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from roughnav import __version__
-from roughnav.pipeline.cache import Workspace, inputs_match
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
+from roughnav.pipeline.workspace import Workspace, inputs_match
 from roughnav.plugins import import_object
 from roughnav.progress import ProgressFile, StopRequested
 from roughnav.sim import render_defaults, render_settings_from
