@@ -1,7 +1,7 @@
 """The stage functions: one unit's spec and inputs in, files in its folder and metrics out.
 
-One module a stage (``collect``, ``cvae``, ``train``, ``evaluate``, ``report``), because a unit's key
-hashes the source of its stage function's module: editing the evaluate stage then rekeys
+One module a stage (``collect``, ``cvae``, ``train``, ``evaluate``, ``report``), because a
+unit's key hashes the source of its stage function's module: editing the evaluate stage then rekeys
 evaluations only, not training. Each function gets the unit's resolved spec, its input units
 (key -> ``UnitInput``), a private staging folder and keyword context (``tracking``: the MLflow
 run to read from). It returns ``{"outputs": {name: file}, "metrics": {...}, "history":
