@@ -89,12 +89,12 @@ def _models(model: Any, seen: dict[str, Any]) -> None:
 
 def study_file_reference() -> str:
     """Every key of a study file with its type, default and meaning (from the models)."""
-    from roughnav.pipeline.study import Study, StudyFile
+    from roughnav.pipeline.schema import Study, StudyFile
 
     lines = [
         "# Study-file keys",
         "",
-        "Generated from roughnav's study schema (`roughnav.pipeline.study`): every key, its",
+        "Generated from roughnav's study schema (`roughnav.pipeline.schema`): every key, its",
         "type, its default and what it means. An unknown key, a wrong type or a value out of",
         "range is one line naming the file, the key path and what is allowed. The",
         "[study-file guide](../guide/study-files.md) explains how the parts fit together.",

@@ -253,7 +253,7 @@ def _exited_pid() -> int:
 def test_a_trial_killed_before_its_first_heartbeat_is_retried_once_its_process_is_gone(
     tmp_path, owner_alive
 ):
-    from roughnav.pipeline.study import Tune
+    from roughnav.pipeline.tune_schema import Tune
     from roughnav.pipeline.tuning import WORKER, recover_trials
 
     storage = optuna.storages.JournalStorage(

@@ -2,7 +2,8 @@
 
 from roughnav.pipeline.graph import Pipeline, load_pipeline
 from roughnav.pipeline.runner import RunSummary, resolve_paths, run_study, unit_status
-from roughnav.pipeline.study import Study, load_study_file, resolve_study, study_profiles
+from roughnav.pipeline.schema import Study
+from roughnav.pipeline.study import load_study_file, resolve_study, study_profiles
 from roughnav.pipeline.units import Unit, expand, unit_counts
 from roughnav.pipeline.workspace import Workspace
 

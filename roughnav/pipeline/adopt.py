@@ -23,7 +23,7 @@ from roughnav.errors import RoughnavError
 from roughnav.pipeline.changes import Change, as_stored, what_changed
 from roughnav.pipeline.fingerprint import code_fingerprint, git_state, subpackages
 from roughnav.pipeline.graph import Pipeline
-from roughnav.pipeline.study import Study
+from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Fingerprint, Unit, expand
 from roughnav.pipeline.workspace import MANIFEST, Workspace, inputs_match
 

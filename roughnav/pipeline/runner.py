@@ -21,7 +21,7 @@ from typing import Any
 from roughnav.errors import Interrupted, RoughnavError
 from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
-from roughnav.pipeline.study import Study
+from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Unit, expand
 from roughnav.pipeline.worker import execute, unit_payload, watch_parent
 from roughnav.pipeline.workspace import Workspace, inputs_match

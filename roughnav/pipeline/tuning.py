@@ -1,6 +1,6 @@
 """Optuna tuning of a study's component fields, each trial a set of ordinary cached units.
 
-A study file's ``tune:`` section (``roughnav.pipeline.study.Tune``) names the search space
+A study file's ``tune:`` section (``roughnav.pipeline.tune_schema.Tune``) names the search space
 ('component.field' of one method), the objective, the sampler, the pruner and how many seeds a
 trial trains. A trial is the study with that method's training changed to the trial's values
 and ``seeds_per_trial`` seeds; its units run through ``run_study`` (same keys, same cache,
@@ -42,7 +42,8 @@ import numpy as np
 from roughnav.errors import RoughnavError
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.runner import make_executor, run_study, shutdown
-from roughnav.pipeline.study import SearchParam, Study, Tune
+from roughnav.pipeline.schema import Study
+from roughnav.pipeline.tune_schema import SearchParam, Tune
 from roughnav.pipeline.units import Unit
 from roughnav.pipeline.workspace import Workspace
 from roughnav.progress import stop_path

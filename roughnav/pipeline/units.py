@@ -21,7 +21,7 @@ from typing import Any
 from roughnav.pipeline.fingerprint import code_fingerprint, file_digest, library_versions
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.registry import component_config, method_kind, noise_code, plugin_code
-from roughnav.pipeline.study import Study
+from roughnav.pipeline.schema import Study
 
 Fingerprint = Callable[[tuple[str, ...], str], dict[str, str]]
 
