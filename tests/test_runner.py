@@ -517,7 +517,9 @@ def test_an_experiment_another_process_creates_meanwhile_is_reused(tmp_path, mon
         def __getattr__(self, attr):
             return getattr(self.client, attr)
 
-    monkeypatch.setattr(tracking, "_client", Late)
+    from roughnav.tracking import store
+
+    monkeypatch.setattr(store, "_client", Late)  # where ensure_experiment looks it up
     made = tracking.ensure_experiment(uri, "tiny", tmp_path)
     assert made == real(uri).get_experiment_by_name("tiny").experiment_id
 
