@@ -19,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from roughnav.report.intervals import format_interval, short_distance_summary
+from roughnav.report.markdown import markdown_frame
 from roughnav.report.plotting import plt, save_figure
 
 SCENARIOS = ("wall-to-corridor", "corridor-to-wall", "mixed")
@@ -111,14 +112,6 @@ def wide_cells(table: pd.DataFrame, index: list[str]) -> pd.DataFrame:
     wide = cells.pivot_table(index=index, columns="distance", values="cell", aggfunc="first")
     wide.columns = [f"d={d}" for d in wide.columns]
     return wide.reset_index()
-
-
-def markdown_frame(frame: pd.DataFrame) -> str:
-    """A DataFrame as a Markdown table (no index)."""
-    head = "| " + " | ".join(str(c) for c in frame.columns) + " |"
-    rule = "|" + " --- |" * len(frame.columns)
-    body = ["| " + " | ".join(str(v) for v in row) + " |" for row in frame.itertuples(index=False)]
-    return "\n".join([head, rule, *body]) + "\n"
 
 
 def _noise_rows(table: pd.DataFrame, kinds: tuple[str, ...]) -> pd.DataFrame:

@@ -10,13 +10,13 @@ from typing import Any
 
 import pandas as pd
 
-from roughnav.report.artefacts import markdown_frame
 from roughnav.report.html import render_report, table_html
 from roughnav.report.intervals import (
     basis_phrase,
     format_interval,
     short_distance_summary,
 )
+from roughnav.report.markdown import markdown_frame
 from roughnav.report.tables import (
     _percent,
     html_larger,

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from roughnav.evaluation.diagnosis import Diagnosis
+from roughnav.report.markdown import markdown_frame
 from roughnav.report.plotting import plt, save_figure
 
 COLUMNS = 4
@@ -78,10 +79,7 @@ def _fmt(frame: pd.DataFrame) -> str:
     for column in frame.columns:
         if frame[column].dtype.kind == "f":
             frame[column] = frame[column].map(lambda v: "-" if pd.isna(v) else f"{v:.3f}")
-    header = "| " + " | ".join(map(str, frame.columns)) + " |"
-    rule = "| " + " | ".join("---" for _ in frame.columns) + " |"
-    rows = ["| " + " | ".join(str(v) for v in row) + " |" for row in frame.itertuples(index=False)]
-    return "\n".join([header, rule, *rows])
+    return markdown_frame(frame).removesuffix("\n")
 
 
 def diagnosis_markdown(diagnosis: Diagnosis, title: str) -> str:

@@ -102,22 +102,29 @@ def cell_text(r: pd.Series) -> str:
 def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
     """Rows method x 17 / 19 / 21, d = 1..35: the method's cell [interval] / paper
     (difference); then the bands, a row per method and band."""
+    from roughnav.report.markdown import pipe_table
+
     distances = sorted(table.distance.unique())
-    lines = ["| method | size | " + " | ".join(f"d={d}" for d in distances) + " |"]
-    lines.append("| --- | --- |" + " --- |" * len(distances))
+    cells = []
     for method in dict.fromkeys(table.method):
         for size in sorted(table.maze_size.unique()):
             rows = table[(table.method == method) & (table.maze_size == size)]
             rows = rows.set_index("distance")
-            cells = [cell_text(rows.loc[d]) for d in distances]
-            lines.append(f"| {method} | {size} | " + " | ".join(cells) + " |")
-    lines += ["", "| method | band | mean | paper (cells) | paper (printed) | difference |"]
-    lines.append("| --- | --- | --- | --- | --- | --- |")
-    for r in summary.itertuples():
-        ours = "missing" if np.isnan(r.ours) else f"{r.ours:.1f}"
-        diff = "" if np.isnan(r.difference) else f"{r.difference:+.1f}"
-        lines.append(
-            f"| {r.method} | {r.band} | {ours} | {r.paper_cells_mean:.1f} | "
-            f"{r.paper_printed:.1f} | {diff} |"
-        )
-    return "\n".join(lines) + "\n"
+            cells.append([method, size, *(cell_text(rows.loc[d]) for d in distances)])
+    bands = [
+        [
+            r.method,
+            r.band,
+            "missing" if np.isnan(r.ours) else f"{r.ours:.1f}",
+            f"{r.paper_cells_mean:.1f}",
+            f"{r.paper_printed:.1f}",
+            "" if np.isnan(r.difference) else f"{r.difference:+.1f}",
+        ]
+        for r in summary.itertuples()
+    ]
+    band_columns = ["method", "band", "mean", "paper (cells)", "paper (printed)", "difference"]
+    return (
+        pipe_table(["method", "size", *(f"d={d}" for d in distances)], cells)
+        + "\n"
+        + pipe_table(band_columns, bands)
+    )

@@ -16,6 +16,7 @@ from roughnav.report.intervals import (
     format_interval,
     success_intervals,
 )
+from roughnav.report.markdown import pipe_table
 
 SERIES = ("method", "noise", "noise_kind", "group")
 
@@ -126,9 +127,8 @@ def markdown_table(table: pd.DataFrame) -> str:
     distances = sorted(d for d in table.distance.unique() if d not in empty)
     for size in sorted(table.maze_size.unique()):
         lines += [f"### {size}x{size}", ""]
-        lines.append("| series | " + " | ".join(f"d={d}" for d in distances) + " |")
-        lines.append("| --- |" + " --- |" * len(distances))
         panel = table[table.maze_size == size]
+        body = []
         for name in dict.fromkeys(panel.series):
             rows = panel[panel.series == name].set_index("distance")
             cells = []
@@ -138,8 +138,8 @@ def markdown_table(table: pd.DataFrame) -> str:
                 else:
                     r = rows.loc[d]
                     cells.append(format_interval(r["mean"], r["lo"], r["hi"]))
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        lines.append("")
+            body.append([name, *cells])
+        lines.append(pipe_table(["series", *(f"d={d}" for d in distances)], body))
     return "\n".join(lines)
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from roughnav.report.artefacts import markdown_frame
+from roughnav.report.markdown import markdown_frame
 from roughnav.report.plotting import plt, save_figure
 from roughnav.storage import atomic_write_text
 

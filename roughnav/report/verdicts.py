@@ -321,8 +321,15 @@ def verdicts(
 
 def verdict_markdown(found: list[Verdict]) -> str:
     """A verdict table: claim, verdict, the numbers, the rule."""
-    lines = ["| claim | verdict | numbers (%) | rule |", "| --- | --- | --- | --- |"]
-    for v in found:
-        numbers = ", ".join(f"{k} {val}" for k, val in v.numbers.items()) or v.why
-        lines.append(f"| {v.claim} | {v.status} | {numbers} | {' '.join(v.rule.split())} |")
-    return "\n".join(lines) + "\n"
+    from roughnav.report.markdown import pipe_table
+
+    rows = [
+        [
+            v.claim,
+            v.status,
+            ", ".join(f"{k} {val}" for k, val in v.numbers.items()) or v.why,
+            " ".join(v.rule.split()),
+        ]
+        for v in found
+    ]
+    return pipe_table(["claim", "verdict", "numbers (%)", "rule"], rows)
