@@ -200,3 +200,18 @@ def test_every_wall_of_a_large_maze_stops_the_sphere(style):
                 x, y = physics.step(action)
                 assert maze.is_free(world_to_cell(maze, x, y)), (cell, action, x, y)
     physics.close()
+
+
+def test_one_env_kind_everywhere_and_a_bad_one_is_one_line():
+    from roughnav.baselines.her import HERConfig
+    from roughnav.baselines.mapplanner import MapPlannerConfig
+    from roughnav.env_kind import ENVS, EnvKind, check_env
+    from roughnav.errors import RoughnavError
+    from roughnav.evaluation import EvaluationConfig
+
+    assert ENVS == ("discrete", "continuous") and check_env("continuous") is EnvKind.CONTINUOUS
+    for build in (HERConfig, MapPlannerConfig, EvaluationConfig):
+        with pytest.raises(
+            RoughnavError, match="unknown env 'tiles': use one of discrete, continuous"
+        ):
+            build(env="tiles")

@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "roughnav"
-#: Data-flow order; shared helpers (errors, storage, progress, plugins) may be imported anywhere.
+#: Data-flow order; shared helpers (errors, storage, progress, plugins, the env kind) may be
+#: imported anywhere.
 ORDER = [
     "maze",
     "roughmap",
@@ -22,7 +23,16 @@ ORDER = [
     "bench",
     "cli",
 ]
-SHARED = {"errors", "storage", "claims", "progress", "plugins", "__init__", "__main__"}
+SHARED = {
+    "errors",
+    "storage",
+    "claims",
+    "progress",
+    "plugins",
+    "env_kind",
+    "__init__",
+    "__main__",
+}
 
 
 def _imports(path: Path) -> set[str]:

@@ -22,6 +22,7 @@ from gymnasium import spaces
 from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
 from roughnav.baselines.her_resume import model_state, set_model_state
+from roughnav.env_kind import EnvKind, check_env
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
 from roughnav.learned.precision import check_precision, resolve_precision
@@ -31,7 +32,6 @@ from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
 
 Progress = Callable[[int, int, dict[str, float]], None]
-ENVS = ("discrete", "continuous")
 STRATEGIES = ("future", "final", "episode")
 
 
@@ -39,7 +39,7 @@ STRATEGIES = ("future", "final", "episode")
 class HERConfig:
     """SB3 DQN + HER settings (every one reaches SB3 unchanged)."""
 
-    env: str = "discrete"
+    env: str = EnvKind.DISCRETE.value
     total_steps: int = 20_000
     episode_length: int = 50
     """Training episodes: random start and goal anywhere in the maze, this many steps."""
@@ -73,8 +73,7 @@ class HERConfig:
 
     def __post_init__(self) -> None:
         check_precision(self.precision)
-        if self.env not in ENVS:
-            raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
+        check_env(self.env)
         if self.goal_selection_strategy not in STRATEGIES:
             raise RoughnavError(
                 f"unknown goal_selection_strategy {self.goal_selection_strategy!r}: "
@@ -119,7 +118,7 @@ HER_CONFIGS: dict[str, HERConfig] = {
     ),
     "quick": HERConfig(),
     "continuous-quick": HERConfig(
-        env="continuous", total_steps=10_000, episode_length=100, learning_starts=1_000
+        env=EnvKind.CONTINUOUS.value, total_steps=10_000, episode_length=100, learning_starts=1_000
     ),
     "paper": HERConfig(
         total_steps=1_000_000,
@@ -140,7 +139,7 @@ def her_config(name: str, **changes: Any) -> HERConfig:
 
 
 def _goal_env(maze: Maze, config: HERConfig) -> Any:
-    if config.env == "continuous":
+    if config.env == EnvKind.CONTINUOUS:
         return GoalContinuousEnv(
             maze=maze, max_steps=config.episode_length, reach_radius=config.reach_radius
         )

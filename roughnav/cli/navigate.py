@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from roughnav.cli.parsing import parse_cell, parse_int_list
+from roughnav.env_kind import ENVS, EnvKind, check_env
 from roughnav.errors import RoughnavError
 from roughnav.maze.specs import parse_generated_ref
 
@@ -27,7 +28,7 @@ def _navigator_config(
     }
     if wall_cost is not None:
         options["wall_cost"] = wall_cost
-    return navigator_for("discrete", options)
+    return navigator_for(EnvKind.DISCRETE, options)
 
 
 def navigate(
@@ -147,7 +148,7 @@ def evaluate(
         "--noise-kind",
         help="Map-noise kind: flip, mixed, wall-to-corridor, corridor-to-wall, or a plug-in.",
     ),
-    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    env: str = typer.Option(EnvKind.DISCRETE.value, "--env", help=" | ".join(ENVS) + "."),
     budget: int = typer.Option(100, "--budget", help="Env steps per episode."),
     controller: list[Path] | None = typer.Option(
         None, "--controller", help="our-*: controller .pt, one per training seed (repeatable)."
@@ -217,8 +218,7 @@ def evaluate(
     from roughnav.pipeline.registry import build_method, resolve_mazes
     from roughnav.roughmap import check_proportion, parse_noise_kind
 
-    if env not in ("discrete", "continuous"):
-        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
+    check_env(env)
     refs = [spec if spec.startswith("file:") else _labmaze_ref(spec) for spec in mazes]
     maze_list = resolve_mazes(refs)
     seeds = parse_int_list(train_seeds, "--train-seeds")
@@ -446,7 +446,9 @@ def probe(
         noise_seed=noise_seed,
     )
     refs = [spec if spec.startswith("file:") else _labmaze_ref(spec) for spec in mazes]
-    built = build_method(method, None, method, options, "discrete", checkpoints, navigator)
+    built = build_method(
+        method, None, method, options, EnvKind.DISCRETE.value, checkpoints, navigator
+    )
     rows = []
     for maze in resolve_mazes(refs):
         panoramas = default_cache().get(maze)

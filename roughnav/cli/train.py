@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from roughnav.cli.parsing import parse_maze_spec
+from roughnav.env_kind import ENVS, EnvKind, check_env
 from roughnav.errors import RoughnavError
 from roughnav.learned.precision import check_precision
 
@@ -81,7 +82,7 @@ def controller(
         help="quick | paper | authors | continuous (default: quick, or "
         "continuous with --env continuous).",
     ),
-    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    env: str = typer.Option(EnvKind.DISCRETE.value, "--env", help=" | ".join(ENVS) + "."),
     cvae_checkpoint: Path | None = typer.Option(None, "--cvae", help="CVAE for relabelling."),
     relabel: float | None = typer.Option(None, "--relabel", help="Relabel proportion p."),
     pred: bool = typer.Option(False, "--pred", help="Train the reach head (our-pred)."),
@@ -96,9 +97,8 @@ def controller(
     from roughnav.learned.entry import run_controller_training
     from roughnav.roughmap import check_proportion
 
-    if env not in ("discrete", "continuous"):
-        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
-    config = config or ("continuous" if env == "continuous" else "quick")
+    check_env(env)
+    config = config or ("continuous" if env == EnvKind.CONTINUOUS else "quick")
     if config not in CONTROLLER_CONFIGS:
         allowed = ", ".join(CONTROLLER_CONFIGS)
         raise RoughnavError(f"unknown controller config {config!r}: use one of {allowed}")
@@ -147,9 +147,8 @@ def controller(
 def _baseline_config(configs: dict, kind: str, config: str | None, env: str, seed: int):
     from dataclasses import replace
 
-    if env not in ("discrete", "continuous"):
-        raise RoughnavError(f"unknown env {env!r}: use discrete or continuous")
-    config = config or ("continuous-quick" if env == "continuous" else "quick")
+    check_env(env)
+    config = config or ("continuous-quick" if env == EnvKind.CONTINUOUS else "quick")
     if config not in configs:
         raise RoughnavError(f"unknown {kind} config {config!r}: use one of {', '.join(configs)}")
     cfg = configs[config]
@@ -181,7 +180,7 @@ def her(
     config: str | None = typer.Option(
         None, "--config", help="smoke | quick | continuous-quick | paper."
     ),
-    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    env: str = typer.Option(EnvKind.DISCRETE.value, "--env", help=" | ".join(ENVS) + "."),
     relabel: float | None = typer.Option(None, "--relabel", help="HER relabel ratio p in [0, 1)."),
     steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
     seed: int = typer.Option(0, "--seed", help="Training seed."),
@@ -210,7 +209,7 @@ def map_planner(
     config: str | None = typer.Option(
         None, "--config", help="smoke | quick | continuous-quick | paper."
     ),
-    env: str = typer.Option("discrete", "--env", help="discrete | continuous."),
+    env: str = typer.Option(EnvKind.DISCRETE.value, "--env", help=" | ".join(ENVS) + "."),
     steps: int | None = typer.Option(None, "--steps", help="Override total env steps."),
     seed: int = typer.Option(0, "--seed", help="Training seed."),
     out: Path = typer.Option(Path("runs/map-planner"), "--out", help="Output folder."),

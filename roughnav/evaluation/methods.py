@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from roughnav.env_kind import EnvKind, check_env
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Maze
 from roughnav.maze.specs import generated_mazes, parse_generated_ref
@@ -102,8 +103,8 @@ def navigator_for(
     from roughnav.planning import parse_choice
     from roughnav.planning.navigator import NAVIGATOR_PROFILES, LandmarkZ
 
-    continuous = env == "continuous"
-    kind = "continuous" if continuous else "discrete"
+    kind = check_env(env)
+    continuous = kind == EnvKind.CONTINUOUS
     name = options.pop("navigator", None) or profile
     named: dict[str, Any] = {}
     if name is not None:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from roughnav.env_kind import EnvKind, check_env
 from roughnav.envs import ContinuousMazeEnv, DiscreteMazeEnv
 from roughnav.errors import RoughnavError
 from roughnav.evaluation.methods import Method, MethodSetup
@@ -38,8 +39,6 @@ from roughnav.planning import (
 from roughnav.planning.topomap import TopoMapExport
 from roughnav.roughmap import NoiseKind, RoughMap, add_noise
 from roughnav.sim import default_cache
-
-ENVS = ("discrete", "continuous")
 
 
 @dataclass(frozen=True)
@@ -62,14 +61,13 @@ class EvaluationConfig:
     """Seed of the map noise (combined with the maze)."""
     batched: bool = True
     """Run blocks in lockstep (batched controller calls) rather than one at a time."""
-    env: str = "discrete"
+    env: str = EnvKind.DISCRETE.value
     """discrete (tile moves) or continuous (acceleration actions; success within a radius)."""
     reach_radius: float = 0.3
     """continuous: the goal or a landmark is reached within this many tiles of its centre."""
 
     def __post_init__(self) -> None:
-        if self.env not in ENVS:
-            raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
+        check_env(self.env)
         for key, value in (("n_tasks", self.n_tasks), ("budget", self.budget)):
             if value < 1:
                 raise RoughnavError(f"{key} {value} must be >= 1")
@@ -175,7 +173,7 @@ def rough_map_for(maze: Maze, config: EvaluationConfig) -> RoughMap:
 
 def make_env(maze: Maze, panoramas: np.ndarray, config: EvaluationConfig) -> Any:
     """The env a block runs in."""
-    if config.env == "continuous":
+    if config.env == EnvKind.CONTINUOUS:
         return ContinuousMazeEnv(
             maze=maze, max_steps=config.budget, reach_radius=config.reach_radius
         )
@@ -216,7 +214,7 @@ def _check_steps(name: str, navigator: NavigatorConfig, env: str) -> None:
     A landmark is about 5-6 physics steps away there, so one step per landmark fails every edge
     it tries; ``navigator_for(env, ...)`` (the CLI and the studies) gives about 20.
     """
-    if env == "continuous" and navigator.planner is not Planner.NONE:
+    if env == EnvKind.CONTINUOUS and navigator.planner is not Planner.NONE:
         if navigator.steps_per_landmark < 2:
             raise RoughnavError(
                 f"method {name!r}: steps_per_landmark {navigator.steps_per_landmark} is a tile "

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.learned.controller import (
     ControllerConfig,
@@ -112,7 +113,7 @@ def run_controller_training(
     cvae_checkpoint: str | os.PathLike[str] | None = None,
     progress: Callable[[int, int, dict[str, float]], None] | None = None,
     name: str = "controller",
-    env: str = "discrete",
+    env: str = EnvKind.DISCRETE.value,
     pool_index: Any | None = None,
     resume: str | os.PathLike[str] | Resume | None = None,
     resume_every_s: float = 600.0,
@@ -131,7 +132,7 @@ def run_controller_training(
         generator = load_cvae(cvae_checkpoint).generator(seed=config.seed)
     else:
         generator = None
-    if env == "continuous":
+    if env == EnvKind.CONTINUOUS:
         result = train_controller_continuous(mazes, config, generator=generator, progress=progress)
     else:
         state = resume

@@ -21,6 +21,7 @@ from typing import Any
 
 from roughnav.baselines.her import HER_CONFIGS
 from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import METHODS, Method
 from roughnav.learned.controller import CONTROLLER_CONFIGS
@@ -173,7 +174,7 @@ def check_method_options(
     entry: str | None,
     options: dict[str, Any],
     label: str,
-    env: str = "discrete",
+    env: str = EnvKind.DISCRETE.value,
     navigator: str | None = None,
 ) -> None:
     """A one-line error unless the method takes these options, with these types (the
@@ -218,7 +219,7 @@ def build_method(
     entry: str | None,
     label: str,
     options: dict[str, Any],
-    env: str = "discrete",
+    env: str = EnvKind.DISCRETE.value,
     checkpoints: dict[str, Any] | None = None,
     navigator: str | None = None,
 ) -> Method:

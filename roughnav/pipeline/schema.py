@@ -19,6 +19,7 @@ from pydantic import (
 )
 
 from roughnav.claims import claim_ids
+from roughnav.env_kind import ENVS, EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.maze import STYLES
 from roughnav.pipeline.fields import MazeRefs, Seed, Strict
@@ -193,7 +194,7 @@ class Study(Strict):
     """The ``claims.yaml`` ids the report gives a verdict on."""
     pipeline: str = "standard"
     """The stage graph, a file of the pipelines folder (not a path)."""
-    env: Literal["discrete", "continuous"] = "discrete"
+    env: Literal[ENVS] = EnvKind.DISCRETE.value
     """discrete (tile moves) or continuous (accelerations, pybullet physics)."""
     navigator: Literal["paper", "authors"] | None = None
     """The named navigator of every planning method (a method's own ``navigator`` option
@@ -313,7 +314,7 @@ class Study(Strict):
     def _method_options(cls, methods: list[MethodEntry], info: ValidationInfo) -> list[MethodEntry]:
         """Each method's options bound against what it takes, with their types, before any
         unit runs (a navigator setting against the study's env and named navigator)."""
-        env, navigator = info.data.get("env", "discrete"), info.data.get("navigator")
+        env, navigator = info.data.get("env", EnvKind.DISCRETE.value), info.data.get("navigator")
         for method in methods:
             check_method_options(
                 method.registry_name, method.entry, method.options, method.name, env, navigator
@@ -352,7 +353,7 @@ class Study(Strict):
         if unknown:
             raise ValueError(f"unknown key {unknown[0]!r}: use {', '.join(sorted(allowed))}")
         try:
-            navigator_for("discrete", dict(options))
+            navigator_for(EnvKind.DISCRETE, dict(options))
         except RoughnavError as error:
             raise ValueError(str(error)) from None
         return options

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.maze.core import Cell
 from roughnav.planning.interfaces import (
@@ -98,12 +99,15 @@ class LandmarkZ(StrEnum):
 #: Named navigators: the settings each fixes (max_failures per env kind).
 NAVIGATOR_PROFILES: dict[str, dict[str, Any]] = {
     "paper": {
-        "max_failures": {"discrete": 0, "continuous": 0},
+        "max_failures": {EnvKind.DISCRETE: 0, EnvKind.CONTINUOUS: 0},
         "persist_deletions": False,
         "landmark_z": LandmarkZ.SAMPLE,
     },
     "authors": {
-        "max_failures": {"discrete": TILE_MAX_FAILURES, "continuous": CONTINUOUS_MAX_FAILURES},
+        "max_failures": {
+            EnvKind.DISCRETE: TILE_MAX_FAILURES,
+            EnvKind.CONTINUOUS: CONTINUOUS_MAX_FAILURES,
+        },
         "persist_deletions": True,
         "landmark_z": LandmarkZ.SAMPLE,
     },

@@ -7,16 +7,15 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from roughnav.baselines.configdict import config_from_dict, config_to_dict
+from roughnav.env_kind import EnvKind, check_env
 from roughnav.errors import RoughnavError
-
-ENVS = ("discrete", "continuous")
 
 
 @dataclass(frozen=True)
 class MapPlannerConfig:
     """Every hyperparameter of Map Planner: training, landmarks and planning."""
 
-    env: str = "discrete"
+    env: str = EnvKind.DISCRETE.value
     """discrete (tile moves) or continuous (acceleration actions)."""
     total_steps: int = 30_000
     """Env steps of training."""
@@ -64,8 +63,7 @@ class MapPlannerConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.env not in ENVS:
-            raise RoughnavError(f"unknown env {self.env!r}: use one of {', '.join(ENVS)}")
+        check_env(self.env)
         for name in ("total_steps", "episode_length", "batch_size", "n_landmarks", "iterations"):
             if getattr(self, name) < 1:
                 raise RoughnavError(f"map-planner config {name} must be positive")
@@ -94,7 +92,7 @@ MAP_PLANNER_CONFIGS: dict[str, MapPlannerConfig] = {
     ),
     "quick": MapPlannerConfig(),
     "continuous-quick": MapPlannerConfig(
-        env="continuous",
+        env=EnvKind.CONTINUOUS.value,
         total_steps=40_000,
         episode_length=100,
         threshold=0.3,

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 
 from roughnav.baselines.mapplanner.config import MapPlannerConfig
 from roughnav.baselines.mapplanner.uvfa import UVFA, normalise
+from roughnav.env_kind import EnvKind
 from roughnav.learned.controller.dqn import double_dqn_targets, soft_update
 from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
@@ -98,7 +99,7 @@ class PhysicsWorld:
 
 def make_world(maze: Maze, env: str) -> TileWorld | PhysicsWorld:
     """The true-state world of an env kind."""
-    return PhysicsWorld(maze) if env == "continuous" else TileWorld(maze)
+    return PhysicsWorld(maze) if env == EnvKind.CONTINUOUS else TileWorld(maze)
 
 
 class EpisodeReplay:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from roughnav.env_kind import EnvKind, check_env
 from roughnav.envs import ContinuousMazeEnv, DiscreteMazeEnv
 from roughnav.learned.controller.batches import KeyBatch, Learner, PanoramaSource, relabel_slots
 from roughnav.learned.controller.config import ControllerConfig
@@ -35,7 +36,6 @@ from roughnav.sim import default_cache
 
 Progress = Callable[[int, int, dict[str, float]], None]
 """progress(step, total, row): row is the training-curve row at evaluations, else empty."""
-ENVS = ("discrete", "continuous")
 
 
 def generate_pool(
@@ -264,7 +264,7 @@ class FrameMemory:
 
 
 def _make_envs(env: str, mazes: Sequence[Maze], config: ControllerConfig) -> list[Any]:
-    if env == "continuous":
+    if env == EnvKind.CONTINUOUS:
         return [
             ContinuousMazeEnv(
                 maze=m, max_steps=config.episode_length, reach_radius=config.reach_radius
@@ -283,7 +283,7 @@ def train_controller(
     config: ControllerConfig,
     generator: Any | None = None,
     progress: Progress | None = None,
-    env: str = "discrete",
+    env: str = EnvKind.DISCRETE.value,
     resume: Resume | None = None,
 ) -> ControllerTrainResult:
     """Train on the mazes' discrete (or continuous) env; returns the network and its curves.
@@ -293,11 +293,10 @@ def train_controller(
     uninterrupted run gives (the continuous env's sphere by its position and velocity:
     ``MazePhysics.set_state``); the file is removed at the end.
     """
-    if env not in ENVS:
-        raise ValueError(f"unknown env {env!r}: use one of {', '.join(ENVS)}")
+    check_env(env)
     if config.relabel_proportion > 0 and generator is None:
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
-    if config.hindsight > 0 and env == "continuous":
+    if config.hindsight > 0 and env == EnvKind.CONTINUOUS:
         raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
     with deterministic_torch():
         result = _train(mazes, config, generator, progress, env, resume)
@@ -313,7 +312,7 @@ def train_controller_continuous(
     progress: Progress | None = None,
 ) -> ControllerTrainResult:
     """Train on the continuous env: pixels in replay, goals reached within a radius."""
-    return train_controller(mazes, config, generator, progress, env="continuous")
+    return train_controller(mazes, config, generator, progress, env=EnvKind.CONTINUOUS.value)
 
 
 def _train(
@@ -328,7 +327,7 @@ def _train(
     rng = np.random.default_rng(config.seed)
     envs = _make_envs(env_kind, mazes, config)
     panoramas = [env.panoramas for env in envs]
-    if env_kind == "continuous":
+    if env_kind == EnvKind.CONTINUOUS:
         memory: Any = FrameMemory(config.buffer_size, panoramas[0].shape[1:])
     else:
         memory = CellMemory(config.buffer_size)
@@ -367,7 +366,7 @@ def _train(
             for views, rates in ((None, true_rates), (eval_views[i], gen_rates)):
                 if rates is gen_rates and views is None:
                     continue
-                if env_kind == "continuous":
+                if env_kind == EnvKind.CONTINUOUS:
                     tasks = list(zip(starts, goals, strict=True))
                     rate = evaluate_landmark_continuous(
                         network, envs[i], tasks, config.episode_length, views
@@ -430,7 +429,9 @@ def _train(
             "learner": learner.state_dict(),
             "memory": memory.state_dict(),
             "envs": [
-                e.state() if env_kind == "continuous" else (list(e.cell), list(e.goal), e.steps)
+                e.state()
+                if env_kind == EnvKind.CONTINUOUS
+                else (list(e.cell), list(e.goal), e.steps)
                 for e in envs
             ],
             "maze_i": maze_i,
@@ -490,7 +491,7 @@ def _train(
             evaluate(row)
             history.append(row)
             losses, reach_acc = [], []
-            if env_kind == "continuous":
+            if env_kind == EnvKind.CONTINUOUS:
                 obs, goal_i = new_episode(maze_i)  # the evaluation moved the env
         if progress is not None and (row or step % tick == 0):
             progress(step, config.total_steps, row)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.pipeline.registry import component_config, resolve_mazes
 from roughnav.pipeline.stages import UnitInput, trained_result
@@ -41,7 +42,7 @@ def train(
         )
     elif component in ("her", "map-planner"):
         changes.setdefault("env", spec["env"])
-        if spec["env"] == "continuous" and component == "map-planner":
+        if spec["env"] == EnvKind.CONTINUOUS and component == "map-planner":
             changes.setdefault("threshold", 0.3)
         config = component_config(component, spec["config"], changes)
         # A killed run takes up its last state.
