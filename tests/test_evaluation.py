@@ -237,3 +237,16 @@ def test_evaluate_reads_deepmind_lab_maze_files_and_globs(tmp_path, capsys):
     assert payload["episodes"] == 6 and len(payload["mazes"]) == 2
     assert main([*base, "--mazes", f"file:{tmp_path}/none*.txt"]) == 2
     assert "no file matches" in capsys.readouterr().err
+
+
+def test_the_method_registry_describes_each_method_once():
+    from roughnav.evaluation import METHODS, REGISTRY
+    from roughnav.pipeline.registry import PLANNING_METHODS, MethodKind, method_kind
+
+    assert set(REGISTRY) == set(METHODS) and all(s.description for s in REGISTRY.values())
+    assert PLANNING_METHODS == ("scripted", "our-oracle", "our-pred")
+    assert method_kind("our-pred") == MethodKind(("cvae", "controller"), pred=True)
+    assert method_kind("map-planner") == MethodKind(("map-planner",))
+    assert method_kind("random") == MethodKind()
+    baselines = {n: s.checkpoint for n, s in REGISTRY.items() if s.checkpoint}
+    assert baselines == {"her": "her", "map-planner": "map-planner"}

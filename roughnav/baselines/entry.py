@@ -83,3 +83,10 @@ def run_map_planner_training(
     summary = _summary(checkpoint, result.history, "float32")
     summary["runtime"]["resumed_from_step"] = result.resumed_from
     return summary
+
+
+#: Each baseline component's training entry point, by component name.
+BASELINE_TRAINING: dict[str, Callable[..., dict[str, Any]]] = {
+    "her": run_her_training,
+    "map-planner": run_map_planner_training,
+}

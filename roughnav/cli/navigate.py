@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -213,7 +214,7 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate a method on the paper's task sets; print success per distance."""
-    from roughnav.evaluation import EvaluationConfig, success_by_distance, write_table
+    from roughnav.evaluation import REGISTRY, EvaluationConfig, success_by_distance, write_table
     from roughnav.evaluation import evaluate as run_evaluation
     from roughnav.pipeline.registry import build_method, resolve_mazes
     from roughnav.roughmap import check_proportion, parse_noise_kind
@@ -224,23 +225,18 @@ def evaluate(
     seeds = parse_int_list(train_seeds, "--train-seeds")
     options: dict = {}
     checkpoints: dict = {}
-    if method == "scripted":
+    spec = REGISTRY.get(method)  # None for a declared plug-in (module:object)
+    _check_applies(method, spec, planner=planner, fail_edges=fail_edges, epsilon=epsilon)
+    if spec is not None and spec.planner:
         options.update(planner=planner or "dynamic", reach_signal=reach_signal)
+    if fail_edges is not None or _takes(spec, "fail_edges"):
         options["fail_edges"] = check_proportion(fail_edges or 0.0)
-    elif method in ("our-oracle", "our-pred"):
-        if fail_edges is not None:
-            raise RoughnavError("--fail-edges applies to --method scripted only")
-        options.update(planner=planner or "dynamic", reach_signal=reach_signal)
+    if spec is not None and "controller" in spec.trains:
         checkpoints["controller"] = _per_seed(controller, seeds, "--controller", method)
         options.update(_landmark_options(landmarks, retrieval_radius, retrieval_temperature))
         if cvae is not None:
             checkpoints["cvae"] = str(cvae)
-    elif method == "random":
-        if planner is not None or fail_edges is not None:
-            raise RoughnavError("--planner and --fail-edges apply to --method scripted only")
-    elif method in ("her", "map-planner"):
-        if planner is not None or fail_edges is not None:
-            raise RoughnavError(f"--planner and --fail-edges do not apply to --method {method}")
+    if spec is not None and spec.checkpoint is not None:  # a baseline: trained or given
         if bool(checkpoint) == (train_config is not None):
             raise RoughnavError(f"--method {method} needs --checkpoint or --train-config (one)")
         if not checkpoint:
@@ -259,11 +255,13 @@ def evaluate(
                 )
                 for seed in seeds
             ]
-        checkpoints[method] = _per_seed(checkpoint, seeds, "--checkpoint", method)
-        if method == "her":
-            options["epsilon"] = check_proportion(epsilon)
-    if landmarks is not None and method not in ("our-oracle", "our-pred"):
-        raise RoughnavError("--landmarks applies to --method our-oracle or our-pred")
+        checkpoints[spec.checkpoint] = _per_seed(checkpoint, seeds, "--checkpoint", method)
+    if _takes(spec, "epsilon"):
+        options["epsilon"] = check_proportion(epsilon)
+    planning = " or ".join(n for n, s in REGISTRY.items() if s.planner)
+    landmarking = " or ".join(n for n, s in REGISTRY.items() if s.landmarks)
+    if landmarks is not None and not (spec is not None and spec.landmarks):
+        raise RoughnavError(f"--landmarks applies to --method {landmarking}")
     for flag, key, value in (
         ("--wall-cost", "wall_cost", wall_cost),
         ("--max-failures", "max_failures", max_failures),
@@ -271,15 +269,13 @@ def evaluate(
         ("--retry-epsilon", "retry_epsilon", retry_epsilon),
     ):
         if value is not None:
-            if method not in ("scripted", "our-oracle", "our-pred"):
-                raise RoughnavError(f"{flag} applies to --method scripted, our-oracle or our-pred")
+            if not (spec is not None and spec.planner):
+                raise RoughnavError(f"{flag} applies to --method {planning}")
             options[key] = value
     if landmark_z is not None:
-        if method not in ("our-oracle", "our-pred"):
-            raise RoughnavError("--landmark-z applies to --method our-oracle or our-pred")
+        if not (spec is not None and spec.landmarks):
+            raise RoughnavError(f"--landmark-z applies to --method {landmarking}")
         options["landmark_z"] = landmark_z
-    if method != "her" and epsilon:
-        raise RoughnavError("--epsilon applies to --method her only")
     config = EvaluationConfig(
         distances=parse_int_list(distances, "--distances"),
         n_tasks=tasks,
@@ -290,8 +286,8 @@ def evaluate(
         noise_seed=noise_seed,
         env=env,
     )
-    if navigator is not None and method not in ("scripted", "our-oracle", "our-pred"):
-        raise RoughnavError("--navigator applies to --method scripted, our-oracle or our-pred")
+    if navigator is not None and not (spec is not None and spec.planner):
+        raise RoughnavError(f"--navigator applies to --method {planning}")
     entry = method if ":" in method else None  # a declared plug-in, as a study's entry:
     label = method.rpartition(":")[2] if entry else method
     built = build_method(label, entry, label, options, env, checkpoints, navigator=navigator)
@@ -348,6 +344,35 @@ def evaluate(
         typer.echo(f"{len(missing)} (maze, distance) pairs missing: the mazes lack those distances")
     for path in written:
         typer.echo(f"wrote {path}")
+
+
+def _takes(spec: Any, option: str) -> bool:
+    """Whether a registry method's builder takes an option (by its signature)."""
+    import inspect
+
+    if spec is None:
+        return False
+    try:
+        return option in inspect.signature(spec.build).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _check_applies(method: str, spec: Any, **flags: Any) -> None:
+    """A one-line error for a method-specific flag given to a method that does not take it:
+    --planner (planning methods), --fail-edges and --epsilon (the methods whose builders take
+    them), read from the method registry."""
+    from roughnav.evaluation import REGISTRY
+
+    takers = {
+        "planner": [n for n, s in REGISTRY.items() if s.planner],
+        "fail_edges": [n for n, s in REGISTRY.items() if _takes(s, "fail_edges")],
+        "epsilon": [n for n, s in REGISTRY.items() if _takes(s, "epsilon")],
+    }
+    for option, value in flags.items():
+        if value and method not in takers[option]:
+            flag = "--" + option.replace("_", "-")
+            raise RoughnavError(f"{flag} applies to --method {' or '.join(takers[option])} only")
 
 
 def _landmark_options(
@@ -505,17 +530,11 @@ def _train_baseline(
     method: str, config: str, env: str, mazes: list[str], out: Path, seed: int
 ) -> str:
     """Train a baseline with a named config (progress on stderr); its checkpoint path."""
-    from roughnav.baselines.entry import run_her_training, run_map_planner_training
-    from roughnav.baselines.her import HER_CONFIGS
-    from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+    from roughnav.baselines.entry import BASELINE_TRAINING
     from roughnav.cli.train import _baseline_config, _progress
+    from roughnav.pipeline.registry import COMPONENT_CONFIGS, resolve_mazes
 
-    configs, run = (
-        (HER_CONFIGS, run_her_training)
-        if method == "her"
-        else (MAP_PLANNER_CONFIGS, run_map_planner_training)
-    )
-    from roughnav.pipeline.registry import resolve_mazes
+    configs, run = COMPONENT_CONFIGS[method], BASELINE_TRAINING[method]
 
     name, cfg = _baseline_config(configs, method, config, env, seed)
     specs = resolve_mazes([m if m.startswith("file:") else _labmaze_ref(m) for m in mazes])

@@ -1,6 +1,13 @@
 """The evaluation protocol: task sets, methods, lockstep evaluation and results tables."""
 
-from roughnav.evaluation.methods import METHODS, Method, MethodSetup, make_method
+from roughnav.evaluation.methods import (
+    METHODS,
+    REGISTRY,
+    Method,
+    MethodSetup,
+    MethodSpec,
+    make_method,
+)
 from roughnav.evaluation.protocol import (
     BlockOutcome,
     EvaluationConfig,
@@ -16,6 +23,8 @@ __all__ = [
     "DEFAULT_DISTANCES",
     "DEFAULT_TASKS",
     "METHODS",
+    "REGISTRY",
+    "MethodSpec",
     "BlockOutcome",
     "EvaluationConfig",
     "EvaluationResult",

@@ -438,14 +438,64 @@ def _map_planner(
     return MapPlannerMethod(_checkpoint(checkpoint, "map-planner"), options, name)
 
 
-METHODS: dict[str, Callable[..., Method]] = {
-    "random": RandomMethod,
-    "scripted": ScriptedMethod,
-    "our-oracle": _learned(ReachSignal.ORACLE),
-    "our-pred": _learned(ReachSignal.PRED),
-    "her": _her,
-    "map-planner": _map_planner,
+@dataclass(frozen=True)
+class MethodSpec:
+    """What a registry method is, in one place: how it is built, what is trained before it is
+    evaluated, and which kinds of option it takes. The study harness, its stages and
+    ``roughnav evaluate`` all read it."""
+
+    build: Callable[..., Method]
+    """Builds the method from its options (their names and types are its signature)."""
+    trains: tuple[str, ...] = ()
+    """The components trained before it is evaluated, in training order."""
+    pred: bool = False
+    """Its controller trains the reach head."""
+    planner: bool = False
+    """It runs under a planner: navigator settings are options too."""
+    landmarks: bool = False
+    """It takes the landmark options (``landmarks``, ``retrieval_*``, ``landmark_z``)."""
+    checkpoint: str | None = None
+    """The trained component it loads as its ``checkpoint`` option (a baseline)."""
+    config_options: tuple[str, ...] = ()
+    """Fields of its component's config it takes as options (Map Planner's planner)."""
+    description: str = ""
+
+
+REGISTRY: dict[str, MethodSpec] = {
+    "random": MethodSpec(RandomMethod, description="uniformly random actions, no map"),
+    "scripted": MethodSpec(
+        ScriptedMethod,
+        planner=True,
+        description="the scripted instruments under a planner (an upper bound, not a method)",
+    ),
+    "our-oracle": MethodSpec(
+        _learned(ReachSignal.ORACLE),
+        trains=("cvae", "controller"),
+        planner=True,
+        landmarks=True,
+        description="the paper's method: CVAE landmarks, double DQN controller, oracle reach",
+    ),
+    "our-pred": MethodSpec(
+        _learned(ReachSignal.PRED),
+        trains=("cvae", "controller"),
+        pred=True,
+        planner=True,
+        landmarks=True,
+        description="the paper's method with the controller's reach head",
+    ),
+    "her": MethodSpec(
+        _her, trains=("her",), checkpoint="her", description="SB3 DQN with HER on panoramas"
+    ),
+    "map-planner": MethodSpec(
+        _map_planner,
+        trains=("map-planner",),
+        checkpoint="map-planner",
+        config_options=MAP_PLANNER_OPTIONS,
+        description="Map Planner on true states",
+    ),
 }
+#: Each registry method's builder, by name.
+METHODS: dict[str, Callable[..., Method]] = {name: spec.build for name, spec in REGISTRY.items()}
 
 
 def make_method(name: str, **options: Any) -> Method:

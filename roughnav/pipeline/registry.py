@@ -23,7 +23,7 @@ from roughnav.baselines.her import HER_CONFIGS
 from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
 from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
-from roughnav.evaluation import METHODS, Method
+from roughnav.evaluation import METHODS, REGISTRY, Method
 from roughnav.learned.controller import CONTROLLER_CONFIGS
 from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.maze import Maze, read_dmlab
@@ -50,14 +50,6 @@ class MethodKind:
     """The controller trains its reach head."""
 
 
-_KINDS = {
-    "our-oracle": MethodKind(("cvae", "controller")),
-    "our-pred": MethodKind(("cvae", "controller"), pred=True),
-    "her": MethodKind(("her",)),
-    "map-planner": MethodKind(("map-planner",)),
-}
-
-
 @cache
 def _entry_point_methods() -> dict[str, Any]:
     return group_entry_points(ENTRY_POINT_GROUP)
@@ -68,8 +60,8 @@ def method_kind(name: str, entry: str | None = None) -> MethodKind:
     if entry is not None:
         _user_factory(entry)
         return MethodKind()
-    if name in METHODS:
-        return _KINDS.get(name, MethodKind())
+    if name in REGISTRY:
+        return MethodKind(REGISTRY[name].trains, REGISTRY[name].pred)
     if name in _entry_point_methods():
         return MethodKind()
     known = sorted(set(METHODS) | set(_entry_point_methods()))
@@ -166,7 +158,7 @@ def _simple(annotation: Any) -> bool:
 
 
 #: Registry methods that run under a planner: their navigator settings are options too.
-PLANNING_METHODS = ("our-oracle", "our-pred", "scripted")
+PLANNING_METHODS = tuple(name for name, spec in REGISTRY.items() if spec.planner)
 
 
 def check_method_options(
@@ -179,25 +171,25 @@ def check_method_options(
 ) -> None:
     """A one-line error unless the method takes these options, with these types (the
     navigator settings of a planning method included), checked before anything runs."""
-    from roughnav.evaluation.methods import MAP_PLANNER_OPTIONS, navigator_for
+    from roughnav.evaluation.methods import navigator_for
 
     options = dict(options)
-    if entry is None and name in PLANNING_METHODS:
+    spec = REGISTRY.get(name) if entry is None else None
+    if spec is not None and spec.planner:
         try:
             navigator_for(env, options, profile=navigator)  # takes its keys out
         except (RoughnavError, TypeError, ValueError) as error:
             raise RoughnavError(f"method {label!r}: {error}") from None
-    if entry is None and name == "map-planner":
-        from roughnav.baselines.mapplanner import MapPlannerConfig
-
-        hints = typing.get_type_hints(MapPlannerConfig)
-        for key in [k for k in options if k in MAP_PLANNER_OPTIONS]:
+    if spec is not None and spec.config_options:  # fields of its component's config
+        config = type(next(iter(COMPONENT_CONFIGS[spec.trains[0]].values())))
+        hints = typing.get_type_hints(config)
+        for key in [k for k in options if k in spec.config_options]:
             value = options.pop(key)
             if key in hints:
                 _check_type(hints[key], value, f"method {label!r}: option {key}")
         unknown = sorted(set(options) - {"checkpoint", "name"})
         if unknown:
-            allowed = ", ".join(MAP_PLANNER_OPTIONS)
+            allowed = ", ".join(spec.config_options)
             raise RoughnavError(f"method {label!r}: unknown option {unknown[0]!r}: use {allowed}")
     _check_options(_factory(name, entry), options, label)
 
@@ -234,14 +226,19 @@ def build_method(
 
     options = dict(options)
     checkpoints = checkpoints or {}
-    if entry is None and name in ("our-oracle", "our-pred"):
+    spec = REGISTRY.get(name) if entry is None else None
+    learned = spec is not None and "controller" in spec.trains
+    if (
+        spec is not None
+        and spec.planner
+        and (learned or not hasattr(options.get("navigator"), "planner"))
+    ):
         options["navigator"] = navigator_for(env, options, profile=navigator)
+    if learned:
         options["controller"] = checkpoints.get("controller", options.get("controller"))
         options["cvae"] = checkpoints.get("cvae", options.get("cvae"))
-    elif entry is None and name == "scripted" and not hasattr(options.get("navigator"), "planner"):
-        options["navigator"] = navigator_for(env, options, profile=navigator)
-    elif entry is None and name in ("her", "map-planner") and name in checkpoints:
-        options["checkpoint"] = checkpoints[name]
+    if spec is not None and spec.checkpoint in checkpoints:
+        options["checkpoint"] = checkpoints[spec.checkpoint]
     factory = _factory(name, entry)
     _check_options(factory, options, label)
     method = factory(**options)

@@ -15,7 +15,7 @@ def train(
     spec: dict[str, Any], inputs: dict[str, UnitInput], out: Path, **context: Any
 ) -> dict[str, Any]:
     """Train one controller or baseline on the group's training mazes."""
-    from roughnav.baselines.entry import run_her_training, run_map_planner_training
+    from roughnav.baselines.entry import BASELINE_TRAINING
     from roughnav.learned.entry import run_controller_training
 
     component = spec["component"]
@@ -40,14 +40,13 @@ def train(
             resume=context.get("resume"),
             resume_every_s=context.get("resume_every_s", 600.0),
         )
-    elif component in ("her", "map-planner"):
+    elif component in BASELINE_TRAINING:
         changes.setdefault("env", spec["env"])
         if spec["env"] == EnvKind.CONTINUOUS and component == "map-planner":
             changes.setdefault("threshold", 0.3)
         config = component_config(component, spec["config"], changes)
         # A killed run takes up its last state.
-        run = run_her_training if component == "her" else run_map_planner_training
-        summary = run(
+        summary = BASELINE_TRAINING[component](
             config,
             mazes,
             out,
