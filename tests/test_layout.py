@@ -30,6 +30,7 @@ SHARED = {
     "progress",
     "plugins",
     "env_kind",
+    "configdict",
     "__init__",
     "__main__",
 }

@@ -70,3 +70,17 @@ def test_a_save_that_fails_midway_leaves_the_old_file_and_no_temporary(tmp_path)
         atomic_torch_save({"kind": "her", "w": torch.zeros(3), "f": lambda: 0}, path)
     assert torch.equal(load_checkpoint(path, "her", "HER")["w"], torch.ones(3))
     assert [p.name for p in tmp_path.iterdir()] == ["state.pt"]
+
+
+def test_every_named_config_round_trips_strictly_through_plain_data():
+    import json
+
+    from roughnav.errors import RoughnavError
+    from roughnav.pipeline.registry import COMPONENT_CONFIGS
+
+    for component, configs in COMPONENT_CONFIGS.items():
+        for name, config in configs.items():
+            plain = json.loads(json.dumps(config.to_dict()))  # as a checkpoint or key holds it
+            assert type(config).from_dict(plain) == config, (component, name)
+        with pytest.raises(RoughnavError, match=r"unknown .* config key\(s\) colour: use "):
+            type(config).from_dict({**config.to_dict(), "colour": "blue"})

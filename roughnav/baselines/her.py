@@ -19,9 +19,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from roughnav.baselines.configdict import config_from_dict, config_to_dict
 from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
 from roughnav.baselines.her_resume import model_state, set_model_state
+from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.env_kind import EnvKind, check_env
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError

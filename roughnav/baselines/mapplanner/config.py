@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from roughnav.baselines.configdict import config_from_dict, config_to_dict
+from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.env_kind import EnvKind, check_env
 from roughnav.errors import RoughnavError
 

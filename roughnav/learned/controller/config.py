@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
+from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.errors import RoughnavError
 from roughnav.learned.precision import check_precision
 
@@ -101,15 +102,14 @@ class ControllerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict."""
-        return asdict(self)
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ControllerConfig:
-        """Inverse of to_dict; reads checkpoints written before ``precision`` replaced
-        ``fast`` (fast=True meant bf16 everywhere; such a network now follows ``auto``)."""
-        d = dict(d)
-        d.pop("fast", None)
-        return cls(**d)
+        """Inverse of to_dict (strict); reads checkpoints written before ``precision``
+        replaced ``fast`` (fast=True meant bf16 everywhere; such a network now follows
+        ``auto``)."""
+        return config_from_dict(cls, d, "controller", retired=("fast",))
 
 
 CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.learned.cvae.data import ViewDataset
 from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_terms
 from roughnav.learned.encoder import views_to_tensor
@@ -77,14 +78,12 @@ class CVAEConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (for checkpoints and tracking)."""
-        return asdict(self)
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CVAEConfig:
-        """Inverse of to_dict."""
-        data = dict(data)
-        data["arch"] = CVAEArch(**data["arch"])
-        return cls(**data)
+        """Inverse of to_dict (strict: an unknown key is a one-line error)."""
+        return config_from_dict(cls, data, "CVAE")
 
 
 CVAE_CONFIGS: dict[str, CVAEConfig] = {
