@@ -32,15 +32,6 @@ def _summary(checkpoint: Path, history: list[dict[str, float]], precision: str) 
     }
 
 
-def _as_resume(
-    resume: str | os.PathLike[str] | Resume | None, every_s: float, kind: str
-) -> Resume | None:
-    """A trainer's Resume from a file path (or the Resume given, or None)."""
-    if resume is None or isinstance(resume, Resume):
-        return resume
-    return Resume(resume, every_s, kind=kind)
-
-
 def run_her_training(
     config: HERConfig,
     maze_specs: Sequence[Any],
@@ -55,7 +46,7 @@ def run_her_training(
     ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
     ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
     mazes = as_mazes(maze_specs)
-    state = _as_resume(resume, resume_every_s, HER_RESUME_KIND)
+    state = Resume.of(resume, resume_every_s, HER_RESUME_KIND)
     result = train_her(mazes, config, progress=progress, resume=state)
     checkpoint = save_her(result, Path(out_dir) / f"{name}.pt")
     summary = _summary(checkpoint, result.history, result.precision)
@@ -76,7 +67,7 @@ def run_map_planner_training(
 
     ``resume``: as for ``run_her_training`` (discrete env only)."""
     mazes = as_mazes(maze_specs)
-    state = _as_resume(resume, resume_every_s, MAP_PLANNER_RESUME_KIND)
+    state = Resume.of(resume, resume_every_s, MAP_PLANNER_RESUME_KIND)
     result = train_map_planner(mazes, config, progress=progress, resume=state)
     # Map Planner's UVFA is a small MLP on true states: float32 everywhere.
     checkpoint = save_map_planner(result, Path(out_dir) / f"{name}.pt")

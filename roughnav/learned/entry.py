@@ -81,9 +81,7 @@ def run_cvae_training(
             "eval/reconstruction": reconstruction_error(model, held_views),
         }
 
-    state = resume
-    if resume is not None and not isinstance(resume, Resume):
-        state = Resume(resume, resume_every_s, kind=CVAE_RESUME_KIND)
+    state = Resume.of(resume, resume_every_s, CVAE_RESUME_KIND)
     result = train_cvae(dataset, config, evaluate=evaluate, progress=progress, resume=state)
     checkpoint = save_cvae(result, out / "cvae.pt")
     generator = result.generator()
@@ -135,9 +133,7 @@ def run_controller_training(
     if env == EnvKind.CONTINUOUS:
         result = train_controller_continuous(mazes, config, generator=generator, progress=progress)
     else:
-        state = resume
-        if resume is not None and not isinstance(resume, Resume):
-            state = Resume(resume, resume_every_s)
+        state = Resume.of(resume, resume_every_s)
         result = train_controller(mazes, config, generator, progress, resume=state)
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")
     last = result.history[-1] if result.history else {}

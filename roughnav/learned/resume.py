@@ -39,6 +39,16 @@ class Resume:
         self.kind = kind
         self._last = time.monotonic()
 
+    @classmethod
+    def of(
+        cls, resume: str | os.PathLike[str] | Resume | None, every_s: float, kind: str = KIND
+    ) -> Resume | None:
+        """A trainer's Resume from what its entry point was given: a file path (wrapped), a
+        Resume (kept as it is) or None (no mid-run state)."""
+        if resume is None or isinstance(resume, Resume):
+            return resume
+        return cls(resume, every_s, kind=kind)
+
     def due(self) -> bool:
         """Whether ``every_s`` seconds have passed since the last write (or the start)."""
         return time.monotonic() - self._last >= self.every_s

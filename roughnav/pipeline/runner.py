@@ -24,7 +24,7 @@ from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Unit, expand
 from roughnav.pipeline.worker import execute, unit_payload, watch_parent
-from roughnav.pipeline.workspace import Workspace, inputs_match
+from roughnav.pipeline.workspace import Workspace
 from roughnav.progress import read_progress, stop_path
 
 EXECUTORS = ("local", "dask")
@@ -318,10 +318,9 @@ def run_study(
     def reusable(unit: Unit) -> dict[str, Any] | None:
         """The stored unit's manifest if it was computed from the inputs finished now (a
         report built while an input had failed is built again once that input is stored)."""
-        manifest = workspace.manifest(unit)
-        if manifest is not None and not inputs_match(manifest, present(unit)):
+        manifest, stale = workspace.reusable(unit, present(unit))
+        if stale:
             _discard(workspace, unit)
-            return None
         return manifest
 
     def present(unit: Unit) -> list[str]:
@@ -496,8 +495,7 @@ def _current_invocation(
     if path is not None and not path.is_file():
         return None
     for unit in units:
-        manifest = workspace.manifest(unit)
-        if manifest is None or not inputs_match(manifest, list(unit.inputs)):
+        if workspace.reusable(unit, list(unit.inputs))[0] is None:
             return None
     try:
         parent = latest_parent_run(uri, study.name, study.profile)

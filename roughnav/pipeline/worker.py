@@ -20,7 +20,7 @@ from typing import Any
 from roughnav import __version__
 from roughnav.pipeline.stages import UnitInput
 from roughnav.pipeline.units import Unit
-from roughnav.pipeline.workspace import Workspace, inputs_match
+from roughnav.pipeline.workspace import Workspace
 from roughnav.plugins import import_object
 from roughnav.progress import ProgressFile, StopRequested
 from roughnav.sim import render_defaults, render_settings_from
@@ -99,10 +99,7 @@ def execute(job: dict[str, Any]) -> dict[str, Any]:
 def _reusable(workspace: Workspace, unit: Unit, job: dict[str, Any]) -> dict[str, Any] | None:
     """The unit's stored manifest if its outputs check out and it was computed from the
     inputs this job hands it."""
-    manifest = workspace.manifest(unit)
-    if manifest is not None and inputs_match(manifest, list(job["inputs"])):
-        return manifest
-    return None
+    return workspace.reusable(unit, list(job["inputs"]))[0]
 
 
 def _compute(job: dict[str, Any], workspace: Workspace, unit: Unit) -> dict[str, Any]:

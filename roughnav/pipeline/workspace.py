@@ -130,6 +130,18 @@ class Workspace:
             self.set_aside(self.unit_dir(unit), f"{unit.name}: {problem}")
         return manifest
 
+    def reusable(self, unit: Unit, present: list[str]) -> tuple[dict[str, Any] | None, bool]:
+        """(manifest, stale) of a stored unit: its manifest when its outputs pass their check
+        and it was computed from exactly the inputs finished now (``present``), else None;
+        ``stale`` when it is stored but from other inputs (a report built while an input had
+        failed), so the caller removes it and computes it again."""
+        manifest = self.manifest(unit)
+        if manifest is None:
+            return None, False
+        if not inputs_match(manifest, present):
+            return None, True
+        return manifest, False
+
     def remove_unit(self, unit: Unit, why: str) -> None:
         """Remove a stored unit: one rename (it stops counting as finished at once), then the
         files (``sweep`` removes them if this is cut short)."""
