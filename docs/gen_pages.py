@@ -221,8 +221,8 @@ def published_table(name: str) -> list[str]:
     lines = [
         "## Published",
         "",
-        f"The paper's table ({table.get('method', '')}; trained on {table.get('trained_on', '')},"
-        f" tested on {table.get('tested_on', '')}): success % (standard error).",
+        f"The paper's table, success % (standard error): {table.get('method', 'the method')},"
+        f" trained on {table.get('trained_on', '')}, tested on {table.get('tested_on', '')}.",
         "",
         "| size | " + " | ".join(f"d={d}" for d in distances) + " |",
         "| --- |" + " --- |" * len(distances),
