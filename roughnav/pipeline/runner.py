@@ -494,9 +494,6 @@ def _current_invocation(
     path = _sqlite_path(uri)
     if path is not None and not path.is_file():
         return None
-    for unit in units:
-        if workspace.reusable(unit, list(unit.inputs))[0] is None:
-            return None
     try:
         parent = latest_parent_run(uri, study.name, study.profile)
         if parent is None or outcome_of(parent) != "complete":
@@ -510,6 +507,10 @@ def _current_invocation(
     by_name = lambda rows: sorted(rows, key=lambda r: r["name"])  # noqa: E731
     if expected is None or by_name(expected) != by_name(mine):
         return None
+    # Only now the outputs (digests): a rerun that runs anything never checks them twice.
+    for unit in units:
+        if workspace.reusable(unit, list(unit.inputs))[0] is None:
+            return None
     return parent.info.run_id
 
 
