@@ -25,6 +25,12 @@ if _WORKER.startswith("gw") and hasattr(os, "sched_setaffinity"):
     if _share >= 1:
         _i = int(_WORKER[2:]) % _n
         os.sched_setaffinity(0, set(_cores[_i * _share : (_i + 1) * _share]))
+        # torch is imported above (through the helpers), and its thread pool was sized by the
+        # mask it found then: two threads on one core spin against each other (measured: a
+        # training test 8x slower), so the pool is resized to the share.
+        import torch
+
+        torch.set_num_threads(_share)
 
 _CACHE = tempfile.mkdtemp(prefix="roughnav-test-cache-")
 os.environ["ROUGHNAV_CACHE_DIR"] = _CACHE

@@ -74,6 +74,17 @@ def test_default_threads_follow_the_affinity_mask_not_the_machine():
     assert _threads(study, workers=1) == len(mask)
 
 
+@pytest.mark.skipif(
+    not os.environ.get("PYTEST_XDIST_WORKER") or not hasattr(os, "sched_setaffinity"),
+    reason="only xdist workers are pinned to a share of the cores",
+)
+def test_a_test_worker_runs_as_many_torch_threads_as_its_share_of_the_cores():
+    import torch
+
+    # More threads than cores make torch's threads spin against each other.
+    assert torch.get_num_threads() == len(os.sched_getaffinity(0))
+
+
 def test_a_busy_machine_gets_a_threads_hint_unless_the_threads_fit_or_were_chosen(monkeypatch):
     from roughnav.pipeline import runner
 
