@@ -132,6 +132,89 @@ def test_paper_style_mazes_have_the_papers_statistics(size):
     assert np.mean([s.dead_end_share for s in labmaze]) < 0.01
 
 
+PLUS = """
+*******
+*** ***
+*** ***
+*     *
+*** ***
+*** ***
+*******
+"""
+TEE = """
+*******
+*     *
+*** ***
+*** ***
+*** ***
+*** ***
+*******
+"""
+RING = """
+*****
+*   *
+* * *
+*   *
+*****
+"""
+
+
+def test_maze_stats_count_dead_ends_junctions_crossings_and_cycles():
+    from roughnav.maze.stats import maze_stats
+
+    plus = maze_stats(parse_dmlab(PLUS))  # two corridors crossing: 9 free tiles, 4 arm tips
+    assert plus.dead_end_share == pytest.approx(4 / 9)
+    assert plus.crossing_share == pytest.approx(1 / 9) and plus.junction_share == 0
+    assert plus.cycles == 0 and plus.open_share == 0 and plus.far_share == 0
+    assert np.isnan(plus.detour)  # no two tiles 5 apart: no detour to speak of
+    tee = maze_stats(parse_dmlab(TEE))  # a corridor with a branch: 9 tiles, one junction
+    assert tee.junction_share == pytest.approx(1 / 9)
+    assert tee.dead_end_share == pytest.approx(3 / 9) and tee.crossing_share == 0
+    ring = maze_stats(parse_dmlab(RING))  # a loop around one block
+    assert ring.cycles == 1 and ring.dead_end_share == 0 and ring.junction_share == 0
+    assert ring.mean_path == pytest.approx((1 + 1 + 2 + 2 + 3 + 3 + 4) / 7)
+
+
+def test_maze_path_statistics_agree_with_a_breadth_first_search():
+    from roughnav.maze import make_maze
+    from roughnav.maze.stats import DETOUR_MIN, FAR, maze_stats
+
+    maze = make_maze(13, 0, "paper")
+    cells = [tuple(c) for c in maze.free_cells]
+    pairs = []
+    for i, a in enumerate(cells):
+        dist = bfs(maze, a)
+        pairs += [(dist[b], abs(a[0] - b[0]) + abs(a[1] - b[1])) for b in cells[i + 1 :]]
+    path = np.array([p for p, _ in pairs])
+    detours = [p / m for p, m in pairs if m >= DETOUR_MIN]
+    stats = maze_stats(maze)
+    assert stats.mean_path == pytest.approx(path.mean())
+    assert stats.far_share == pytest.approx((path >= FAR).mean())
+    assert stats.detour == pytest.approx(np.mean(detours))
+    assert stats.detour > 1  # corridors never beat a straight line
+
+
+def test_maze_stats_command_prints_each_set_beside_the_papers_mazes(capsys):
+    import json
+
+    from roughnav.cli import main
+    from roughnav.maze.stats import PAPER_MAZE_STATS
+
+    assert main(["maze", "stats", "paper:13:0-1", "9:0"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("| mazes | n | free |") and "detour" in lines[0]
+    assert lines[2].startswith("| paper:13:0-1 | 2 |")
+    assert lines[3].startswith("| the paper's 13x13 |") and "11.3" in lines[3]
+    assert lines[4].startswith("| 9:0 | 1 |") and len(lines) == 5  # no paper row at 9x9
+    assert main(["maze", "stats", "paper:17:0", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[1]["mean_path"] == PAPER_MAZE_STATS[17]["mean_path"]
+    gap = rows[0]["largest_difference"]
+    assert gap["statistic"] in PAPER_MAZE_STATS[17] and isinstance(gap["relative"], float)
+    assert main(["maze", "stats", "paper:14:0"]) == 2
+    assert "maze size 14" in capsys.readouterr().err
+
+
 def test_paper_style_mazes_are_deterministic_and_named_by_references():
     from roughnav.maze import make_maze
     from roughnav.pipeline.registry import count_mazes, maze_specs, resolve_maze_ref

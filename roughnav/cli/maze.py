@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -112,3 +113,21 @@ def export(
     """Write a generated maze as a DeepMind Lab text file ('*' wall, ' ' free)."""
     path = write_dmlab(make_maze(size, seed, _style(style)), out)
     typer.echo(f"wrote {path}")
+
+
+@maze_app.command("stats")
+def stats(
+    refs: list[str] = typer.Argument(
+        ...,
+        help="Maze references, each a set: SIZE:SEEDS (labmaze), paper:SIZE:SEEDS, or "
+        "file:PATH (a DeepMind Lab file or a glob of them).",
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the rows as JSON instead."),
+) -> None:
+    """Print each set's shape statistics (the mean over its mazes) beside the paper's mazes of
+    the same size, with the largest relative difference."""
+    from roughnav.maze.stats import stats_markdown, stats_rows
+    from roughnav.pipeline.registry import resolve_maze_ref
+
+    rows = stats_rows({ref: resolve_maze_ref(ref) for ref in refs})
+    typer.echo(json.dumps(rows, indent=2) if as_json else stats_markdown(rows).rstrip())
