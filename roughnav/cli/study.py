@@ -1,4 +1,4 @@
-"""``roughnav study list|show|run|status|adopt`` and ``roughnav report``."""
+"""``roughnav study list|show|plan|run|status|verify|adopt`` and ``roughnav report``."""
 
 from __future__ import annotations
 
@@ -22,6 +22,13 @@ study_app = typer.Typer(help="Declarative studies of the paper.", no_args_is_hel
 PROJECT = Path(roughnav.__file__).resolve().parents[1]
 
 PROFILE_HELP = "smoke | quick | paper | improved (where the study has one)."
+#: --method and --seed of the commands that look at a narrowed run's units.
+NARROW_METHOD = typer.Option(
+    None, "--method", help="Only the units of these methods (repeatable), as run takes."
+)
+NARROW_SEED = typer.Option(
+    None, "--seed", help="Only the units of these training seeds (repeatable), as run takes."
+)
 
 
 def _shipped(folder: str) -> Path:
@@ -156,6 +163,7 @@ def run(
     study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
     _warn_stranded(name, study, pipeline, ws)
+    _say_plan(study, pipeline, ws, workers)
     # Said once a unit that runs torch starts computing: a run whose units are all cached (or
     # whose only computed unit is the report) needs no threads.
     hint = oversubscription_warning(study, workers, ws) if executor == "local" else None
@@ -221,6 +229,28 @@ def run(
         )
     if summary.failed or counts["blocked"] or summary.untracked:
         raise typer.Exit(1)
+
+
+def _say_plan(study: Any, pipeline: Any, ws: Any, workers: int) -> None:
+    """The plan's total before a run, where this machine kind has a calibration of every
+    kind of unit still to compute (``roughnav study plan`` makes one)."""
+    from roughnav.pipeline import plan as costs
+    from roughnav.progress import format_seconds
+
+    threads = costs.default_threads(study, workers)
+    lines = costs.load_calibration(threads)
+    if not lines:
+        return
+    planned = costs.plan_units(study, pipeline, ws, lines)
+    summary = costs.plan_summary(planned, [workers])
+    if summary["uncalibrated"] or not summary["to_compute"]:
+        return
+    typer.echo(
+        f"plan: {summary['to_compute']} units to compute, about "
+        f"{format_seconds(summary['seconds'])} of unit time, "
+        f"{format_seconds(summary['wall_seconds'][str(workers)])} at {workers} worker(s)",
+        err=True,
+    )
 
 
 @contextlib.contextmanager
@@ -289,6 +319,82 @@ def only_seeds(study: Any, seeds: list[int]) -> Any:
     return study.model_copy(update={"seeds": [s for s in study.seeds if s in seeds]})
 
 
+@study_app.command("plan")
+def plan(
+    name: str = typer.Argument(..., help="A study name or a path to a study file."),
+    profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
+    workers: list[int] | None = typer.Option(
+        None, "--workers", min=1, help="Wall time at this many workers (repeatable; default 1)."
+    ),
+    threads: int | None = typer.Option(
+        None, "--threads", min=1, help="torch threads per unit, as `study run` takes them."
+    ),
+    workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
+    recalibrate: bool = typer.Option(
+        False, "--recalibrate", help="Time the smoke profile again, even where it is stored."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    method: list[str] | None = NARROW_METHOD,
+    seed: list[int] | None = NARROW_SEED,
+) -> None:
+    """Every unit still to compute with its estimated time on this machine, the total, and
+    the wall time at a number of workers; cached units are marked."""
+    from roughnav.pipeline import plan as costs
+
+    _, study, pipeline = _load(name, profile)
+    study = narrowed(study, method, seed)
+    counts = sorted(set(workers or [1]))
+    ws = _workspace(workspace)
+    threads_used = threads or costs.default_threads(study)
+    lines = costs.load_calibration(threads_used)
+    missing = costs.needed_kinds(study, pipeline, ws) - set(lines)
+    if recalibrate or missing:
+        _, smoke, _ = _load(name, "smoke")
+        typer.echo(
+            f"roughnav: calibrating on this machine ({threads_used} thread(s) a unit): the "
+            f"{study.name} study's smoke profile, twice; kept for the next plan",
+            err=True,
+        )
+        lines = {**lines, **costs.calibrate(smoke, pipeline, threads_used)}
+    planned = costs.plan_units(study, pipeline, ws, lines)
+    summary = costs.plan_summary(planned, counts)
+    if as_json:
+        rows = [
+            {
+                "unit": u.name,
+                "stage": u.stage,
+                "kind": u.work.kind,
+                "amount": u.work.amount,
+                "measure": u.work.measure,
+                "status": u.status,
+                "seconds": u.seconds,
+            }
+            for u in planned
+        ]
+        typer.echo(json.dumps({"units": rows, "threads": threads_used, **summary}))
+        return
+    from roughnav.progress import format_seconds
+
+    table = Table(title=f"{study.name} ({study.profile}): {threads_used} thread(s) a unit")
+    for column in ("unit", "work", "estimate", ""):
+        table.add_column(column, justify="right" if column == "estimate" else "left")
+    for u in planned:
+        estimate = "?" if u.seconds is None else format_seconds(u.seconds)
+        amount = f"{u.work.amount:,.0f} {u.work.measure}"
+        table.add_row(u.name, amount, "" if u.status == "cached" else estimate, u.status)
+    Console(width=200).print(table)
+    walls = ", ".join(
+        f"{format_seconds(v)} at {n} worker{'s' if n != '1' else ''}"
+        for n, v in summary["wall_seconds"].items()
+    )
+    typer.echo(
+        f"to compute: {summary['to_compute']} units ({summary['cached']} cached), about "
+        f"{format_seconds(summary['seconds'])} of unit time; wall time {walls}"
+    )
+    if summary["uncalibrated"]:
+        typer.echo(f"not calibrated (counted as 0): {', '.join(summary['uncalibrated'])}")
+
+
 @study_app.command("verify")
 def verify(
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
@@ -321,12 +427,8 @@ def status(
     profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    method: list[str] | None = typer.Option(
-        None, "--method", help="Only the units of these methods (repeatable), as run takes."
-    ),
-    seed: list[int] | None = typer.Option(
-        None, "--seed", help="Only the units of these training seeds (repeatable), as run takes."
-    ),
+    method: list[str] | None = NARROW_METHOD,
+    seed: list[int] | None = NARROW_SEED,
 ) -> None:
     """Done (computed by the latest run), cached, pending and failed units."""
     from roughnav.pipeline import unit_status
@@ -408,12 +510,8 @@ def adopt(
     ),
     profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     workspace: Path | None = typer.Option(None, "--workspace", help="Default ./workspace."),
-    method: list[str] | None = typer.Option(
-        None, "--method", help="Only the units of these methods (repeatable), as run takes."
-    ),
-    seed: list[int] | None = typer.Option(
-        None, "--seed", help="Only the units of these training seeds (repeatable), as run takes."
-    ),
+    method: list[str] | None = NARROW_METHOD,
+    seed: list[int] | None = NARROW_SEED,
     dry_run: bool = typer.Option(
         False, "--dry-run", help="Say what would be adopted; store nothing."
     ),

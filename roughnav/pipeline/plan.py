@@ -1,0 +1,318 @@
+"""Know a study's cost before it runs: every unit still to compute, with its estimated time on
+this machine, the total, and the wall time at a number of workers.
+
+A unit's work is counted in its stage's own measure (``work``): views collected, CVAE updates,
+env steps of a training run, episodes times their step budget of an evaluation. Seconds per
+measure come from a calibration on this machine (``calibrate``): the study's own ``smoke``
+profile run twice in a scratch workspace, at its size and at twice its steps, epochs, views
+and tasks, so each kind of unit gives a fixed cost (start-up, a first evaluation) and a cost
+per measure (a line through its points). Calibrations are kept per machine kind (CPU model,
+torch capability, threads, precision) under the cache directory; a study whose kinds of unit
+are all calibrated plans at once.
+
+An estimate is a straight line through a small calibration: panoramas of mazes not yet
+rendered, evaluation episodes that end early and a machine busy with other work all move the
+measured time; it is meant to tell minutes from hours from days.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from roughnav.pipeline.graph import Pipeline
+from roughnav.pipeline.schema import Study
+from roughnav.pipeline.units import Unit, expand
+from roughnav.pipeline.workspace import Workspace
+
+#: The calibration's second run scales the smoke profile's work by this factor.
+SCALE = 2
+#: The format of a stored calibration.
+FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Work:
+    """What one unit does, in its stage's own measure."""
+
+    kind: str
+    """What calibrates it: 'collect', 'train-cvae', 'train/controller/discrete', ...,
+    'evaluate/our-oracle/discrete', 'report'."""
+    amount: float
+    measure: str
+    """'views', 'updates', 'env steps', 'episode steps' or 'reports'."""
+
+
+#: Config fields of a training component's update cadence: env steps per update, and
+#: gradient steps per update (the controller and Map Planner say ``update_every``, SB3's HER
+#: ``train_freq`` and ``gradient_steps``).
+_CADENCE = ("update_every", "train_freq")
+
+
+def samples(config: dict[str, Any]) -> float:
+    """The replay samples a training run learns from: updates times the batch size."""
+    every = next((config[k] for k in _CADENCE if k in config), 1)
+    updates = max(0, config["total_steps"] - config.get("learning_starts", 0)) / every
+    return updates * config.get("gradient_steps", 1) * config["batch_size"]
+
+
+def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
+    """A unit's kind and amount of work (see the module's docstring).
+
+    An evaluation's amount is its episodes times their step budget, the most it can take (a
+    calibration counts the steps its episodes took)."""
+    from roughnav.pipeline.registry import count_mazes
+
+    config = unit.deps.get("config") or {}
+    if unit.stage == "collect":
+        return Work("collect", float(unit.spec["views"]), "views")
+    if unit.stage == "train-cvae":
+        views = next(by_key[k].spec["views"] for k in unit.inputs if by_key[k].stage == "collect")
+        per_epoch = math.ceil(views / config["batch_size"])
+        return Work("train-cvae", float(config["epochs"] * per_epoch), "updates")
+    if unit.stage == "train":
+        kind = f"train/{unit.spec['component']}/{unit.spec['env']}"
+        return Work(kind, samples(config), "samples")
+    if unit.stage == "evaluate":
+        method = unit.spec["method"]
+        evaluation = unit.spec["evaluation"]
+        mazes = count_mazes(unit.spec["mazes"])
+        episodes = mazes * len(evaluation["distances"]) * evaluation["n_tasks"]
+        kind = f"evaluate/{method.get('method') or method['name']}/{unit.spec['env']}"
+        return Work(kind, float(episodes * evaluation["budget"]), "episode steps")
+    return Work(unit.stage, 1.0, f"{unit.stage}s")
+
+
+@dataclass(frozen=True)
+class Line:
+    """Seconds of one kind of unit: ``fixed + per * amount``, from its calibration points."""
+
+    fixed: float
+    per: float
+    points: tuple[tuple[float, float], ...] = ()
+
+    def seconds(self, amount: float) -> float:
+        """The estimate for an amount of work."""
+        return self.fixed + self.per * amount
+
+    @classmethod
+    def through(cls, points: list[tuple[float, float]]) -> Line:
+        """The least-squares line through (amount, seconds) points; where it would slope down
+        or cross zero (the points too close for the fixed cost to show, or noise), the line
+        through the origin instead, which errs long for larger amounts."""
+        points = [(float(x), float(y)) for x, y in points]
+        xs = [x for x, _ in points]
+        ys = [y for _, y in points]
+        mean_x, mean_y = sum(xs) / len(xs), sum(ys) / len(ys)
+        spread = sum((x - mean_x) ** 2 for x in xs)
+        if spread > 0:
+            per = sum((x - mean_x) * (y - mean_y) for x, y in points) / spread
+            fixed = mean_y - per * mean_x
+            if per > 0 and fixed >= 0:
+                return cls(fixed, per, tuple(points))
+        return cls(0.0, sum(ys) / sum(xs) if sum(xs) else 0.0, tuple(points))
+
+
+def machine_kind(threads: int) -> dict[str, str]:
+    """What a calibration holds for: CPU model, torch capability, precision, threads."""
+    from roughnav.learned.precision import probe_cpu, resolve_precision
+
+    cpu = probe_cpu()
+    return {
+        "cpu_model": cpu.model,
+        "cpu_capability": cpu.capability,
+        "precision": resolve_precision("auto"),
+        "threads": str(threads),
+    }
+
+
+def calibration_path(threads: int) -> Path:
+    """Where this machine kind's calibration is kept."""
+    import hashlib
+
+    from roughnav.storage import cache_dir
+
+    text = json.dumps(machine_kind(threads), sort_keys=True)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    return cache_dir() / "calibration" / f"{digest}.json"
+
+
+def load_calibration(threads: int) -> dict[str, Line]:
+    """This machine kind's stored lines (none when absent or unreadable)."""
+    path = calibration_path(threads)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    if data.get("format") != FORMAT or data.get("machine") != machine_kind(threads):
+        return {}
+    return {
+        kind: Line(v["fixed"], v["per"], tuple(map(tuple, v["points"])))
+        for kind, v in data["lines"].items()
+    }
+
+
+def save_calibration(threads: int, lines: dict[str, Line]) -> Path:
+    """Store (atomically) this machine kind's lines, merged over the stored ones."""
+    from roughnav.storage import atomic_write_text
+
+    merged = {**load_calibration(threads), **lines}
+    data = {
+        "format": FORMAT,
+        "machine": machine_kind(threads),
+        "lines": {
+            kind: {"fixed": line.fixed, "per": line.per, "points": [list(p) for p in line.points]}
+            for kind, line in sorted(merged.items())
+        },
+    }
+    path = calibration_path(threads)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(data, indent=1))
+    return path
+
+
+def scaled(study: Study, factor: int) -> Study:
+    """A study with ``factor`` times the steps, epochs, views and tasks."""
+    from roughnav.pipeline.registry import component_config
+
+    components = {}
+    for name, component in study.components.items():
+        resolved = component_config(name, component.config, component.changes)
+        changes = dict(component.changes)
+        for key in ("total_steps", "epochs"):
+            if hasattr(resolved, key):
+                changes[key] = getattr(resolved, key) * factor
+        if hasattr(resolved, "eval_every"):  # as many curve points as before
+            changes["eval_every"] = resolved.eval_every * factor
+        components[name] = component.model_copy(update={"changes": changes})
+    data = study.cvae_data.model_copy(update={"views": study.cvae_data.views * factor})
+    evaluation = study.evaluation.model_copy(update={"n_tasks": study.evaluation.n_tasks * factor})
+    return study.model_copy(
+        update={"components": components, "cvae_data": data, "evaluation": evaluation}
+    )
+
+
+def _points(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str, list]:
+    """Run a study in a workspace; (amount, seconds) per kind of unit it computed."""
+    import pandas as pd
+
+    from roughnav.pipeline.runner import run_study
+
+    summary = run_study(study, pipeline, workspace)
+    if summary.failed:
+        name = summary.failed[0]
+        raise RuntimeError(f"calibration unit {name} failed: {summary.errors.get(name, '')}")
+    units = expand(study, pipeline)
+    by_key = {u.key: u for u in units}
+    points: dict[str, list] = {}
+    for unit in units:
+        manifest = workspace.manifest(unit)
+        if manifest is None or manifest.get("seconds") is None:
+            continue
+        job = work(unit, by_key)
+        amount = job.amount
+        if unit.stage == "evaluate":  # the steps its episodes took, not their budget
+            results = pd.read_parquet(workspace.unit_dir(unit) / "results.parquet")
+            amount = float(results["steps"].sum())
+        points.setdefault(job.kind, []).append((amount, float(manifest["seconds"])))
+    return points
+
+
+def calibrate(smoke: Study, pipeline: Pipeline, threads: int) -> dict[str, Line]:
+    """Time a study's smoke profile at its size and at ``SCALE`` times it on this machine,
+    in a scratch workspace with warm panoramas, and store a line per kind of unit."""
+    from roughnav.pipeline.registry import resolve_mazes
+    from roughnav.sim import default_cache
+
+    execution = smoke.execution.model_copy(update={"threads": threads})
+    smoke = smoke.model_copy(update={"execution": execution})
+    refs = [r for g in smoke.groups for r in (*g.train, *g.evaluate)]
+    for maze in resolve_mazes([*refs, *smoke.cvae_data.mazes, *smoke.cvae_data.held_out]):
+        default_cache().get(maze)  # rendering is a maze's one-off cost, not the units'
+    points: dict[str, list] = {}
+    with tempfile.TemporaryDirectory(prefix="roughnav-calibrate-") as scratch:
+        for factor in (1, SCALE):
+            ws = Workspace(Path(scratch) / f"x{factor}")
+            for kind, found in _points(scaled(smoke, factor), pipeline, ws).items():
+                points.setdefault(kind, []).extend(found)
+    lines = {kind: Line.through(found) for kind, found in points.items()}
+    save_calibration(threads, lines)
+    return lines
+
+
+@dataclass(frozen=True)
+class PlannedUnit:
+    """One unit of the plan."""
+
+    name: str
+    stage: str
+    work: Work
+    status: str
+    """'to compute' or 'cached'."""
+    seconds: float | None
+    """The estimate (None for a kind the calibration lacks; 0 for a cached unit)."""
+    inputs: tuple[str, ...]
+
+
+def plan_units(
+    study: Study, pipeline: Pipeline, workspace: Workspace, lines: dict[str, Line]
+) -> list[PlannedUnit]:
+    """Every unit of a study with its work, whether it is cached and its estimated time."""
+    units = expand(study, pipeline)
+    by_key = {u.key: u for u in units}
+    planned = []
+    for unit in units:
+        job = work(unit, by_key)
+        cached = workspace.check(unit)[0] is not None
+        line = lines.get(job.kind)
+        seconds = 0.0 if cached else (line.seconds(job.amount) if line else None)
+        status = "cached" if cached else "to compute"
+        inputs = tuple(by_key[k].name for k in unit.inputs)
+        planned.append(PlannedUnit(unit.name, unit.stage, job, status, seconds, inputs))
+    return planned
+
+
+def needed_kinds(study: Study, pipeline: Pipeline, workspace: Workspace) -> set[str]:
+    """The kinds of unit a study still has to compute."""
+    return {u.work.kind for u in plan_units(study, pipeline, workspace, {}) if u.status != "cached"}
+
+
+def wall_time(planned: list[PlannedUnit], workers: int) -> float:
+    """Seconds until the last unit ends with ``workers`` running units as their inputs allow
+    (each slot takes the next ready unit in the plan's order; unknown estimates count 0)."""
+    finish: dict[str, float] = {}
+    slots = [0.0] * max(1, workers)
+    heapq.heapify(slots)
+    for unit in planned:  # inputs come before their consumers
+        free = heapq.heappop(slots)
+        ready = max([finish[name] for name in unit.inputs if name in finish], default=0.0)
+        start = max(free, ready)
+        finish[unit.name] = start + (unit.seconds or 0.0)
+        heapq.heappush(slots, finish[unit.name])
+    return max(finish.values(), default=0.0)
+
+
+def plan_summary(planned: list[PlannedUnit], workers: list[int]) -> dict[str, Any]:
+    """The totals: units to compute and cached, summed estimate, kinds not calibrated, and
+    the wall time at each worker count."""
+    todo = [u for u in planned if u.status == "to compute"]
+    unknown = sorted({u.work.kind for u in todo if u.seconds is None})
+    return {
+        "to_compute": len(todo),
+        "cached": len(planned) - len(todo),
+        "seconds": sum(u.seconds or 0.0 for u in todo),
+        "uncalibrated": unknown,
+        "wall_seconds": {str(n): wall_time(planned, n) for n in workers},
+    }
+
+
+def default_threads(study: Study, workers: int = 1) -> int:
+    """The threads each unit of a run would get (as ``study run`` chooses them)."""
+    from roughnav.pipeline.runner import _threads
+
+    return _threads(study, workers)

@@ -1,0 +1,96 @@
+"""``roughnav study plan``: units to compute, their estimated time from a calibration of
+the study's smoke profile on this machine, and the wall time at a number of workers."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from helpers import PIPELINE, TUNING, study_copy, write_study
+
+from roughnav.pipeline import Workspace, resolve_study
+from roughnav.pipeline.plan import Line, PlannedUnit, Work, samples, scaled, wall_time
+
+
+def _roughnav(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "roughnav", *args], cwd=cwd, capture_output=True, text=True
+    )
+
+
+def test_a_calibrated_plan_estimates_each_smoke_unit_within_a_factor_of_two(tmp_path):
+    doc = study_copy(TUNING, name="planned", methods=[{"name": "our-oracle"}, {"name": "random"}])
+    del doc["study"]["tune"]
+    path = write_study(tmp_path, doc)
+    plan = _roughnav("study", "plan", str(path), "--workspace", "ws", "--json", cwd=tmp_path)
+    assert plan.returncode == 0, plan.stderr
+    assert "calibrating on this machine" in plan.stderr
+    first = json.loads(plan.stdout)
+    assert first["to_compute"] == len(first["units"]) and first["uncalibrated"] == []
+    estimates = {u["unit"]: u["seconds"] for u in first["units"]}
+
+    run = _roughnav("study", "run", str(path), "--workspace", "ws", "--quiet", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert "plan: " in run.stderr  # the run says its plan's total first
+    study = resolve_study(path)
+    from roughnav.pipeline import expand
+
+    ws = Workspace(tmp_path / "ws")
+    measured = {u.name: ws.manifest(u)["seconds"] for u in expand(study, PIPELINE)}
+    trained = [n for n in measured if n.startswith(("train", "evaluate/our-oracle"))]
+    assert len(trained) == 3  # the CVAE, the controller and its evaluation
+    for name in trained:
+        assert measured[name] / 2 <= estimates[name] <= 2 * measured[name], (name, measured)
+
+    again = _roughnav("study", "plan", str(path), "--workspace", "ws", "--json", cwd=tmp_path)
+    assert "calibrating" not in again.stderr  # the calibration is kept per machine kind
+    cached = json.loads(again.stdout)
+    assert cached["to_compute"] == 0 and {u["status"] for u in cached["units"]} == {"cached"}
+    assert cached["wall_seconds"] == {"1": 0.0}
+
+
+def test_a_study_without_a_smoke_profile_cannot_be_calibrated(tmp_path):
+    doc = study_copy(TUNING, name="unplannable")
+    del doc["study"]["tune"]
+    doc["default_profile"] = "quick"
+    doc["profiles"] = {"quick": {}}
+    path = write_study(tmp_path, doc)
+    plan = _roughnav("study", "plan", str(path), "--recalibrate", cwd=tmp_path)
+    assert plan.returncode == 2
+    assert "smoke" in plan.stderr and len(plan.stderr.strip().splitlines()) == 1
+
+
+def test_lines_fall_back_to_the_origin_where_a_fit_would_slope_down():
+    line = Line.through([(100, 2.0), (300, 4.0)])
+    assert line.fixed == pytest.approx(1.0) and line.per == pytest.approx(0.01)
+    flat = Line.through([(700, 3.6), (660, 3.7)])  # noise: more work took less time
+    assert flat.fixed == 0 and flat.per == pytest.approx(7.3 / 1360)
+    assert Line.through([(5, 2.0)]).seconds(10) == pytest.approx(4.0)
+
+
+def test_wall_time_follows_inputs_and_free_workers():
+    def unit(name, seconds, inputs=()):
+        return PlannedUnit(name, "train", Work("k", 1, "samples"), "to compute", seconds, inputs)
+
+    # A 10 s training feeds two 5 s evaluations; a 20 s training stands alone.
+    planned = [unit("a", 10), unit("b", 20), unit("ea", 5, ("a",)), unit("eb", 5, ("a",))]
+    assert wall_time(planned, 1) == 40
+    assert wall_time(planned, 2) == 20  # a, then both evaluations, beside b
+    assert wall_time(planned, 8) == 20
+
+
+def test_training_work_counts_replay_samples_and_calibration_doubles_the_smoke_work(tmp_path):
+    assert (
+        samples({"total_steps": 600, "learning_starts": 100, "update_every": 2, "batch_size": 8})
+        == 2000
+    )
+    her = {"total_steps": 500, "learning_starts": 100, "train_freq": 4, "gradient_steps": 2}
+    assert samples({**her, "batch_size": 32}) == 100 * 2 * 32
+    doc = study_copy(TUNING, name="scaled")
+    del doc["study"]["tune"]
+    study = resolve_study(write_study(tmp_path, doc))
+    double = scaled(study, 2)
+    assert double.components["controller"].changes["total_steps"] == 160
+    assert double.components["controller"].changes["eval_every"] == 80  # as many curve points
+    assert double.components["cvae"].changes["epochs"] == 2
+    assert double.cvae_data.views == 600 and double.evaluation.n_tasks == 4
