@@ -117,6 +117,17 @@ def test_the_larger_mazes_table_sets_ours_beside_the_published_cells():
     )
 
 
+def test_the_larger_mazes_table_of_a_study_with_no_episodes_at_its_sizes_says_missing():
+    from roughnav.report.larger_mazes import band_summary, markdown, reproduced_table, side_by_side
+
+    # A smoke profile evaluates on 9x9 mazes only: no cell of the table has an episode.
+    table = side_by_side(reproduced_table(_episodes("g", 9, [1, 3])))
+    assert table["ours"].isna().all() and len(table) == 3 * 8
+    text = markdown(table, band_summary(table))
+    assert "| no episodes | 17 | missing / 95.1 |" in text
+    assert "| no episodes | distance <= 10 | missing | 77.2 | 77.2 |  |" in text
+
+
 def test_intervals_say_what_they_resample():
     from roughnav.report.intervals import basis_phrase, success_intervals
 

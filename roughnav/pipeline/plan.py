@@ -1,8 +1,9 @@
 """Know a study's cost before it runs: every unit still to compute, with its estimated time on
 this machine, the total, and the wall time at a number of workers.
 
-A unit's work is counted in its stage's own measure (``work``): views collected, CVAE updates,
-env steps of a training run, episodes times their step budget of an evaluation. Seconds per
+A unit's work is counted in its stage's own measure (``work``): views collected, samples a
+training run learns from (CVAE: epochs times views; the controller and the baselines: updates
+times the batch size), episodes times their step budget of an evaluation. Seconds per
 measure come from a calibration on this machine (``calibrate``): the study's own ``smoke``
 profile run twice in a scratch workspace, at its size and at twice its steps, epochs, views
 and tasks, so each kind of unit gives a fixed cost (start-up, a first evaluation) and a cost
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import heapq
 import json
-import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +45,7 @@ class Work:
     'evaluate/our-oracle/discrete', 'report'."""
     amount: float
     measure: str
-    """'views', 'updates', 'env steps', 'episode steps' or 'reports'."""
+    """'views', 'samples', 'episode steps' or 'reports'."""
 
 
 #: Config fields of a training component's update cadence: env steps per update, and
@@ -73,8 +73,7 @@ def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
         return Work("collect", float(unit.spec["views"]), "views")
     if unit.stage == "train-cvae":
         views = next(by_key[k].spec["views"] for k in unit.inputs if by_key[k].stage == "collect")
-        per_epoch = math.ceil(views / config["batch_size"])
-        return Work("train-cvae", float(config["epochs"] * per_epoch), "updates")
+        return Work("train-cvae", float(config["epochs"] * views), "samples")
     if unit.stage == "train":
         kind = f"train/{unit.spec['component']}/{unit.spec['env']}"
         return Work(kind, samples(config), "samples")

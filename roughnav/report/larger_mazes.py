@@ -65,13 +65,19 @@ def side_by_side(reproduced: pd.DataFrame) -> pd.DataFrame:
     return table[["method", *[c for c in table.columns if c != "method"]]]
 
 
+def _rows_of(table: pd.DataFrame, method: str | None) -> pd.DataFrame:
+    """A method's rows (``None``: the placeholder rows of a study with no episodes in the
+    table's sizes and distances, whose method is missing)."""
+    return table[table.method.isna() if method is None else table.method == method]
+
+
 def band_summary(table: pd.DataFrame) -> pd.DataFrame:
     """Per method and band: the published summary, the mean of the published cells and of
     the method's."""
     printed = paper_claims()["table_larger_mazes"]["summary"]
     rows = []
     for method in dict.fromkeys(table.method):
-        cells_of = table[table.method == method]
+        cells_of = _rows_of(table, method)
         for band, (low, high) in BANDS.items():
             cells = cells_of[(cells_of.distance > low) & (cells_of.distance <= high)]
             ours = cells["ours"].dropna()
@@ -108,12 +114,13 @@ def markdown(table: pd.DataFrame, summary: pd.DataFrame) -> str:
     cells = []
     for method in dict.fromkeys(table.method):
         for size in sorted(table.maze_size.unique()):
-            rows = table[(table.method == method) & (table.maze_size == size)]
-            rows = rows.set_index("distance")
-            cells.append([method, size, *(cell_text(rows.loc[d]) for d in distances)])
+            of = _rows_of(table, method)
+            rows = of[of.maze_size == size].set_index("distance")
+            label = "no episodes" if method is None else method
+            cells.append([label, size, *(cell_text(rows.loc[d]) for d in distances)])
     bands = [
         [
-            r.method,
+            "no episodes" if r.method is None else r.method,
             r.band,
             "missing" if np.isnan(r.ours) else f"{r.ours:.1f}",
             f"{r.paper_cells_mean:.1f}",
