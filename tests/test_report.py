@@ -510,3 +510,24 @@ def test_the_reports_index_and_the_front_page_results_are_generated_from_the_exp
     assert readme.read_text() == (ROOT / "README.md").read_text(), (
         "README.md's results table is stale: run `make reports`"
     )
+
+
+def test_an_index_row_of_a_narrowed_run_says_what_it_ran(tmp_path):
+    from roughnav.report.index import index_markdown, index_row, results_markdown
+
+    table = {
+        "profile": "quick",
+        "git commit": "0" * 40,
+        "uncommitted changes": "False",
+        "CPU": "cpu",
+        "precision": "float32",
+        "threads": "1",
+    }
+    result = {"study": "ablation", "provenance": {"table": table}, "verdicts": [], "failures": []}
+    whole = index_row(result, tmp_path / "ablation" / "quick", tmp_path)
+    narrowed = index_row(
+        {**result, "narrowed": "seeds 0"}, tmp_path / "ablation" / "quick", tmp_path
+    )
+    assert whole["profile"] == "quick" and narrowed["profile"] == "quick, seeds 0 only"
+    assert "| quick, seeds 0 only |" in index_markdown([narrowed])
+    assert "seeds 0 only" not in results_markdown([whole])

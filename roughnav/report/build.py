@@ -306,4 +306,5 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         "logged": files,
         "study": study,
         "units": data.units,
+        "narrowed": data.narrowed,
     }

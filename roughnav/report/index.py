@@ -19,9 +19,11 @@ def index_row(result: dict[str, Any], folder: Path, root: Path) -> dict[str, Any
     """One report's row of the index: study, profile, provenance and verdicts."""
     table = result["provenance"]["table"]
     dates = sorted(unit["date"][:10] for unit in result.get("units", []) if unit.get("date"))
+    narrowed = result.get("narrowed")
     return {
         "study": result["study"],
-        "profile": table["profile"],
+        # A narrowed run (--method, --seed) says what it ran wherever its verdicts appear.
+        "profile": table["profile"] + (f", {narrowed} only" if narrowed else ""),
         "commit": table["git commit"][:12],
         "dirty": table["uncommitted changes"],
         "cpu": table["CPU"],
