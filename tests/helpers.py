@@ -96,6 +96,14 @@ TUNING: dict[str, Any] = {
 }
 
 
+def tiny_controller(**changes: Any) -> Any:
+    """The ``tiny`` controller config (150 steps on batches of 8) with changes: what the
+    tests that check training mechanics, resumes and bits train."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
+
+    return with_changes(CONTROLLER_CONFIGS["tiny"], **changes)
+
+
 def study_copy(base: dict[str, Any], **study_changes: Any) -> dict[str, Any]:
     """A deep copy of a study document with keys of ``study:`` replaced."""
     doc = copy.deepcopy(base)

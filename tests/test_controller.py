@@ -176,7 +176,9 @@ def test_pred_head_learns_a_toy_problem():
     assert accuracy > 0.9
 
 
-def _tiny_config(**changes):
+def _short_quick(**changes):
+    """The quick config's cadence at a few hundred steps: the learning checks' thresholds
+    were measured with it (the tiny config's faster target and pool differ)."""
     base = dict(
         total_steps=160,
         learning_starts=64,
@@ -191,8 +193,8 @@ def _tiny_config(**changes):
 @pytest.mark.slow
 def test_seeded_training_is_deterministic_and_checkpoints_round_trip(tmp_path):
     mazes = [generate_maze(5, 0)]
-    a = train_controller(mazes, _tiny_config(pred=True))
-    b = train_controller(mazes, _tiny_config(pred=True))
+    a = train_controller(mazes, _short_quick(pred=True))
+    b = train_controller(mazes, _short_quick(pred=True))
     untimed = [
         [{k: v for k, v in r.items() if not k.startswith("time/")} for r in h]
         for h in (a.history, b.history)
@@ -212,13 +214,13 @@ def test_seeded_training_is_deterministic_and_checkpoints_round_trip(tmp_path):
 
 def test_relabelling_needs_a_generator():
     with pytest.raises(ValueError, match="needs a generator"):
-        train_controller([generate_maze(5, 0)], _tiny_config(relabel_proportion=0.5))
+        train_controller([generate_maze(5, 0)], _short_quick(relabel_proportion=0.5))
 
 
 @pytest.mark.slow
 def test_training_on_a_small_maze_learns_one_step_moves():
     mazes = [generate_maze(7, 2)]
-    config = _tiny_config(total_steps=1_000, batch_size=32, eval_every=1_000, eval_tasks=50)
+    config = _short_quick(total_steps=1_000, batch_size=32, eval_every=1_000, eval_tasks=50)
     result = train_controller(mazes, config)
     # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35. Measured
     # (float32): 0.98 / 1.00 for seeds 0 / 1 at 1,000 steps, 0.70 / 0.84 at 750.
@@ -258,7 +260,7 @@ def test_multi_maze_training_alternates_mazes(monkeypatch):
         original(self, maze, cell, action, next_cell, goal_cell)
 
     monkeypatch.setattr(train_module.IndexReplay, "add", spy)
-    config = _tiny_config(total_steps=60, learning_starts=1_000, episode_length=3, switch_every=2)
+    config = _short_quick(total_steps=60, learning_starts=1_000, episode_length=3, switch_every=2)
     result = train_controller([generate_maze(5, 0), generate_maze(7, 1)], config)
     assert set(seen) == {0, 1}
     switches = sum(1 for a, b in zip(seen, seen[1:], strict=False) if a != b)

@@ -4,25 +4,16 @@ import json
 from dataclasses import replace
 
 import pytest
+from helpers import tiny_controller
 
 from roughnav.cli import main
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import EvaluationConfig, evaluate, make_method
-from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
 from roughnav.learned.cvae import CVAE_CONFIGS
 from roughnav.learned.entry import run_controller_training, run_cvae_training
 from roughnav.maze import generate_maze
 
-CTRL_CFG = with_changes(
-    CONTROLLER_CONFIGS["quick"],
-    total_steps=150,
-    learning_starts=64,
-    batch_size=8,
-    eval_every=150,
-    eval_tasks=5,
-    pool_size=2,
-    pred=True,
-)
+CTRL_CFG = tiny_controller(learning_starts=64, eval_every=150, eval_tasks=5)
 
 
 @pytest.fixture(scope="module")

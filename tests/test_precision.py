@@ -5,6 +5,7 @@ import sys
 import warnings
 
 import pytest
+from helpers import tiny_controller
 
 from roughnav.errors import RoughnavError
 from roughnav.learned import precision as prec
@@ -52,18 +53,17 @@ def test_the_probe_reads_this_machine():
 
 @pytest.mark.parametrize(("cpu", "expected"), [(AVX2, "float32"), (AMX, "bfloat16")])
 def test_training_under_auto_runs_at_the_probed_precision(monkeypatch, cpu, expected):
-    from roughnav.learned.controller import CONTROLLER_CONFIGS, train_controller, with_changes
+    from roughnav.learned.controller import train_controller
     from roughnav.maze import generate_maze
 
     monkeypatch.setattr(prec, "probe_cpu", lambda: cpu)
-    config = with_changes(
-        CONTROLLER_CONFIGS["quick"],
+    config = tiny_controller(
         total_steps=40,
         learning_starts=20,
-        batch_size=8,
         eval_every=40,
         eval_tasks=4,
         relabel_proportion=0.0,
+        precision="auto",
     )
     assert config.precision == "auto"
     result = train_controller([generate_maze(5, 0)], config)

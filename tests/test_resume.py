@@ -6,6 +6,7 @@ from functools import partial
 import numpy as np
 import pytest
 import torch
+from helpers import tiny_controller
 
 from roughnav.errors import RoughnavError
 from roughnav.learned.controller import train_controller, with_changes
@@ -31,27 +32,8 @@ class Interrupted(Exception):
 
 
 def _config(**changes):
-    """The quick controller cut to 150 steps on tiny batches, relabelling and hindsight on."""
-    from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
-
-    base = dict(
-        total_steps=150,
-        learning_starts=40,
-        batch_size=8,
-        update_every=2,
-        target_period=30,
-        pool_refresh=50,
-        pool_size=2,
-        eval_every=50,
-        eval_tasks=6,
-        episode_length=5,
-        switch_every=3,
-        pred=True,
-        precision="float32",
-        relabel_proportion=0.5,
-        hindsight=0.5,
-    )
-    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+    """The tiny controller with relabelling and hindsight on."""
+    return tiny_controller(**{"relabel_proportion": 0.5, "hindsight": 0.5, **changes})
 
 
 def _generator():

@@ -57,25 +57,10 @@ def _her_digest(mazes: list[Any]) -> str:
 
 
 def short_controller_config(**changes: Any) -> ControllerConfig:
-    """The ``quick`` controller config cut to 150 steps on tiny batches (``changes`` on top)."""
+    """The ``tiny`` controller config (150 steps on tiny batches), ``changes`` on top."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
 
-    base = dict(
-        total_steps=150,
-        learning_starts=40,
-        batch_size=8,
-        update_every=2,
-        target_period=30,
-        pool_refresh=50,
-        pool_size=2,
-        eval_every=50,
-        eval_tasks=6,
-        episode_length=5,
-        switch_every=3,
-        pred=True,
-        precision="float32",
-    )
-    return with_changes(CONTROLLER_CONFIGS["quick"], **{**base, **changes})
+    return with_changes(CONTROLLER_CONFIGS["tiny"], **changes)
 
 
 def sampling_generator() -> CVAEGenerator:

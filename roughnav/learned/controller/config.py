@@ -145,6 +145,29 @@ CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
         pool_refresh=2_000,
         eval_every=1_000,
     ),
+    # A named instrument, not a profile: the quick config cut to 150 steps on batches of 8
+    # (relabel pool of 2, a curve point every 50 steps), seconds on one core. The tests and
+    # `roughnav bench bits` train it to check mechanics and bits; its numbers mean nothing.
+    "tiny": ControllerConfig(
+        lr=1e-3,
+        total_steps=150,
+        learning_starts=40,
+        batch_size=8,
+        update_every=2,
+        target_update="hard",
+        target_period=30,
+        buffer_size=20_000,
+        eps_end=0.05,
+        eps_fraction=0.5,
+        episode_length=5,
+        pool_refresh=50,
+        pool_size=2,
+        eval_every=50,
+        eval_tasks=6,
+        switch_every=3,
+        pred=True,
+        precision="float32",
+    ),
     # Continuous control (Section 5.5): several steps per landmark, pixels in replay.
     "continuous": ControllerConfig(
         lr=1e-3,
