@@ -289,3 +289,12 @@ def test_the_studys_navigator_and_its_options_reach_the_planning_methods(tmp_pat
     bad = tiny_with(navigator="fast")
     with pytest.raises(RoughnavError, match="study.navigator: .*'paper' or 'authors'"):
         resolve_study(write_study(tmp_path, bad, "bad2.yaml"))
+
+
+def test_every_named_config_is_an_instance_of_its_components_config_class():
+    from roughnav.pipeline.registry import COMPONENT_CONFIGS, CONFIG_CLASSES
+
+    assert set(CONFIG_CLASSES) == set(COMPONENT_CONFIGS)
+    for component, configs in COMPONENT_CONFIGS.items():
+        for name, config in configs.items():
+            assert type(config) is CONFIG_CLASSES[component], (component, name)

@@ -19,13 +19,13 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from roughnav.baselines.her import HER_CONFIGS
-from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS
+from roughnav.baselines.her import HER_CONFIGS, HERConfig
+from roughnav.baselines.mapplanner import MAP_PLANNER_CONFIGS, MapPlannerConfig
 from roughnav.env_kind import EnvKind
 from roughnav.errors import RoughnavError
 from roughnav.evaluation import METHODS, REGISTRY, Method
-from roughnav.learned.controller import CONTROLLER_CONFIGS
-from roughnav.learned.cvae import CVAE_CONFIGS
+from roughnav.learned.controller import CONTROLLER_CONFIGS, ControllerConfig
+from roughnav.learned.cvae import CVAE_CONFIGS, CVAEConfig
 from roughnav.maze import Maze, read_dmlab
 from roughnav.maze.specs import generated_mazes, parse_generated_ref
 from roughnav.plugins import check_protocol, declared_plugin, group_entry_points
@@ -36,6 +36,13 @@ COMPONENT_CONFIGS: dict[str, dict[str, Any]] = {
     "controller": CONTROLLER_CONFIGS,
     "her": HER_CONFIGS,
     "map-planner": MAP_PLANNER_CONFIGS,
+}
+#: The config class of every trainable component (what its named configs are).
+CONFIG_CLASSES: dict[str, type] = {
+    "cvae": CVAEConfig,
+    "controller": ControllerConfig,
+    "her": HERConfig,
+    "map-planner": MapPlannerConfig,
 }
 ENTRY_POINT_GROUP = "roughnav.methods"
 
@@ -181,8 +188,7 @@ def check_method_options(
         except (RoughnavError, TypeError, ValueError) as error:
             raise RoughnavError(f"method {label!r}: {error}") from None
     if spec is not None and spec.config_options:  # fields of its component's config
-        config = type(next(iter(COMPONENT_CONFIGS[spec.trains[0]].values())))
-        hints = typing.get_type_hints(config)
+        hints = typing.get_type_hints(CONFIG_CLASSES[spec.trains[0]])
         for key in [k for k in options if k in spec.config_options]:
             value = options.pop(key)
             if key in hints:
