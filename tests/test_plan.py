@@ -94,3 +94,22 @@ def test_training_work_counts_replay_samples_and_calibration_doubles_the_smoke_w
     assert double.components["controller"].changes["eval_every"] == 80  # as many curve points
     assert double.components["cvae"].changes["epochs"] == 2
     assert double.cvae_data.views == 600 and double.evaluation.n_tasks == 4
+
+
+def test_a_calibration_whose_smoke_unit_fails_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    from roughnav.cli import main
+    from roughnav.pipeline import runner
+
+    def failing(study, *args, **kwargs):
+        summary = runner.RunSummary()
+        summary.statuses["train/controller"] = "failed"
+        summary.errors["train/controller"] = "Traceback (most recent call last):\nValueError: boom"
+        return summary
+
+    monkeypatch.setattr(runner, "run_study", failing)
+    doc = study_copy(TUNING, name="failing")
+    del doc["study"]["tune"]
+    path = write_study(tmp_path, doc)
+    assert main(["study", "plan", str(path), "--workspace", str(tmp_path / "ws")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith("unit train/controller failed: ValueError: boom") and len(err) == 2

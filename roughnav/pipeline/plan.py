@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from roughnav.errors import RoughnavError
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Unit, expand
@@ -205,7 +206,10 @@ def _points(study: Study, pipeline: Pipeline, workspace: Workspace) -> dict[str,
     summary = run_study(study, pipeline, workspace)
     if summary.failed:
         name = summary.failed[0]
-        raise RuntimeError(f"calibration unit {name} failed: {summary.errors.get(name, '')}")
+        last = (summary.errors.get(name) or "").strip().splitlines()[-1:] or ["failed"]
+        raise RoughnavError(
+            f"calibrating {study.name}'s smoke profile: unit {name} failed: {last[0]}"
+        )
     units = expand(study, pipeline)
     by_key = {u.key: u for u in units}
     points: dict[str, list] = {}
