@@ -166,7 +166,9 @@ def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_unint
     ran, tmp_path, how
 ):
     _, _, uninterrupted = ran
-    doc = study_doc(seeds=[0, 1, 2, 3, 4, 5])
+    # Twelve seeds: the signal goes out once two evaluations are stored, and on a loaded
+    # machine six seeds' units could all finish before it arrived.
+    doc = study_doc(seeds=list(range(12)))
     path = write(tmp_path, doc)
     workspace = tmp_path / "cut"
     cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path)]

@@ -37,9 +37,11 @@ def test_a_calibrated_plan_estimates_each_smoke_unit_within_a_factor_of_two(tmp_
 
     ws = Workspace(tmp_path / "ws")
     measured = {u.name: ws.manifest(u)["seconds"] for u in expand(study, PIPELINE)}
-    trained = [n for n in measured if n.startswith(("train", "evaluate/our-oracle"))]
-    assert len(trained) == 3  # the CVAE, the controller and its evaluation
-    for name in trained:
+    # Units of a second or more (the CVAE and the controller here): below that a unit's time
+    # is start-up noise, and an estimate of it says nothing.
+    timed = [n for n, seconds in measured.items() if seconds >= 1.0]
+    assert {"train-cvae/default", "train/controller/our-oracle/g5/seed0"} <= set(timed)
+    for name in timed:
         assert measured[name] / 2 <= estimates[name] <= 2 * measured[name], (name, measured)
 
     again = _roughnav("study", "plan", str(path), "--workspace", "ws", "--json", cwd=tmp_path)
@@ -110,6 +112,29 @@ def test_a_calibration_whose_smoke_unit_fails_is_a_one_line_error(tmp_path, monk
     doc = study_copy(TUNING, name="failing")
     del doc["study"]["tune"]
     path = write_study(tmp_path, doc)
-    assert main(["study", "plan", str(path), "--workspace", str(tmp_path / "ws")]) == 2
+    args = ["study", "plan", str(path), "--workspace", str(tmp_path / "ws"), "--recalibrate"]
+    assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].endswith("unit train/controller failed: ValueError: boom") and len(err) == 2
+
+
+def test_with_a_calibration_a_run_says_its_plan_once_and_an_early_error_stays_one_line(
+    tmp_path, capsys, monkeypatch
+):
+    from helpers import UNTRAINED
+
+    from roughnav.cli import main
+    from roughnav.pipeline import plan as costs
+
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    path = write_study(tmp_path, UNTRAINED)
+    kinds = ("evaluate/random/discrete", "evaluate/scripted/discrete", "report")
+    costs.save_calibration(1, {kind: Line(1.0, 0.0) for kind in kinds})
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert main(["study", "run", str(path), "--workspace", str(blocker / "ws")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not writable" in err  # no plan line before it
+    assert main(["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "-q"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("plan: ")]
+    assert lines == ["plan: 5 units to compute, about 5 s of unit time, 5 s at 1 worker(s)"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -126,8 +127,31 @@ def stats(
 ) -> None:
     """Print each set's shape statistics (the mean over its mazes) beside the paper's mazes of
     the same size, with the largest relative difference."""
-    from roughnav.maze.stats import stats_markdown, stats_rows
+    from roughnav.maze.stats import stats_rows
     from roughnav.pipeline.registry import resolve_maze_ref
 
     rows = stats_rows({ref: resolve_maze_ref(ref) for ref in refs})
     typer.echo(json.dumps(rows, indent=2) if as_json else stats_markdown(rows).rstrip())
+
+
+def stats_markdown(rows: list[dict[str, Any]]) -> str:
+    """``stats_rows`` as a Markdown table ('' where the paper's row has no such statistic)."""
+    from roughnav.maze.stats import COLUMNS
+    from roughnav.report.markdown import pipe_table
+
+    def cell(row: dict[str, Any], key: str) -> str:
+        value = row.get(key)
+        return "" if value is None or value != value else COLUMNS[key][1].format(value)
+
+    def gap(row: dict[str, Any]) -> str:
+        worst = row.get("largest_difference")
+        if not worst:
+            return ""
+        return f"{COLUMNS[worst['statistic']][0]} {worst['relative']:+.0%}"
+
+    columns = ["mazes", "n", *(label for label, _ in COLUMNS.values()), "largest gap"]
+    body = [
+        [row["mazes"], row.get("count", ""), *(cell(row, k) for k in COLUMNS), gap(row)]
+        for row in rows
+    ]
+    return pipe_table(columns, body)

@@ -163,14 +163,19 @@ def run(
     study = with_threads(narrowed(study, method, seed), threads)
     ws = _workspace(workspace)
     _warn_stranded(name, study, pipeline, ws)
-    _say_plan(study, pipeline, ws, workers)
+    # Said as the first unit starts: after the workspace and tracking store were found usable
+    # (an error before then stays one line).
+    plan_line = _plan_line(study, pipeline, ws, workers)
     # Said once a unit that runs torch starts computing: a run whose units are all cached (or
     # whose only computed unit is the report) needs no threads.
     hint = oversubscription_warning(study, workers, ws) if executor == "local" else None
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
 
         def on_event(kind: str, unit: Any, *rest: Any) -> None:
-            nonlocal hint
+            nonlocal hint, plan_line
+            if kind == "started" and plan_line:
+                display.message(plan_line)
+                plan_line = None
             if kind == "started" and hint and unit.stage not in THREADLESS_STAGES:
                 display.message(f"roughnav: warning: {hint}")
                 hint = None
@@ -231,25 +236,24 @@ def run(
         raise typer.Exit(1)
 
 
-def _say_plan(study: Any, pipeline: Any, ws: Any, workers: int) -> None:
-    """The plan's total before a run, where this machine kind has a calibration of every
-    kind of unit still to compute (``roughnav study plan`` makes one)."""
+def _plan_line(study: Any, pipeline: Any, ws: Any, workers: int) -> str | None:
+    """The plan's total, where this machine kind has a calibration of every kind of unit
+    still to compute (``roughnav study plan`` makes one); else None."""
     from roughnav.pipeline import plan as costs
     from roughnav.progress import format_seconds
 
     threads = costs.default_threads(study, workers)
     lines = costs.load_calibration(threads)
     if not lines:
-        return
+        return None
     planned = costs.plan_units(study, pipeline, ws, lines)
     summary = costs.plan_summary(planned, [workers])
     if summary["uncalibrated"] or not summary["to_compute"]:
-        return
-    typer.echo(
+        return None
+    return (
         f"plan: {summary['to_compute']} units to compute, about "
         f"{format_seconds(summary['seconds'])} of unit time, "
-        f"{format_seconds(summary['wall_seconds'][str(workers)])} at {workers} worker(s)",
-        err=True,
+        f"{format_seconds(summary['wall_seconds'][str(workers)])} at {workers} worker(s)"
     )
 
 

@@ -174,25 +174,3 @@ def stats_rows(sets: dict[str, list[Maze]]) -> list[dict[str, Any]]:
         if paper:
             rows.append({"mazes": f"the paper's {next(iter(sizes))}x{next(iter(sizes))}", **paper})
     return rows
-
-
-def stats_markdown(rows: list[dict[str, Any]]) -> str:
-    """``stats_rows`` as a Markdown table ('' where the paper's row has no such statistic)."""
-    from roughnav.report.markdown import pipe_table
-
-    def cell(row: dict[str, Any], key: str) -> str:
-        value = row.get(key)
-        return "" if value is None or value != value else COLUMNS[key][1].format(value)
-
-    def gap(row: dict[str, Any]) -> str:
-        worst = row.get("largest_difference")
-        if not worst:
-            return ""
-        return f"{COLUMNS[worst['statistic']][0]} {worst['relative']:+.0%}"
-
-    columns = ["mazes", "n", *(label for label, _ in COLUMNS.values()), "largest gap"]
-    body = [
-        [row["mazes"], row.get("count", ""), *(cell(row, k) for k in COLUMNS), gap(row)]
-        for row in rows
-    ]
-    return pipe_table(columns, body)
