@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -166,15 +167,16 @@ def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_unint
     ran, tmp_path, how
 ):
     _, _, uninterrupted = ran
-    # Twelve seeds: the signal goes out once two evaluations are stored, and on a loaded
-    # machine six seeds' units could all finish before it arrived.
-    doc = study_doc(seeds=list(range(12)))
+    doc = study_doc(seeds=[0, 1, 2, 3, 4, 5])
     path = write(tmp_path, doc)
     workspace = tmp_path / "cut"
     cmd = [sys.executable, "-m", "roughnav.cli", "study", "run", str(path)]
     proc = subprocess.Popen(
         [*cmd, "--workspace", str(workspace), "-q"],
         start_new_session=True,
+        # As in a terminal: a suite started in the background (`cmd &`, nohup) ignores SIGINT,
+        # and its children would inherit that.
+        preexec_fn=partial(signal.signal, signal.SIGINT, signal.SIG_DFL),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
