@@ -68,6 +68,7 @@ nav:
       - Tracking and browsing runs: guide/tracking.md
       - Reports and committed results: guide/reports.md
       - Tuning: guide/tuning.md
+      - GPUs and devices: guide/devices.md
       - Running on a cluster: guide/cluster.md
       - Extending roughnav: guide/extending.md
       - Python API: guide/python-api.md

@@ -1,6 +1,7 @@
 """A real MLflow server and a real Dask cluster: the same results as the embedded store
 and the local executor."""
 
+import json
 import os
 import signal
 import socket
@@ -13,7 +14,6 @@ import pandas as pd
 import pytest
 from helpers import (
     PIPELINE,
-    TINY,
     tiny_with,
     write_study,
 )
@@ -105,24 +105,31 @@ def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_stor
 
 
 @pytest.mark.slow
-def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
+def test_a_real_dask_cluster_places_units_by_resource_and_gives_the_local_results(tmp_path):
+    """Two workers, one offering a GPU (faked on the CPU: the study's training units ask for
+    it through execution.resources): training lands there, the rest on the other."""
+    from distributed import Client
+
     port = _free_port()
     scheduler = subprocess.Popen(
         [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
          "--dashboard-address", ":0", "--no-show"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
-    worker = None
+    workers = []
     try:
         _wait_for_port(port, scheduler, 60)
         address = f"tcp://127.0.0.1:{port}"
-        worker = subprocess.Popen(
-            [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-             "--no-dashboard"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-        )  # fmt: skip
-        path = write_study(tmp_path, TINY)
-        study = resolve_study(path)
+        for name, extra in (("gpu", ["--resources", "GPU=1"]), ("cpu", [])):
+            workers.append(subprocess.Popen(
+                [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                 "--no-dashboard", "--name", name, *extra],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+            ))  # fmt: skip
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=120)
+        doc = tiny_with(execution={"threads": 1, "resources": {"train": {"GPU": 1}}})
+        study = resolve_study(write_study(tmp_path, doc))
         local = run_study(study, PIPELINE, Workspace(tmp_path / "local"))
         dask = run_study(study, PIPELINE, Workspace(tmp_path / "dask"), "dask", address=address)
         assert local.count("computed") == dask.count("computed") == 9
@@ -133,8 +140,30 @@ def test_a_real_dask_cluster_gives_the_local_executors_results(tmp_path):
         assert len(tables["local"]) == 6
         for a, b in zip(tables["local"], tables["dask"], strict=True):
             pd.testing.assert_frame_equal(a, b)
+        ran = {}
+        for manifest in (tmp_path / "dask" / "units").glob("*/*/unit.json"):
+            record = json.loads(manifest.read_text())
+            ran.setdefault(record["stage"], set()).add(record["provenance"]["dask_worker"])
+        assert ran["train"] == {"gpu"}  # both seeds' Map Planner
+        assert ran["evaluate"] == ran["report"] == {"cpu"}
     finally:
-        for proc in (worker, scheduler):
+        for proc in (*workers, scheduler):
             if proc is not None:
                 os.killpg(proc.pid, signal.SIGTERM)
                 proc.wait(timeout=30)
+
+
+def test_the_slurm_example_config_asks_for_gpu_jobs_whose_workers_offer_the_gpu(tmp_path):
+    import dask
+    import yaml
+    from dask_jobqueue import SLURMCluster
+
+    example = Path(__file__).resolve().parents[1] / "docs" / "guide" / "jobqueue.yaml"
+    settings = yaml.safe_load(example.read_text())["jobqueue"]["slurm"]
+    settings["log-directory"] = str(tmp_path)
+    with dask.config.set({f"jobqueue.slurm.{k}": v for k, v in settings.items()}):
+        with SLURMCluster(scheduler_options={"host": "127.0.0.1", "dashboard_address": ":0"}) as c:
+            script = c.job_script()
+    assert "#SBATCH --gres=gpu:1" in script
+    assert "--nthreads 1" in script and "--resources GPU=1" in script
+    assert "source /shared/roughnav/.venv/bin/activate" in script

@@ -21,14 +21,16 @@ from roughnav.maze.specs import as_mazes
 Progress = Callable[[int, int, dict[str, float]], None]
 
 
-def _summary(checkpoint: Path, history: list[dict[str, float]], precision: str) -> dict[str, Any]:
+def _summary(
+    checkpoint: Path, history: list[dict[str, float]], precision: str, device: str
+) -> dict[str, Any]:
     last = history[-1] if history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float))}
     return {
         "checkpoint": str(checkpoint),
         "metrics": metrics,
         "history": history,
-        "runtime": runtime_info(precision),
+        "runtime": runtime_info(precision, device),
     }
 
 
@@ -49,7 +51,7 @@ def run_her_training(
     state = Resume.of(resume, resume_every_s, HER_RESUME_KIND)
     result = train_her(mazes, config, progress=progress, resume=state)
     checkpoint = save_her(result, Path(out_dir) / f"{name}.pt")
-    summary = _summary(checkpoint, result.history, result.precision)
+    summary = _summary(checkpoint, result.history, result.precision, result.device)
     summary["runtime"]["resumed_from_step"] = result.resumed_from
     return summary
 
@@ -71,7 +73,7 @@ def run_map_planner_training(
     result = train_map_planner(mazes, config, progress=progress, resume=state)
     # Map Planner's UVFA is a small MLP on true states: float32 everywhere.
     checkpoint = save_map_planner(result, Path(out_dir) / f"{name}.pt")
-    summary = _summary(checkpoint, result.history, "float32")
+    summary = _summary(checkpoint, result.history, "float32", result.device)
     summary["runtime"]["resumed_from_step"] = result.resumed_from
     return summary
 

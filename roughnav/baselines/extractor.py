@@ -32,7 +32,8 @@ class PanoramaGoalExtractor(BaseFeaturesExtractor):
     def _encode(self, stacked: torch.Tensor) -> torch.Tensor:
         b, c, h, w = stacked.shape
         views = stacked.reshape(b * (c // 3), 3, h, w)  # SB3 already scaled images to [0, 1]
-        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else nullcontext()
+        kind = views.device.type
+        context = torch.autocast(kind, dtype=torch.bfloat16) if self.bf16 else nullcontext()
         views = views.contiguous(memory_format=torch.channels_last)
         with context:
             features = self.encoder(views)

@@ -25,6 +25,7 @@ from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.env_kind import EnvKind, check_env
 from roughnav.envs import AlternatingGoalEnv, GoalContinuousEnv, GoalMazeEnv, panorama_to_channels
 from roughnav.errors import RoughnavError
+from roughnav.learned.device import resolve_device
 from roughnav.learned.precision import check_precision, resolve_precision
 from roughnav.learned.resume import Resume
 from roughnav.maze import Maze
@@ -165,11 +166,15 @@ def _set_head_precision(policy: Any, precision: str) -> Any:
     return bf16_head_layers(policy) if precision == "bfloat16" else policy
 
 
-def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) -> Any:
-    """The SB3 DQN with HerReplayBuffer on the mazes' goal env (alternating if several)."""
+def make_her_model(
+    mazes: Sequence[Maze], config: HERConfig, env: Any = None, device: str | None = None
+) -> Any:
+    """The SB3 DQN with HerReplayBuffer on the mazes' goal env (alternating if several), on
+    ``device`` (default: the run's, ``roughnav.learned.device``) through SB3's own ``device``."""
     from stable_baselines3 import DQN, HerReplayBuffer
 
-    precision = resolve_precision(config.precision)
+    where = resolve_device(device)
+    precision = resolve_precision(config.precision, device=where)
     if env is None:
         envs = [_goal_env(m, config) for m in mazes]
         env = envs[0] if len(envs) == 1 else AlternatingGoalEnv(envs, config.switch_every)
@@ -194,7 +199,7 @@ def make_her_model(mazes: Sequence[Maze], config: HERConfig, env: Any = None) ->
         },
         policy_kwargs=_policy_kwargs(config, precision),
         seed=config.seed,
-        device="cpu",
+        device=where,
     )
     model.set_logger(quiet_logger())  # SB3 would make an empty /tmp/SB3-* folder per run
     _set_head_precision(model.policy, precision)
@@ -210,9 +215,11 @@ class HERTrainResult:
     history: list[dict[str, float]]
     mazes: list[str]
     precision: str = "float32"
-    """The precision the run used (``config.precision`` resolved on its CPU)."""
+    """The precision the run used (``config.precision`` resolved on its device)."""
     resumed_from: int = 0
     """The step a resumed run took up its saved state at (0: it ran from the start)."""
+    device: str = "cpu"
+    """The device the policy is on (``cpu`` or ``cuda:N``)."""
 
 
 def train_her(
@@ -220,6 +227,7 @@ def train_her(
     config: HERConfig,
     progress: Progress | None = None,
     resume: Resume | None = None,
+    device: str | None = None,
 ) -> HERTrainResult:
     """Train SB3 DQN + HER; the curve logs success_rate, epsilon and the TD loss.
 
@@ -230,14 +238,17 @@ def train_her(
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
-    model = make_her_model(mazes, config)
+    where = resolve_device(device)
+    model = make_her_model(mazes, config, device=where)
+    precision = resolve_precision(config.precision, device=where)
     history: list[dict[str, float]] = []
     tick = max(1, config.total_steps // 200)
     identity = {
         "trainer": "sb3-dqn-her",
         "config": config.to_dict(),
         "mazes": [m.digest for m in mazes],
-        "precision": resolve_precision(config.precision),
+        "precision": precision,
+        "device": where.partition(":")[0],
     }
     saved = resume.load(identity) if resume is not None else None
     resumed_from = 0
@@ -283,8 +294,9 @@ def train_her(
         config,
         history,
         [m.name for m in mazes],
-        resolve_precision(config.precision),
+        precision,
         resumed_from,
+        where,
     )
 
 
@@ -311,9 +323,12 @@ def save_her(result: HERTrainResult, path: str | os.PathLike[str]) -> Path:
     )
 
 
-def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERTrainResult:
-    """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed); runs at
-    ``precision`` if given, else at the checkpoint config's, resolved on this CPU."""
+def load_her(
+    path: str | os.PathLike[str], precision: str | None = None, device: str | None = None
+) -> HERTrainResult:
+    """Rebuild the SB3 policy from a checkpoint written by save_her (no env needed) on
+    ``device`` (default: the run's); runs at ``precision`` if given, else at the checkpoint
+    config's, resolved on that device."""
     from stable_baselines3.dqn.policies import MultiInputPolicy
 
     data = load_checkpoint(
@@ -322,7 +337,8 @@ def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERT
     check_world(data.get("render"), f"HER checkpoint {path}")
     config = HERConfig.from_dict(data["config"])
     observation_space, action_space = _spaces(int(data["resolution"]))
-    precision = resolve_precision(precision or config.precision)
+    where = resolve_device(device)
+    precision = resolve_precision(precision or config.precision, device=where)
     policy = MultiInputPolicy(
         observation_space,
         action_space,
@@ -331,8 +347,9 @@ def load_her(path: str | os.PathLike[str], precision: str | None = None) -> HERT
     )
     load_state(policy, data["state_dict"], path, "HER")
     _set_head_precision(policy, precision)
-    policy.set_training_mode(False)
-    return HERTrainResult(policy, config, data["history"], list(data["mazes"]), precision)
+    policy.to(where).set_training_mode(False)
+    history, mazes = data["history"], list(data["mazes"])
+    return HERTrainResult(policy, config, history, mazes, precision, device=where)
 
 
 class HERController:

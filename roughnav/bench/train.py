@@ -64,8 +64,11 @@ def _random_memory(maze: Any, config: Any, rng: np.random.Generator) -> Any:
     return memory
 
 
-def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable, dict]:
-    """Runs n of our updates as ``config_name`` trains them; its static figures."""
+def ours_stepper(
+    size: int, config_name: str, precision: str, device: str = "cpu"
+) -> tuple[Callable, dict]:
+    """Runs n of our updates as ``config_name`` trains them on ``device``; its static
+    figures."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, generate_pool, with_changes
     from roughnav.learned.controller.batches import Learner, PanoramaSource, decode_codes
     from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
@@ -85,7 +88,7 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
     cvae = CVAE_CONFIGS["default"]
     pool = generate_pool(CVAEGenerator(CVAE(cvae.arch), cvae), maze, config.pool_size, seed=0)
     width = pool.shape[1]  # 1: the default CVAE decodes at z = 0 (a deterministic generator)
-    source = PanoramaSource([default_cache().get(maze)], [pool])
+    source = PanoramaSource([default_cache().get(maze)], [pool], device=device)
     learner = Learner(config, source, precision)
     copy_every = max(1, config.target_period // config.update_every)
 
@@ -95,6 +98,7 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
                 learner.update(memory.sample(BATCH, rng, RELABEL, width))
                 if config.target_update == "hard" and learner.updates % copy_every == 0:
                     learner.copy_target()
+        _synchronize(device)
 
     batches = [memory.sample(BATCH, np.random.default_rng(i), RELABEL, width) for i in range(50)]
     relabelled = np.mean([decode_codes(b.goal)[:, 2] >= 0 for b in batches])
@@ -119,8 +123,14 @@ def ours_stepper(size: int, config_name: str, precision: str) -> tuple[Callable,
     }
 
 
-def sb3_stepper(size: int, precision: str) -> tuple[Callable, dict]:
-    """Runs n SB3 DQN + HER gradient steps (one ``train`` call) at a precision."""
+def _synchronize(device: str) -> None:
+    """Wait for a GPU's queued work (a timing must not stop while kernels still run)."""
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+
+
+def sb3_stepper(size: int, precision: str, device: str = "cpu") -> tuple[Callable, dict]:
+    """Runs n SB3 DQN + HER gradient steps (one ``train`` call) at a precision on a device."""
     from stable_baselines3 import DQN, HerReplayBuffer
 
     from roughnav.baselines.extractor import PanoramaGoalExtractor, bf16_head_layers
@@ -146,7 +156,7 @@ def sb3_stepper(size: int, precision: str) -> tuple[Callable, dict]:
             "net_arch": [1024],
         },
         seed=0,
-        device="cpu",
+        device=device,
     )
     model.set_logger(quiet_logger())
     if precision == "bfloat16":
@@ -159,6 +169,7 @@ def sb3_stepper(size: int, precision: str) -> tuple[Callable, dict]:
 
     def steps(n: int) -> None:
         model.train(gradient_steps=n, batch_size=BATCH)
+        _synchronize(device)
 
     return steps, {"sb3_replay_bytes_per_transition": stored / buffer.buffer_size}
 
@@ -170,9 +181,10 @@ def _rate(steps: Callable[[int], None], updates: int) -> float:
 
 
 def compare_updates(
-    size: int, rounds: int, updates: int, warmup: int, precision: str
+    size: int, rounds: int, updates: int, warmup: int, precision: str, device: str = "cpu"
 ) -> dict[str, Any]:
-    """Our quick and paper updates against SB3's rows on one maze, in alternating rounds.
+    """Our quick and paper updates against SB3's rows on one maze, in alternating rounds, all
+    on ``device``; on a GPU our quick updates on the CPU as well (``cpu_updates_per_s``).
 
     Each side's first two updates of a round are not timed: right after another side's round
     its memory and caches are cold (SB3 frees hundreds of MB a round), which no single
@@ -182,14 +194,19 @@ def compare_updates(
     sides: dict[str, tuple[Callable, int]] = {}
     info: dict[str, Any] = {}
     for name in ("quick", "paper"):
-        step, static = ours_stepper(size, name, precision)
+        step, static = ours_stepper(size, name, precision, device)
         sides[name] = (step, updates)
         info.update({f"{k}_{name}" if name == "paper" else k: v for k, v in static.items()})
-    sb3_step, sb3_info = sb3_stepper(size, "float32")
+    sb3_step, sb3_info = sb3_stepper(size, "float32", device)
     sides["sb3"] = (sb3_step, max(2, updates // 4))
     info.update(sb3_info)
     if precision == "bfloat16":
-        sides["sb3_same_precision"] = (sb3_stepper(size, precision)[0], max(2, updates // 4))
+        same = sb3_stepper(size, precision, device)[0]
+        sides["sb3_same_precision"] = (same, max(2, updates // 4))
+    if device != "cpu":
+        from roughnav.learned.precision import resolve_precision
+
+        sides["cpu"] = (ours_stepper(size, "quick", resolve_precision("auto"))[0], updates)
     for step, _ in sides.values():
         step(warmup)
     rates: dict[str, list[float]] = {name: [] for name in sides}
@@ -207,6 +224,9 @@ def compare_updates(
             ratios = [m / t for m, t in zip(rates[ours], rates[sb3], strict=True)]
             out[f"{prefix}speedup_vs_{sb3}"] = float(np.median(ratios))
             out[f"{prefix}speedup_vs_{sb3}_min"] = float(min(ratios))
+    if "cpu" in rates:
+        ratios = [m / c for m, c in zip(rates["quick"], rates["cpu"], strict=True)]
+        out["device_speedup_vs_cpu"] = float(np.median(ratios))
     if precision != "bfloat16":  # (b) is (a) on a float32 machine
         out["sb3_same_precision_updates_per_s"] = out["sb3_updates_per_s"]
         out["speedup_vs_sb3_same_precision"] = out["speedup_vs_sb3"]
@@ -214,8 +234,9 @@ def compare_updates(
     return {**out, **info}
 
 
-def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
-    """Seconds for one CVAE epoch over 22,000 views at batch 8 (timed on a fraction if < 1)."""
+def cvae_epoch_seconds(fraction: float, device: str = "cpu") -> dict[str, float]:
+    """Seconds for one CVAE epoch over 22,000 views at batch 8 on a device (timed on a
+    fraction if < 1)."""
     from dataclasses import replace
 
     from roughnav.learned.cvae import CVAE_CONFIGS, collect_views, train_cvae
@@ -226,7 +247,7 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
     updates = max(10, int(per_epoch * fraction))
     config = replace(CVAE_CONFIGS["paper"], epochs=1, max_updates=updates)
     start = time.perf_counter()
-    train_cvae(dataset, config)
+    train_cvae(dataset, config, device=device)
     elapsed = time.perf_counter() - start
     return {
         "cvae_epoch_s": elapsed * per_epoch / updates,
@@ -234,18 +255,22 @@ def cvae_epoch_seconds(fraction: float) -> dict[str, float]:
     }
 
 
-def bench_train(quick: bool = False, precision: str = "auto", size: int = 13) -> dict[str, Any]:
-    """All keys of the training benchmark, with the CPU and the precision it chose."""
+def bench_train(
+    quick: bool = False, precision: str = "auto", size: int = 13, device: str | None = None
+) -> dict[str, Any]:
+    """All keys of the training benchmark, with the CPU, the device and the precision chosen."""
+    from roughnav.learned.device import device_info, resolve_device
     from roughnav.learned.precision import probe_cpu, resolve_precision
 
     torch.set_num_threads(2)
-    chosen = resolve_precision(precision)
+    where = resolve_device(device)
+    chosen = resolve_precision(precision, device=where)
     rounds, updates, warmup = (2, 8, 5) if quick else (5, 16, 50)
-    result: dict[str, Any] = compare_updates(size, rounds, updates, warmup, chosen)
+    result: dict[str, Any] = compare_updates(size, rounds, updates, warmup, chosen, where)
     result["replay_fraction_of_sb3"] = (
         result["replay_bytes_per_transition"] / result["sb3_replay_bytes_per_transition"]
     )
-    result.update(cvae_epoch_seconds(0.1 if quick else 1.0))
+    result.update(cvae_epoch_seconds(0.1 if quick else 1.0, where))
     result = {k: round(float(v), 4) for k, v in result.items()}
     result.update(
         maze_size=size,
@@ -254,6 +279,7 @@ def bench_train(quick: bool = False, precision: str = "auto", size: int = 13) ->
         precision_setting=precision,
         precision=chosen,
         threads=torch.get_num_threads(),
+        **device_info(where),
         **probe_cpu().to_dict(),
     )
     result["targets"] = {

@@ -8,6 +8,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from roughnav.cli.parsing import device_option, parse_device
+
 bench_app = typer.Typer(help="Benchmarks (ratios and absolute speeds).", no_args_is_help=True)
 
 
@@ -49,15 +51,17 @@ def train(
         "auto", "--precision", help="auto | float32 | bfloat16 (auto: bf16 only if native)."
     ),
     size: int = typer.Option(13, "--size", help="Maze size."),
+    device: str | None = device_option(),
 ) -> None:
-    """Controller updates/s (quick and paper configs) and replay bytes against SB3 DQN + HER."""
+    """Controller updates/s (quick and paper configs) and replay bytes against SB3 DQN + HER,
+    both on the device; on a GPU our updates on the CPU too."""
     from roughnav.bench.train import bench_train
     from roughnav.learned.precision import check_precision
     from roughnav.maze import check_size
 
     check_precision(precision)
     check_size(size)
-    result = bench_train(quick=quick, precision=precision, size=size)
+    result = bench_train(quick=quick, precision=precision, size=size, device=parse_device(device))
     print_result("roughnav bench train", result, as_json)
 
 

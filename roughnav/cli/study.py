@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 import roughnav
+from roughnav.cli.parsing import device_option, parse_device
 from roughnav.errors import RoughnavError
 
 study_app = typer.Typer(help="Declarative studies of the paper.", no_args_is_help=True)
@@ -153,8 +154,44 @@ def run(
     seed: list[int] | None = typer.Option(
         None, "--seed", help="Run only these of the study's training seeds (repeatable)."
     ),
+    device: str | None = device_option(),
+    eval_device: str | None = device_option(evaluation=True),
 ) -> None:
     """Run a study: cached units are reused, the rest run on the executor and are tracked."""
+    from roughnav.learned.device import using_device
+
+    devices = parse_device(device), parse_device(eval_device, "--eval-device")
+    with using_device(*devices):
+        _run(
+            name,
+            profile,
+            executor,
+            workers,
+            threads,
+            address,
+            force,
+            workspace,
+            as_json,
+            quiet,
+            method,
+            seed,
+        )
+
+
+def _run(
+    name: str,
+    profile: str | None,
+    executor: str,
+    workers: int,
+    threads: int | None,
+    address: str | None,
+    force: list[str] | None,
+    workspace: Path | None,
+    as_json: bool,
+    quiet: bool,
+    method: list[str] | None,
+    seed: list[int] | None,
+) -> None:
     from roughnav.cli.display import make_display
     from roughnav.pipeline import run_study
     from roughnav.pipeline.runner import THREADLESS_STAGES, oversubscription_warning
@@ -340,9 +377,29 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     method: list[str] | None = NARROW_METHOD,
     seed: list[int] | None = NARROW_SEED,
+    device: str | None = device_option(),
+    eval_device: str | None = device_option(evaluation=True),
 ) -> None:
     """Every unit still to compute with its estimated time on this machine, the total, and
     the wall time at a number of workers; cached units are marked."""
+    from roughnav.learned.device import using_device
+
+    devices = parse_device(device), parse_device(eval_device, "--eval-device")
+    with using_device(*devices):
+        _plan(name, profile, workers, threads, workspace, recalibrate, as_json, method, seed)
+
+
+def _plan(
+    name: str,
+    profile: str | None,
+    workers: list[int] | None,
+    threads: int | None,
+    workspace: Path | None,
+    recalibrate: bool,
+    as_json: bool,
+    method: list[str] | None,
+    seed: list[int] | None,
+) -> None:
     from roughnav.pipeline import plan as costs
 
     _, study, pipeline = _load(name, profile)

@@ -9,9 +9,10 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from roughnav.cli.parsing import parse_maze_spec
+from roughnav.cli.parsing import device_option, parse_device, parse_maze_spec
 from roughnav.env_kind import ENVS, EnvKind, check_env
 from roughnav.errors import RoughnavError
+from roughnav.learned.device import using_device
 from roughnav.learned.precision import check_precision
 
 PRECISION_DEFAULT = "auto"
@@ -40,8 +41,10 @@ def cvae(
     seed: int = typer.Option(0, "--seed", help="Training seed."),
     out: Path = typer.Option(Path("runs/cvae"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    device: str | None = device_option(),
 ) -> None:
     """Collect random-policy views, train the CVAE and report its quality."""
+    device = parse_device(device)
     from dataclasses import replace
 
     from roughnav.learned.cvae import CVAE_CONFIGS, load_cvae
@@ -54,7 +57,7 @@ def cvae(
     cfg = replace(CVAE_CONFIGS[config], seed=seed)
     if epochs is not None:
         cfg = replace(cfg, epochs=epochs)
-    with _progress() as bar:
+    with _progress() as bar, using_device(device):
         task = bar.add_task(f"cvae ({config})", total=None)
         summary = run_cvae_training(
             cfg, out, n_views=views, progress=lambda n, t: bar.update(task, completed=n, total=t)
@@ -91,8 +94,10 @@ def controller(
     precision: str = typer.Option(PRECISION_DEFAULT, "--precision", help=PRECISION_HELP),
     out: Path = typer.Option(Path("runs/controller"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    device: str | None = device_option(),
 ) -> None:
     """Train the goal-conditioned double DQN on local tasks in the training mazes."""
+    device = parse_device(device)
     from roughnav.learned.controller import CONTROLLER_CONFIGS, with_changes
     from roughnav.learned.entry import run_controller_training
     from roughnav.roughmap import check_proportion
@@ -119,7 +124,7 @@ def controller(
     if steps is not None:
         cfg = with_changes(cfg, total_steps=steps)
     specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
-    with _progress() as bar:
+    with _progress() as bar, using_device(device):
         task = bar.add_task(f"controller ({config})", total=cfg.total_steps)
         summary = run_controller_training(
             cfg,
@@ -133,7 +138,7 @@ def controller(
     if as_json:
         typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
         return
-    typer.echo(f"precision {summary['runtime']['precision']} ({summary['runtime']['cpu_model']})")
+    typer.echo(runtime_line(summary["runtime"]))
     for row in summary["history"]:
         generated = row.get("eval/one_step_success")
         text = f"step {int(row['step'])}: "
@@ -142,6 +147,14 @@ def controller(
         text += f"{row['eval/one_step_success_true_goal']:.2f} (true goals)"
         typer.echo(f"{text}, loss {row['train/loss']:.3f}")
     typer.echo(f"wrote {summary['checkpoint']}")
+
+
+def runtime_line(runtime: dict[str, str]) -> str:
+    """What a training ran at and on: precision, device (and GPU), CPU."""
+    where = runtime.get("device", "cpu")
+    if "device_name" in runtime:
+        where += f" ({runtime['device_name']})"
+    return f"precision {runtime['precision']} on {where}, CPU {runtime['cpu_model']}"
 
 
 def _baseline_config(configs: dict, kind: str, config: str | None, env: str, seed: int):
@@ -157,15 +170,17 @@ def _baseline_config(configs: dict, kind: str, config: str | None, env: str, see
     return config, replace(cfg, seed=seed)
 
 
-def _run_baseline(run, cfg, config: str, kind: str, mazes: list[str], out: Path, as_json: bool):
+def _run_baseline(
+    run, cfg, config: str, kind: str, mazes: list[str], out: Path, as_json: bool, device: str | None
+):
     specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
-    with _progress() as bar:
+    with _progress() as bar, using_device(device):
         task = bar.add_task(f"{kind} ({config})", total=cfg.total_steps)
         summary = run(cfg, specs, out, progress=lambda n, t, row: bar.update(task, completed=n))
     if as_json:
         typer.echo(json.dumps({k: v for k, v in summary.items() if k != "history"}))
         return
-    typer.echo(f"precision {summary['runtime']['precision']} ({summary['runtime']['cpu_model']})")
+    typer.echo(runtime_line(summary["runtime"]))
     for row in summary["history"]:
         typer.echo(
             f"step {int(row['step'])}: success_rate {row['success_rate']:.2f}, "
@@ -187,8 +202,10 @@ def her(
     precision: str = typer.Option(PRECISION_DEFAULT, "--precision", help=PRECISION_HELP),
     out: Path = typer.Option(Path("runs/her"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    device: str | None = device_option(),
 ) -> None:
     """Train the HER baseline (SB3 DQN + HerReplayBuffer) on panoramas."""
+    device = parse_device(device)
     from dataclasses import replace
 
     from roughnav.baselines.entry import run_her_training
@@ -200,7 +217,7 @@ def her(
         cfg = replace(cfg, relabel_ratio=relabel)
     if steps is not None:
         cfg = replace(cfg, total_steps=steps)
-    _run_baseline(run_her_training, cfg, name, "her", mazes, out, as_json)
+    _run_baseline(run_her_training, cfg, name, "her", mazes, out, as_json, device)
 
 
 @train_app.command("map-planner")
@@ -214,8 +231,10 @@ def map_planner(
     seed: int = typer.Option(0, "--seed", help="Training seed."),
     out: Path = typer.Option(Path("runs/map-planner"), "--out", help="Output folder."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    device: str | None = device_option(),
 ) -> None:
     """Train Map Planner's UVFA with HER on true states."""
+    device = parse_device(device)
     from dataclasses import replace
 
     from roughnav.baselines.entry import run_map_planner_training
@@ -224,4 +243,4 @@ def map_planner(
     name, cfg = _baseline_config(MAP_PLANNER_CONFIGS, "map-planner", config, env, seed)
     if steps is not None:
         cfg = replace(cfg, total_steps=steps)
-    _run_baseline(run_map_planner_training, cfg, name, "map-planner", mazes, out, as_json)
+    _run_baseline(run_map_planner_training, cfg, name, "map-planner", mazes, out, as_json, device)

@@ -32,12 +32,17 @@ class ViewEncoder(nn.Module):
         return self.net(views)
 
 
-def views_to_tensor(views: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """uint8 (..., H, W, 3) views to float (N, 3, H, W) in [0, 1]."""
+def views_to_tensor(
+    views: np.ndarray | torch.Tensor, device: torch.device | str | None = None
+) -> torch.Tensor:
+    """uint8 (..., H, W, 3) views to float (N, 3, H, W) in [0, 1], on ``device`` if given
+    (moved as uint8, converted there)."""
     if isinstance(views, np.ndarray):
         # Cached panoramas are read-only; converting to float copies them anyway.
         t = torch.from_numpy(views if views.flags.writeable else views.copy())
     else:
         t = views
+    if device is not None:
+        t = t.to(device)  # no copy where it is already there
     t = t.reshape(-1, *t.shape[-3:]).permute(0, 3, 1, 2)
     return t.float().div_(255.0)

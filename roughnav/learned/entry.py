@@ -100,7 +100,10 @@ def run_cvae_training(
         "dataset": str(data_path),
         "metrics": metrics,
         "history": result.history,
-        "runtime": {**runtime_info("float32"), "resumed_from_step": result.resumed_from},
+        "runtime": {
+            **runtime_info("float32", result.device),
+            "resumed_from_step": result.resumed_from,
+        },
     }
 
 
@@ -142,5 +145,8 @@ def run_controller_training(
         "checkpoint": str(checkpoint),
         "metrics": metrics,
         "history": result.history,
-        "runtime": {**runtime_info(result.precision), "resumed_from_step": result.resumed_from},
+        "runtime": {
+            **runtime_info(result.precision, result.device),
+            "resumed_from_step": result.resumed_from,
+        },
     }

@@ -89,13 +89,20 @@ def probe_cpu() -> CpuInfo:
 _warned: set[str] = set()
 
 
-def resolve_precision(setting: str, cpu: CpuInfo | None = None) -> str:
-    """``float32`` or ``bfloat16`` for a setting of auto | float32 | bfloat16 on this CPU.
+def resolve_precision(setting: str, cpu: CpuInfo | None = None, device: str = "cpu") -> str:
+    """``float32`` or ``bfloat16`` for a setting of auto | float32 | bfloat16 on this CPU
+    (or on the CUDA ``device``, a resolved ``cuda:N``).
 
-    ``auto`` takes bf16 only where it is native. Forcing bf16 where it is not prints one
-    warning per process.
+    ``auto`` takes bf16 only where it is native: on a GPU, where torch says it supports bf16
+    (Ampere and later). Forcing bf16 on a CPU without it prints one warning per process.
     """
     check_precision(setting)
+    if device.startswith("cuda"):
+        import torch
+
+        with torch.cuda.device(device):
+            native = torch.cuda.is_bf16_supported()
+        return ("bfloat16" if native else "float32") if setting == "auto" else setting
     cpu = cpu or probe_cpu()
     if setting == "auto":
         return "bfloat16" if cpu.native_bf16 else "float32"
@@ -117,6 +124,8 @@ def check_precision(setting: str) -> str:
     return setting
 
 
-def runtime_info(precision: str) -> dict[str, str]:
-    """The precision chosen and the CPU it was chosen on, for a unit's records."""
-    return {"precision": precision, **probe_cpu().to_dict()}
+def runtime_info(precision: str, device: str = "cpu") -> dict[str, str]:
+    """The precision chosen, the device it ran on and the CPU, for a unit's records."""
+    from roughnav.learned.device import device_info
+
+    return {"precision": precision, **device_info(device), **probe_cpu().to_dict()}

@@ -25,7 +25,8 @@ def _short(value: Any) -> str:
 class Change(str):
     """One difference, as its line reads, with the kind of dependency that differs and its name.
 
-    ``kind`` is one of ``config``, ``file``, ``code``, ``library``, ``precision``, ``spec``,
+    ``kind`` is one of ``config``, ``file``, ``code``, ``library``, ``precision``, ``device``,
+    ``spec``,
     ``input`` or ``unrecorded``; ``name`` is the config key, file path, code name (``roughnav/
     evaluation``, a stage module), library or input unit. A ``str``, so lines join and serialise
     as before."""
@@ -80,6 +81,9 @@ def what_changed(unit: Unit, old: dict[str, Any], names: dict[str, str]) -> list
     if deps.get("precision") != current["deps"].get("precision"):
         line = f"precision {deps.get('precision')} -> {unit.deps.get('precision')}"
         reasons.append(Change(line, "precision"))
+    old_device, new_device = deps.get("device", "cpu"), current["deps"].get("device", "cpu")
+    if old_device != new_device:
+        reasons.append(Change(f"device {old_device} -> {new_device}", "device"))
     if old.get("spec") != current["spec"] and not reasons:
         reasons.append(Change("spec changed", "spec"))
     for key in sorted(set(unit.inputs) - set(old.get("inputs", []))):

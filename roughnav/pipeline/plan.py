@@ -119,16 +119,24 @@ class Line:
 
 
 def machine_kind(threads: int) -> dict[str, str]:
-    """What a calibration holds for: CPU model, torch capability, precision, threads."""
+    """What a calibration holds for: CPU model, torch capability, precision, threads, and
+    the devices (and GPU) the training and evaluation units run on."""
+    from roughnav.learned.device import device_info, device_setting, resolve_device
     from roughnav.learned.precision import probe_cpu, resolve_precision
 
     cpu = probe_cpu()
-    return {
+    kind = {
         "cpu_model": cpu.model,
         "cpu_capability": cpu.capability,
         "precision": resolve_precision("auto"),
         "threads": str(threads),
     }
+    train, evaluation = resolve_device(device_setting()), resolve_device(device_setting(True))
+    if train != "cpu" or evaluation != "cpu":  # a CPU-only kind keeps its stored calibration
+        kind["precision"] = resolve_precision("auto", device=train)
+        kind["devices"] = f"{train} / {evaluation}"
+        kind["gpu"] = device_info(train if train != "cpu" else evaluation)["device_name"]
+    return kind
 
 
 def calibration_path(threads: int) -> Path:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from roughnav.errors import Interrupted, RoughnavError
+from roughnav.learned.device import device_setting, resolve_device
 from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.schema import Study
@@ -121,6 +122,34 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
         slots = max(1, sum(client.nthreads().values()))
         return client.get_executor(pure=False), client, slots
     raise AssertionError(kind)  # pragma: no cover - check_executor allows no other kind
+
+
+#: The Dask resource a unit whose networks run on a GPU asks for (``dask worker --resources
+#: GPU=1`` declares one per worker).
+GPU_RESOURCE = "GPU"
+#: Stages that run torch networks (a GPU helps them; the others render, plan or write).
+TORCH_STAGES = ("train-cvae", "train", "evaluate")
+
+
+def needs_gpu(unit: Unit) -> bool:
+    """Whether a unit's networks run on a GPU (its key says so: ``deps["device"]``)."""
+    return unit.stage in TORCH_STAGES and unit.deps.get("device") == "cuda"
+
+
+def dask_placement(
+    unit: Unit, client: Any, declared: dict[str, dict[str, float]] | None = None
+) -> dict[str, Any]:
+    """Where Dask may run a unit: the resources its stage declares (``execution.resources``)
+    and one ``GPU`` for a unit on a GPU; a unit that asks for none goes to the workers that
+    offer no GPU when there are some (GPUs stay free for the training units), else anywhere."""
+    resources = dict((declared or {}).get(unit.stage, {}))
+    if needs_gpu(unit):
+        resources[GPU_RESOURCE] = max(1.0, resources.get(GPU_RESOURCE, 1.0))
+    if resources:
+        return {"resources": resources}
+    workers = client.scheduler_info(n_workers=-1).get("workers", {})
+    plain = sorted(a for a, w in workers.items() if not w.get("resources", {}).get(GPU_RESOURCE))
+    return {"workers": plain, "allow_other_workers": False} if plain else {}
 
 
 def check_executor(kind: str, workers: int) -> None:
@@ -237,6 +266,15 @@ def run_study(
         if stage not in pipeline.order:
             allowed = ", ".join(pipeline.order)
             raise RoughnavError(f"--force {stage!r}: unknown stage; use one of {allowed}")
+    for stage in study.execution.resources:
+        if stage not in pipeline.order:
+            allowed = ", ".join(pipeline.order)
+            raise RoughnavError(
+                f"execution.resources: unknown stage {stage!r}; use one of {allowed}"
+            )
+    if executor == "local":  # a GPU asked for must be here (a cluster's workers check theirs)
+        resolve_device(device_setting())
+        resolve_device(device_setting(evaluation=True))
     units = expand(study, pipeline)
     if targets:
         units = _needed(units, targets)
@@ -374,12 +412,19 @@ def run_study(
                         for k in present(unit)
                     },
                     "provenance": provenance,
-                    "threads": _threads(study, workers),
+                    # A Dask job takes its worker's share of that host's cores (job_threads).
+                    "threads": study.execution.threads
+                    if closer is not None
+                    else _threads(study, workers),
+                    "device": device_setting(evaluation=unit.stage == "evaluate"),
                     "resume_every_s": study.execution.resume_every_s,
                     "tracking": tracking,
                 }
                 stop_path(workspace.progress_path(unit)).unlink(missing_ok=True)
-                running[pool.submit(execute, job)] = unit
+                placement = {}
+                if closer is not None:
+                    placement = dask_placement(unit, closer, study.execution.resources)
+                running[pool.submit(execute, job, **placement)] = unit
                 event("started", unit)
             if not running:
                 continue

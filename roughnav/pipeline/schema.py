@@ -179,6 +179,10 @@ class Execution(Strict):
     """Seconds between a long unit's mid-run state writes (a controller's, HER's, Map
     Planner's or the CVAE's training, discrete env): a killed run takes up its last state
     instead of starting over."""
+    resources: dict[str, dict[str, Annotated[float, Field(gt=0)]]] = {}
+    """Dask resources the units of a stage ask for, by stage (``train: {MEM: 64e9}``): a
+    unit runs only on a worker that offers them (``dask worker --resources``). A unit whose
+    networks run on a GPU asks for ``GPU: 1`` besides. The local executor ignores them."""
 
 
 class Study(Strict):

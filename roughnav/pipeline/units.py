@@ -3,8 +3,10 @@
 A unit's key hashes its stage, its spec, its inputs' keys and its ``deps``: the fully resolved
 config (every field after the named config and its changes), the digest of every input file
 (a ``file:`` maze by its text), the source of the subpackages its stage declares, the
-versions of the libraries that change numbers, and the precision chosen on this CPU
-(``roughnav.pipeline.fingerprint``). Identical work (one controller shared by three ablation
+versions of the libraries that change numbers, the precision chosen on this CPU
+(``roughnav.pipeline.fingerprint``) and, for a unit whose networks run on a GPU, the kind of
+device (``roughnav.learned.device``; a CPU unit's key has no device, so keys computed before
+the setting existed still hold). Identical work (one controller shared by three ablation
 methods) is one unit, a rerun finds finished units by key, and a change of any of these makes
 a new key: the old unit stays on disk and ``roughnav study status`` says what changed.
 """
@@ -64,9 +66,21 @@ def _resolved(component: str, config: str, changes: dict[str, Any]) -> dict[str,
     return asdict(component_config(component, config, changes))
 
 
-def _precision(setting: str) -> str:
+def _device(evaluation: bool = False) -> str:
+    """The kind of device (cpu or cuda) a training (or evaluation) unit of this run uses."""
+    from roughnav.learned.device import device_kind, device_setting
+
+    return device_kind(device_setting(evaluation))
+
+
+def _precision(setting: str, device: str = "cpu") -> str:
+    """The precision a setting resolves to on the device kind (on a GPU not seen here, the
+    setting itself: a study submitted to a cluster's GPU workers)."""
+    from roughnav.learned.device import cuda_count
     from roughnav.learned.precision import resolve_precision
 
+    if device == "cuda":
+        return resolve_precision(setting, device="cuda:0") if cuda_count() else setting
     return resolve_precision(setting)
 
 
@@ -86,6 +100,7 @@ class _Units:
         mazes: list[str] = (),  # type: ignore[assignment]
         precision: str | None = None,
         code: dict[str, str] | None = None,
+        device: str = "cpu",
     ) -> Unit:
         declared = self.pipeline.stage(stage)
         deps = {
@@ -96,6 +111,8 @@ class _Units:
             "libraries": library_versions(),
             "precision": precision,
         }
+        if device != "cpu":
+            deps["device"] = device
         # A stage with a resolved config is keyed by it, not by how its changes were written:
         # a tuning trial's p = 0.5 and a study's default 0.5 are the same unit.
         key = unit_key(stage, spec if config is None else {}, inputs, deps)
@@ -112,6 +129,7 @@ def expand(
     ``fingerprint(packages, run)`` gives the code digests of a stage (injectable for tests).
     """
     units = _Units(pipeline, fingerprint)
+    train_device, eval_device = _device(), _device(evaluation=True)
     kinds = {m.name: method_kind(m.registry_name, m.entry) for m in study.methods}
     cvae_key = None
     if any("cvae" in k.components for k in kinds.values()):
@@ -136,6 +154,7 @@ def expand(
             (collect.key,),
             config=resolved,
             mazes=data["held_out"],
+            device=train_device,
         ).key
     evaluations = []
     for group in study.groups:
@@ -174,9 +193,10 @@ def expand(
                             "render": study.render,
                         },
                         mazes=group.train,
-                        precision=_precision(resolved["precision"])
+                        precision=_precision(resolved["precision"], train_device)
                         if "precision" in resolved
                         else None,
+                        device=train_device,
                     ).key
                 for noise in (r for n in study.noise for r in n.realisations()):
                     spec = {
@@ -203,7 +223,8 @@ def expand(
                         mazes=group.evaluate,
                         # A checkpoint's network runs at the precision its config resolves to
                         # here; ``auto`` is every named config's setting.
-                        precision=_precision("auto") if trained else None,
+                        precision=_precision("auto", eval_device) if trained else None,
+                        device=eval_device if trained else "cpu",
                         code={
                             **plugin_code(method.registry_name, method.entry),
                             **noise_code(noise["kind"]),

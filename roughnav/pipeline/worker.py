@@ -66,20 +66,57 @@ def worker_provenance(threads: int, seconds: float) -> dict[str, Any]:
     from roughnav.learned.precision import probe_cpu
 
     cpu = probe_cpu()
-    return {
+    record = {
         "host": platform.node(),
         "cpu_model": cpu.model,
         "cpu_capability": cpu.capability,
         "threads": threads,
         "wall_s": round(seconds, 3),
     }
+    worker = _dask_worker()
+    if worker is not None:  # which of a cluster's workers ran it
+        record["dask_worker"] = str(worker.name)
+        record["dask_worker_address"] = worker.address
+    return record
+
+
+def _dask_worker() -> Any:
+    """The Dask worker running this task, or None outside one."""
+    try:
+        from distributed import get_worker
+
+        return get_worker()
+    except (ImportError, ValueError):
+        return None
+
+
+def job_threads(job: dict[str, Any]) -> int:
+    """The torch threads a job runs with: the study's ``execution.threads`` or the
+    submitter's share where it set them, else (a Dask job) this worker's cores over its task
+    slots (``dask worker --nthreads``), so a unit uses the cores of the host running it."""
+    if job.get("threads"):
+        return int(job["threads"])
+    from roughnav.pipeline.runner import available_cores
+
+    worker = _dask_worker()
+    slots = max(1, int(worker.state.nthreads)) if worker is not None else 1
+    return max(1, available_cores() // slots)
 
 
 def execute(job: dict[str, Any]) -> dict[str, Any]:
-    """Run one unit (job: unit, run, workspace, inputs, threads, tracking); its outcome."""
+    """Run one unit (job: unit, run, workspace, inputs, threads, device, tracking); its
+    outcome. ``device``: the unit's device setting (``roughnav.learned.device``)."""
     import torch
 
-    torch.set_num_threads(int(job["threads"]))
+    from roughnav.learned.device import using_device
+
+    job = {**job, "threads": job_threads(job)}
+    torch.set_num_threads(job["threads"])
+    with using_device(job.get("device")):
+        return _execute(job)
+
+
+def _execute(job: dict[str, Any]) -> dict[str, Any]:
     workspace = Workspace(job["workspace"])
     unit = _unit(job["unit"])
     done = _reusable(workspace, unit, job)

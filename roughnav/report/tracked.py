@@ -181,6 +181,7 @@ def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
         found = sorted({str(v) for v in runs[column].dropna()})
         return ", ".join(found) or "-"
 
+    device = values("tags.runtime.device")
     libraries = ", ".join(
         f"{c.removeprefix('params.lib.')} {values(c)}"
         for c in sorted(runs.columns)
@@ -197,6 +198,8 @@ def _provenance(runs: pd.DataFrame, experiment_id: str) -> dict[str, Any]:
             "CPU": values("tags.provenance.cpu_model"),
             "torch CPU capability": values("tags.provenance.cpu_capability"),
             "precision": values("tags.runtime.precision"),
+            # Runs that record no device ran no network, or ran before the setting: the CPU.
+            "device": "cpu" if device == "-" else device,
             "threads": values("tags.provenance.threads"),
             "libraries": libraries or "-",
         },

@@ -31,6 +31,7 @@ from roughnav.baselines.mapplanner.config import MapPlannerConfig
 from roughnav.baselines.mapplanner.uvfa import UVFA, normalise
 from roughnav.env_kind import EnvKind
 from roughnav.learned.controller.dqn import double_dqn_targets, soft_update
+from roughnav.learned.device import resolve_device
 from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
@@ -155,14 +156,18 @@ class MapPlannerTrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
     resumed_from: int = 0
     """The env step a resumed run took up from (0: it started afresh)."""
+    device: str = "cpu"
+    """The device it trained on (the returned UVFA is on the CPU, where it plans)."""
 
 
 def _greedy(network: UVFA, states: np.ndarray, goals: np.ndarray, maze: Maze) -> np.ndarray:
+    device = next(network.parameters()).device
     with torch.no_grad():
         q = network(
-            torch.from_numpy(normalise(states, maze)), torch.from_numpy(normalise(goals, maze))
+            torch.from_numpy(normalise(states, maze)).to(device),
+            torch.from_numpy(normalise(goals, maze)).to(device),
         )
-    return q.argmax(dim=1).numpy()
+    return q.argmax(dim=1).cpu().numpy()
 
 
 def train_map_planner(
@@ -170,13 +175,15 @@ def train_map_planner(
     config: MapPlannerConfig,
     progress: Progress | None = None,
     resume: Resume | None = None,
+    device: str | None = None,
 ) -> MapPlannerTrainResult:
     """Train the UVFA on the mazes (alternating every switch_every episodes); seeded.
 
     ``resume``: where the run's state is written every so often and taken up from by a
-    rerun; removed when training ends."""
+    rerun; removed when training ends. ``device``: where the updates run (default: the
+    run's, ``roughnav.learned.device``); the returned UVFA is on the CPU."""
     with deterministic_torch(threads=torch.get_num_threads()):
-        result = _train(list(mazes), config, progress, resume)
+        result = _train(list(mazes), config, progress, resume, resolve_device(device))
     if resume is not None:
         resume.clear()
     return result
@@ -186,8 +193,12 @@ def _tensor_or_int(value: np.ndarray | int) -> torch.Tensor | int:
     return torch.from_numpy(value) if isinstance(value, np.ndarray) else value
 
 
-def _identity(mazes: list[Maze], config: MapPlannerConfig) -> dict[str, Any]:
-    return {"config": config.to_dict(), "mazes": [m.digest for m in mazes]}
+def _identity(mazes: list[Maze], config: MapPlannerConfig, device: str) -> dict[str, Any]:
+    return {
+        "config": config.to_dict(),
+        "mazes": [m.digest for m in mazes],
+        "device": device.partition(":")[0],
+    }
 
 
 def _train(
@@ -195,19 +206,20 @@ def _train(
     config: MapPlannerConfig,
     progress: Progress | None,
     resume: Resume | None = None,
+    device: str = "cpu",
 ) -> Any:
     rng = np.random.default_rng([config.seed, 17])
     torch.manual_seed(config.seed)
     worlds = [make_world(m, config.env) for m in mazes]
     state_dim = worlds[0].state_dim
-    network = UVFA(state_dim, config.hidden)
+    network = UVFA(state_dim, config.hidden).to(device)  # initialised on the CPU
     target = copy.deepcopy(network)
     optimiser = torch.optim.Adam(network.parameters(), lr=config.lr)
     replay = EpisodeReplay(config.buffer_episodes, config.episode_length, state_dim)
     history: list[dict[str, float]] = []
     successes: list[float] = []
     steps, episode, last_loss = 0, 0, float("nan")
-    identity = _identity(mazes, config)
+    identity = _identity(mazes, config, device)
     saved = resume.load(identity) if resume is not None else None
     if saved is not None:
         network.load_state_dict(saved["network"])
@@ -281,7 +293,8 @@ def _train(
     for world in worlds:
         world.close()
     names = [m.name for m in mazes]
-    return MapPlannerTrainResult(network, config, pools, names, history, resumed_from)
+    network = network.cpu()
+    return MapPlannerTrainResult(network, config, pools, names, history, resumed_from, device)
 
 
 def _update(
@@ -303,16 +316,21 @@ def _update(
         s[rows] = normalise(batch["states"][rows], mazes[m])
         s2[rows] = normalise(batch["next_states"][rows], mazes[m])
         g[rows] = normalise(batch["goals"][rows], mazes[m])
-    s_t, s2_t, g_t = torch.from_numpy(s), torch.from_numpy(s2), torch.from_numpy(g)
+    device = next(network.parameters()).device
+
+    def on(array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(device)
+
+    s_t, s2_t, g_t = on(s), on(s2), on(g)
     with torch.no_grad():
         y = double_dqn_targets(
-            torch.from_numpy(batch["rewards"]),
-            torch.from_numpy(batch["dones"]),
+            on(batch["rewards"]),
+            on(batch["dones"]),
             network(s2_t, g_t),
             target(s2_t, g_t),
             config.gamma,
         ).clamp(-1.0 / (1.0 - config.gamma), 0.0)
-    q = network(s_t, g_t).gather(1, torch.from_numpy(batch["actions"])[:, None]).squeeze(1)
+    q = network(s_t, g_t).gather(1, on(batch["actions"])[:, None]).squeeze(1)
     loss = F.mse_loss(q, y)
     optimiser.zero_grad(set_to_none=True)
     loss.backward()

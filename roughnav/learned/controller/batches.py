@@ -112,13 +112,35 @@ class PanoramaSource:
         panoramas: Sequence[np.ndarray],
         pools: list[np.ndarray | None],
         frames: Callable[[np.ndarray], np.ndarray] | None = None,
+        device: torch.device | str = "cpu",
+        resident: bool | None = None,
     ) -> None:
         self.panoramas = panoramas
         self.pools = pools
         self.frames = frames
+        self.device = torch.device(device)
+        self.resident = self.device.type != "cpu" if resident is None else resident
+        """Whether the panoramas and pools live on ``device`` and batches gather there (the
+        default off the CPU: only key indices cross the bus per batch, never pixels)."""
+        self._copies: dict[tuple[str, int], tuple[np.ndarray, torch.Tensor]] = {}
 
-    def images(self, codes: np.ndarray) -> np.ndarray:
-        """The panoramas of key codes, stacked in their order."""
+    def _on_device(self, kind: str, maze: int, array: np.ndarray) -> torch.Tensor:
+        """The device copy of a maze's panoramas or pool, uploaded once per array (a
+        refreshed pool is a new array and is uploaded again)."""
+        held = self._copies.get((kind, maze))
+        if held is None or held[0] is not array:
+            held = (array, torch.from_numpy(np.ascontiguousarray(array)).to(self.device))
+            self._copies[(kind, maze)] = held
+        return held[1]
+
+    def _index(self, rows: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(rows, dtype=np.int64), device=self.device)
+
+    def images(self, codes: np.ndarray) -> np.ndarray | torch.Tensor:
+        """The panoramas of key codes, stacked in their order (a device tensor when
+        ``resident``)."""
+        if self.resident:
+            return self._resident_images(codes)
         keys = decode_codes(codes)
         out = np.empty((len(keys), *self.panoramas[0].shape[1:]), dtype=np.uint8)
         frame = keys[:, 2] == FRAME
@@ -140,6 +162,32 @@ class PanoramaSource:
             out[rows] = block
         return out
 
+    def _resident_images(self, codes: np.ndarray) -> torch.Tensor:
+        keys = decode_codes(codes)
+        shape = self.panoramas[0].shape[1:]
+        out = torch.empty((len(keys), *shape), dtype=torch.uint8, device=self.device)
+        frame = keys[:, 2] == FRAME
+        if frame.any():
+            if self.frames is None:
+                raise ValueError("frame keys need a source with replay frames")
+            pixels = torch.from_numpy(np.ascontiguousarray(self.frames(keys[frame, 1])))
+            out[self._index(np.flatnonzero(frame))] = pixels.to(self.device)
+        for m in np.unique(keys[~frame, 0]):
+            rows = (keys[:, 0] == m) & ~frame
+            true = rows & (keys[:, 2] == TRUE_VIEW)
+            pooled = rows & (keys[:, 2] != TRUE_VIEW)
+            if true.any():
+                cells = self._on_device("cells", int(m), self.panoramas[m])
+                out[self._index(np.flatnonzero(true))] = cells[self._index(keys[true, 1])]
+            if pooled.any():
+                pool = self.pools[m]
+                if pool is None:
+                    raise ValueError(f"maze {m} has no pool of generated goals")
+                held = self._on_device("pool", int(m), pool)
+                picked = held[self._index(keys[pooled, 1]), self._index(keys[pooled, 2])]
+                out[self._index(np.flatnonzero(pooled))] = picked
+        return out
+
     def cacheable_codes(self) -> np.ndarray:
         """Every cell's and every pooled goal's code (what a hard-updated target caches)."""
         codes = [
@@ -155,15 +203,22 @@ class PanoramaSource:
         return np.unique(np.concatenate(codes))
 
 
-def distinct_rows(codes: np.ndarray) -> tuple[np.ndarray, torch.Tensor]:
-    """The sorted distinct codes and each code's row among them."""
+def distinct_rows(
+    codes: np.ndarray, device: torch.device | None = None
+) -> tuple[np.ndarray, torch.Tensor]:
+    """The sorted distinct codes and each code's row among them (an index on ``device``)."""
     distinct, inverse = np.unique(codes, return_inverse=True)
-    return distinct, torch.as_tensor(inverse.reshape(-1))
+    return distinct, torch.as_tensor(inverse.reshape(-1), device=device)
 
 
-def _rows_in(codes: np.ndarray, table: np.ndarray) -> torch.Tensor:
+def _rows_in(codes: np.ndarray, table: np.ndarray, device: torch.device | None) -> torch.Tensor:
     """Row of each code in the sorted ``table``; every code must be present."""
-    return torch.as_tensor(np.searchsorted(table, codes))
+    return torch.as_tensor(np.searchsorted(table, codes), device=device)
+
+
+def _on(array: np.ndarray, device: torch.device) -> torch.Tensor:
+    """A small host array (a mask, an index, a batch's rewards) as a tensor on ``device``."""
+    return torch.as_tensor(array, device=device)
 
 
 def _encode(network: GoalQNetwork, source: PanoramaSource, codes: np.ndarray) -> torch.Tensor:
@@ -213,25 +268,26 @@ class TargetProjector:
         """Target Q-values Q_target(s', ., g) for the batch."""
         if self.cache and self._codes is None:
             self.rebuild()
-        nexts, i_next = distinct_rows(next_codes)
-        goals, i_goal = distinct_rows(goal_codes)
+        dev = self.target.device
+        nexts, i_next = distinct_rows(next_codes, dev)
+        goals, i_goal = distinct_rows(goal_codes, dev)
         next_hit, next_pos = self._split(nexts)
         goal_hit, goal_pos = self._split(goals)
         missing = np.union1d(nexts[~next_hit], goals[~goal_hit])
         feats = _encode(self.target, self.source, missing) if len(missing) else None
-        p_next = torch.empty(len(nexts), self.target.hidden)
-        p_goal = torch.empty(len(goals), self.target.hidden)
+        p_next = torch.empty(len(nexts), self.target.hidden, device=dev)
+        p_goal = torch.empty(len(goals), self.target.hidden, device=dev)
         if next_hit.any():
-            p_next[torch.as_tensor(next_hit)] = self._obs[next_pos[next_hit]]  # type: ignore[index]
+            p_next[_on(next_hit, dev)] = self._obs[_on(next_pos[next_hit], dev)]  # type: ignore[index]
         if goal_hit.any():
-            p_goal[torch.as_tensor(goal_hit)] = self._goal[goal_pos[goal_hit]]  # type: ignore[index]
+            p_goal[_on(goal_hit, dev)] = self._goal[_on(goal_pos[goal_hit], dev)]  # type: ignore[index]
         if feats is not None:
             if (~next_hit).any():
-                rows = _rows_in(nexts[~next_hit], missing)
-                p_next[torch.as_tensor(~next_hit)] = self.target.project_obs(feats[rows])
+                rows = _rows_in(nexts[~next_hit], missing, dev)
+                p_next[_on(~next_hit, dev)] = self.target.project_obs(feats[rows])
             if (~goal_hit).any():
-                rows = _rows_in(goals[~goal_hit], missing)
-                p_goal[torch.as_tensor(~goal_hit)] = self.target.project_goal(feats[rows])
+                rows = _rows_in(goals[~goal_hit], missing, dev)
+                p_goal[_on(~goal_hit, dev)] = self.target.project_goal(feats[rows])
         return self.target.q_from_projections(p_next[i_next], p_goal[i_goal])
 
 
@@ -250,6 +306,7 @@ def batch_loss(
     (the plain implementation, kept to test the equivalence).
     """
     b = len(batch.obs)
+    dev = network.device
     next_target = target_q(batch.next_obs, batch.goal)
     if deduplicate:
         # Gradients flow through observations and goals (and next observations for the reach
@@ -265,12 +322,12 @@ def batch_loss(
             feats = torch.cat([feats, extra_feats])
         encoded = np.concatenate([grad_codes, extra])
         order = np.argsort(encoded, kind="stable")
-        encoded, feats = encoded[order], feats[torch.as_tensor(order)]
+        encoded, feats = encoded[order], feats[_on(order, dev)]
         # Observation halves for observations and next observations, goal halves for goals.
-        obs_like, i_both = distinct_rows(np.concatenate([batch.obs, batch.next_obs]))
-        goals, i_goal = distinct_rows(batch.goal)
-        f_obs = feats[_rows_in(obs_like, encoded)]
-        f_goal = feats[_rows_in(goals, encoded)]
+        obs_like, i_both = distinct_rows(np.concatenate([batch.obs, batch.next_obs]), dev)
+        goals, i_goal = distinct_rows(batch.goal, dev)
+        f_obs = feats[_rows_in(obs_like, encoded, dev)]
+        f_goal = feats[_rows_in(goals, encoded, dev)]
         p_obs, p_goal = network.project_obs(f_obs), network.project_goal(f_goal)
         i_obs, i_next = i_both[:b], i_both[b:]
         q = network.q_from_projections(p_obs[i_obs], p_goal[i_goal])
@@ -280,8 +337,8 @@ def batch_loss(
             )
         logp = None
         if config.pred:
-            nexts, i_reach = distinct_rows(batch.next_obs)
-            r_obs = network.project_obs(feats[_rows_in(nexts, encoded)], head="reach")
+            nexts, i_reach = distinct_rows(batch.next_obs, dev)
+            r_obs = network.project_obs(feats[_rows_in(nexts, encoded, dev)], head="reach")
             r_goal = network.project_goal(f_goal, head="reach")
             logp = network.reach_from_projections(r_obs[i_reach], r_goal[i_goal])
     else:
@@ -294,16 +351,12 @@ def batch_loss(
             next_online = network.q_values(f_next, f_goal)
         logp = network.reach_logits(f_next, f_goal) if config.pred else None
     y = double_dqn_targets(
-        torch.as_tensor(batch.reward),
-        torch.as_tensor(batch.done),
-        next_online,
-        next_target,
-        config.gamma,
+        _on(batch.reward, dev), _on(batch.done, dev), next_online, next_target, config.gamma
     )
-    loss = td_loss(q, torch.as_tensor(batch.action).long(), y, config.loss)
+    loss = td_loss(q, _on(batch.action, dev).long(), y, config.loss)
     accuracy = None
     if logp is not None:
-        label = torch.as_tensor(batch.done).long()
+        label = _on(batch.done, dev).long()
         loss = loss + config.reach_weight * F.nll_loss(logp, label)
         accuracy = float((logp.argmax(1) == label).float().mean())
     return loss, accuracy
@@ -315,7 +368,8 @@ class Learner:
     def __init__(self, config: ControllerConfig, source: PanoramaSource, precision: str) -> None:
         torch.manual_seed(config.seed)
         self.config = config
-        self.network = GoalQNetwork(pred=config.pred, precision=precision)
+        # Initialised on the CPU from the seed, then moved: the same first weights everywhere.
+        self.network = GoalQNetwork(pred=config.pred, precision=precision).to(source.device)
         self.target = copy.deepcopy(self.network)
         for p in self.target.parameters():
             p.requires_grad_(False)

@@ -114,11 +114,20 @@ class GoalQNetwork(nn.Module):
         """Whether products run in bf16."""
         return self.precision == "bfloat16"
 
+    @property
+    def device(self) -> torch.device:
+        """The device the parameters live on."""
+        return self.q_head[2].weight.device
+
     def encode(self, panoramas: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """uint8 (N, 8, H, W, 3) panoramas -> float32 (N, 4096) features."""
+        """uint8 (N, 8, H, W, 3) panoramas (host or device) -> float32 (N, 4096) features.
+
+        Host panoramas cross to the network's device as uint8 (a quarter of float32's bytes)."""
         n = len(panoramas)
-        x = views_to_tensor(panoramas)
-        context = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else nullcontext()
+        device = self.device
+        x = views_to_tensor(panoramas, device)
+        kind = device.type
+        context = torch.autocast(kind, dtype=torch.bfloat16) if self.bf16 else nullcontext()
         x = x.contiguous(memory_format=torch.channels_last)
         with context:
             features = self.encoder(x)

@@ -11,6 +11,7 @@ import torch
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.train import ControllerTrainResult
+from roughnav.learned.device import resolve_device
 from roughnav.learned.precision import resolve_precision
 from roughnav.sim.settings import check_world, world_record
 from roughnav.storage import atomic_torch_save, load_checkpoint, load_state
@@ -48,14 +49,14 @@ class DQNController:
     def _features(self, observations: np.ndarray, goals: np.ndarray) -> tuple[torch.Tensor, ...]:
         both = np.concatenate([observations, goals])
         images, rows = _distinct(both)
-        feats = self.network.encode(images)[torch.as_tensor(rows)]
+        feats = self.network.encode(images)[torch.as_tensor(rows, device=self.network.device)]
         return feats[: len(observations)], feats[len(observations) :]
 
     @torch.no_grad()
     def act(self, observations: np.ndarray, goals: np.ndarray, keys: list[int]) -> np.ndarray:
         """argmax_a Q(o, a, g) per row."""
         f_obs, f_goal = self._features(observations, goals)
-        return self.network.q_values(f_obs, f_goal).argmax(dim=1).numpy()
+        return self.network.q_values(f_obs, f_goal).argmax(dim=1).cpu().numpy()
 
     @torch.no_grad()
     def reach_probability(
@@ -65,7 +66,7 @@ class DQNController:
         if not self.has_reach_head:
             return None
         f_obs, f_goal = self._features(observations, goals)
-        return self.network.reach_logits(f_obs, f_goal)[:, 1].exp().numpy()
+        return self.network.reach_logits(f_obs, f_goal)[:, 1].exp().cpu().numpy()
 
 
 def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str]) -> Path:
@@ -84,23 +85,26 @@ def save_controller(result: ControllerTrainResult, path: str | os.PathLike[str])
 
 
 def load_controller(
-    path: str | os.PathLike[str], precision: str | None = None
+    path: str | os.PathLike[str], precision: str | None = None, device: str | None = None
 ) -> ControllerTrainResult:
-    """Load a checkpoint written by save_controller; the network runs at ``precision`` if
-    given, else at the config's, resolved on this CPU."""
+    """Load a checkpoint written by save_controller onto ``device`` (default: the run's,
+    ``roughnav.learned.device``); the network runs at ``precision`` if given, else at the
+    config's, resolved on that device."""
     data = load_checkpoint(
         path, "controller", "controller", ("config", "state_dict", "mazes", "history")
     )
     check_world(data.get("render"), f"controller checkpoint {path}")
     config = ControllerConfig.from_dict(data["config"])
-    chosen = resolve_precision(precision or config.precision)
+    where = resolve_device(device)
+    chosen = resolve_precision(precision or config.precision, device=where)
     network = GoalQNetwork(pred=config.pred, precision=chosen)
     load_state(network, data["state_dict"], path, "controller")
-    network.eval()
+    network.to(where).eval()
     return ControllerTrainResult(
         network=network,
         config=config,
         maze_specs=tuple(data["mazes"]),
         history=list(data["history"]),
         precision=chosen,
+        device=where,
     )

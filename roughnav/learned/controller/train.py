@@ -28,6 +28,7 @@ from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelReplay
 from roughnav.learned.controller.resume import Resume, rng_state_of, set_rng_state_of
+from roughnav.learned.device import resolve_device
 from roughnav.learned.precision import resolve_precision
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
@@ -135,16 +136,18 @@ class ControllerTrainResult:
     maze_specs: tuple[str, ...]
     history: list[dict[str, float]] = field(default_factory=list)
     precision: str = "float32"
-    """The precision the run used (``config.precision`` resolved on its CPU)."""
+    """The precision the run used (``config.precision`` resolved on its device)."""
     resumed_from: int = 0
     """The step a resumed run took up its saved state at (0: it ran from the start)."""
+    device: str = "cpu"
+    """The device the network is on (``cpu`` or ``cuda:N``)."""
 
 
 def _greedy_actions(
     network: GoalQNetwork, observations: np.ndarray, goals: np.ndarray
 ) -> np.ndarray:
     with torch.no_grad():
-        return network(observations, goals).argmax(dim=1).numpy()
+        return network(observations, goals).argmax(dim=1).cpu().numpy()
 
 
 def evaluate_one_step(
@@ -285,8 +288,12 @@ def train_controller(
     progress: Progress | None = None,
     env: str = EnvKind.DISCRETE.value,
     resume: Resume | None = None,
+    device: str | None = None,
 ) -> ControllerTrainResult:
     """Train on the mazes' discrete (or continuous) env; returns the network and its curves.
+
+    ``device``: auto | cpu | cuda | cuda:N (default: the run's, ``roughnav.learned.device``);
+    on a GPU the mazes' panoramas and goal pools live there and batches gather there.
 
     With ``resume`` the loop's whole state is written to its file every ``resume.every_s``
     seconds, and a run that finds the file takes up where it stopped, giving the bits an
@@ -299,7 +306,7 @@ def train_controller(
     if config.hindsight > 0 and env == EnvKind.CONTINUOUS:
         raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
     with deterministic_torch():
-        result = _train(mazes, config, generator, progress, env, resume)
+        result = _train(mazes, config, generator, progress, env, resume, device)
     if resume is not None:
         resume.clear()
     return result
@@ -322,8 +329,10 @@ def _train(
     progress: Progress | None,
     env_kind: str,
     resume: Resume | None = None,
+    device_setting: str | None = None,
 ) -> ControllerTrainResult:
-    precision = resolve_precision(config.precision)
+    device = resolve_device(device_setting)
+    precision = resolve_precision(config.precision, device=device)
     rng = np.random.default_rng(config.seed)
     envs = _make_envs(env_kind, mazes, config)
     panoramas = [env.panoramas for env in envs]
@@ -332,7 +341,8 @@ def _train(
     else:
         memory = CellMemory(config.buffer_size)
     pools: list[np.ndarray | None] = [None] * len(mazes)
-    learner = Learner(config, PanoramaSource(panoramas, pools, memory.frames), precision)
+    source = PanoramaSource(panoramas, pools, memory.frames, device=device)
+    learner = Learner(config, source, precision)
     network = learner.network
     samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
     eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
@@ -395,6 +405,7 @@ def _train(
         "mazes": [m.digest for m in mazes],
         "env": env_kind,
         "precision": precision,
+        "device": device.partition(":")[0],
         "generator": generator is not None,
     }
     saved = resume.load(identity) if resume is not None else None
@@ -507,4 +518,5 @@ def _train(
         history=history,
         precision=precision,
         resumed_from=first - 1,
+        device=device,
     )

@@ -83,9 +83,14 @@ class CVAE(nn.Module):
     def forward(
         self, x: torch.Tensor, c: torch.Tensor, generator: torch.Generator | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Reconstruction, mu and log-variance, with z drawn by the reparameterisation."""
+        """Reconstruction, mu and log-variance, with z drawn by the reparameterisation.
+
+        The noise is drawn where ``generator`` lives (the CPU for a seeded trainer) and moved:
+        the same z on every device."""
         mu, logvar = self.encode(x, c)
-        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+        where = generator.device if generator is not None else mu.device
+        eps = torch.randn(mu.shape, generator=generator, device=where, dtype=mu.dtype)
+        eps = eps.to(mu.device)
         z = mu + eps * torch.exp(0.5 * logvar)
         return self.decode(z, c), mu, logvar
 

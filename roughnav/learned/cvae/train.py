@@ -12,6 +12,7 @@ Named configs (``CVAE_CONFIGS``):
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from collections.abc import Callable
@@ -26,6 +27,7 @@ import torch.nn.functional as F
 from roughnav.configdict import config_from_dict, config_to_dict
 from roughnav.learned.cvae.data import ViewDataset
 from roughnav.learned.cvae.model import CVAE, CVAEArch, condition_vector, elbo_terms
+from roughnav.learned.device import resolve_device
 from roughnav.learned.encoder import views_to_tensor
 from roughnav.learned.resume import Resume
 from roughnav.learned.runtime import deterministic_torch
@@ -229,6 +231,8 @@ class CVAETrainResult:
     history: list[dict[str, float]]
     resumed_from: int = 0
     """The update a resumed run took up its saved state after (0: it ran from the start)."""
+    device: str = "cpu"
+    """The device it trained on (the returned model is on the CPU, where it generates)."""
 
     def generator(self, seed: int = 0) -> CVAEGenerator:
         """The trained decoder as a generator."""
@@ -264,8 +268,13 @@ def train_cvae(
     evaluate: Callable[[CVAE, int], dict[str, float]] | None = None,
     progress: Callable[[int, int], None] | None = None,
     resume: Resume | None = None,
+    device: str | None = None,
 ) -> CVAETrainResult:
     """Train with Adam on the negative ELBO; ``evaluate(model, epoch)`` adds metrics per epoch.
+
+    ``device``: auto | cpu | cuda | cuda:N (default: the run's, ``roughnav.learned.device``).
+    Updates run there; ``evaluate`` and the returned model get a CPU copy, where generation
+    runs (a few panoramas per landmark).
 
     With ``resume`` the loop's state (CVAE, Adam, random states, the epoch's batch order and
     sums, the curve) is written every ``resume.every_s`` seconds after an update, and a run
@@ -273,7 +282,7 @@ def train_cvae(
     the file is removed at the end.
     """
     with deterministic_torch():
-        result = _train_cvae(dataset, config, evaluate, progress, resume)
+        result = _train_cvae(dataset, config, evaluate, progress, resume, resolve_device(device))
     if resume is not None:
         resume.clear()
     return result
@@ -285,11 +294,12 @@ def _train_cvae(
     evaluate: Callable[[CVAE, int], dict[str, float]] | None,
     progress: Callable[[int, int], None] | None,
     resume: Resume | None = None,
+    device: str = "cpu",
 ) -> CVAETrainResult:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     sample_gen = torch.Generator().manual_seed(config.seed)
-    model = CVAE(config.arch)
+    model = CVAE(config.arch).to(device)  # initialised on the CPU: the same first weights
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history: list[dict[str, float]] = []
     updates = 0
@@ -297,7 +307,12 @@ def _train_cvae(
     total = per_epoch * config.epochs
     if config.max_updates is not None:
         total = min(total, config.max_updates)
-    identity = {"trainer": "cvae", "config": config.to_dict(), "views": len(dataset)}
+    identity = {
+        "trainer": "cvae",
+        "config": config.to_dict(),
+        "views": len(dataset),
+        "device": device.partition(":")[0],
+    }
     saved = resume.load(identity) if resume is not None else None
     first_epoch, first_batch = 0, 0
     if saved is not None:
@@ -323,8 +338,8 @@ def _train_cvae(
             idx = order[b * config.batch_size : (b + 1) * config.batch_size]
             # Map-noise augmentation (patch_noise > 0): a noisy patch in, the true view out.
             views, patches, dirs = dataset.batch(idx, config.patch_noise, rng)
-            x = views_to_tensor(views)
-            c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs))
+            x = views_to_tensor(views, device)
+            c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs)).to(device)
             recon, mu, logvar = model(x, c, generator=sample_gen)
             rec, kl = elbo_terms(recon, x, mu, logvar)
             loss = rec + config.kl_weight(epoch, b / per_epoch) * kl
@@ -368,12 +383,23 @@ def _train_cvae(
         }
         if evaluate is not None:
             model.eval()
-            row.update(evaluate(model, epoch))
+            row.update(evaluate(_on_cpu(model, device), epoch))
             model.train()
         history.append(row)
     model.eval()
     resumed_from = int(saved["updates"]) if saved is not None else 0
-    return CVAETrainResult(model=model, config=config, history=history, resumed_from=resumed_from)
+    return CVAETrainResult(
+        model=_on_cpu(model, device),
+        config=config,
+        history=history,
+        resumed_from=resumed_from,
+        device=device,
+    )
+
+
+def _on_cpu(model: CVAE, device: str) -> CVAE:
+    """The model itself on the CPU, else a CPU copy (the trainer keeps the device one)."""
+    return model if device == "cpu" else copy.deepcopy(model).cpu()
 
 
 def save_cvae(result: CVAETrainResult, path: str | os.PathLike[str]) -> Path:
