@@ -153,3 +153,58 @@ def test_learner_updates_change_the_network_and_follow_the_target_rule(target_up
         assert not learner.target_q.cached
         for a, b in zip(learner.target.parameters(), learner.network.parameters(), strict=True):
             assert torch.equal(a, b)
+
+
+def test_the_target_caches_replay_frames_until_their_slot_holds_another_frame():
+    panoramas = [default_cache().get(generate_maze(5, 0))]
+    replay = PixelReplay(2, panoramas[0].shape[1:])  # 5 frame slots: reused soon
+    replay.start_episode(panoramas[0][0])
+    for c in (1, 2):
+        replay.add(0, panoramas[0][c], 0, c, False)
+    source = PanoramaSource(panoramas, [None], replay.frames, frame_serials=replay.frame_serials)
+    encoded = []
+    images = source.images
+    source.images = lambda codes: encoded.append(len(codes)) or images(codes)
+    _, target = _networks()
+    cached = TargetProjector(target, source, cache=True)
+    nexts = key_codes([0, 0], [1, 2], FRAME)
+    goals = key_codes([0, 0], [3, 4], TRUE_VIEW)
+    first = cached(nexts, goals)
+    encoded.clear()
+    again = cached(nexts, goals)
+    assert encoded == []  # the frames' projections were kept, the cells are in the cache
+    torch.testing.assert_close(again, first)
+    # Slots 3, 4 and 0 take new frames, then slot 1 (an old frame): its projection goes.
+    for c in (3, 4, 5, 6):
+        replay.add(0, panoramas[0][c], 0, c, False)
+    assert replay.frame_serials(np.array([1]))[0] == 7
+    fresh = TargetProjector(target, source, cache=False)(nexts, goals)
+    encoded.clear()
+    after = cached(nexts, goals)
+    assert encoded == [1]  # frame slot 1 again, slot 2 still cached
+    torch.testing.assert_close(after, fresh, rtol=1e-5, atol=1e-5)
+    assert not torch.allclose(after[0], first[0])
+    cached.invalidate()  # a new target copy forgets them
+    encoded.clear()
+    cached(nexts, goals)
+    assert sum(encoded) > 2
+
+
+def test_the_greedy_actor_acts_as_the_network_does_with_its_goal_encoded_once():
+    from roughnav.learned.controller.train import GreedyActor
+
+    panoramas = default_cache().get(generate_maze(5, 0))
+    network, _ = _networks()
+    actor = GreedyActor(network)
+    calls = []
+    encode = network.encode
+    network.encode = lambda x: calls.append(len(x)) or encode(x)
+    for obs in range(6):
+        with torch.no_grad():
+            expected = int(network(panoramas[[obs]], panoramas[[7]]).argmax(1)[0])
+        calls.clear()
+        assert actor(panoramas[obs], panoramas[7], (0, 7, 0)) == expected
+        assert calls == ([1, 1] if obs == 0 else [1])  # the goal's features are kept
+    calls.clear()
+    actor(panoramas[0], panoramas[7], (0, 7, 1))  # after an update, encoded again
+    assert calls == [1, 1]

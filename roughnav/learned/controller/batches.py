@@ -114,10 +114,14 @@ class PanoramaSource:
         frames: Callable[[np.ndarray], np.ndarray] | None = None,
         device: torch.device | str = "cpu",
         resident: bool | None = None,
+        frame_serials: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.panoramas = panoramas
         self.pools = pools
         self.frames = frames
+        self.frame_serials = frame_serials
+        """Each replay frame's write number (``PixelReplay.frame_serials``), where given: the
+        target caches the projections of the frames it has seen under its current copy."""
         self.device = torch.device(device)
         self.resident = self.device.type != "cpu" if resident is None else resident
         """Whether the panoramas and pools live on ``device`` and batches gather there (the
@@ -230,8 +234,11 @@ class TargetProjector:
     """The target network's Q-values for batch keys.
 
     ``cache=True`` (hard target updates) keeps the projections of every cell and pooled goal
-    for the current target copy; codes outside the cache (replay frames) are encoded per
-    batch. With soft updates the target changes every update, so every batch is encoded.
+    for the current target copy, and of each replay frame once a batch has encoded it (where
+    the source gives frame serials: a reused frame slot holds a new frame, with a new serial).
+    A continuous-env batch's next observations are frames: a target copy lives hundreds of
+    updates, over which most frames of the replay are drawn more than once. With soft
+    updates the target changes every update, so every batch is encoded.
     """
 
     def __init__(self, target: GoalQNetwork, source: PanoramaSource, cache: bool) -> None:
@@ -239,10 +246,28 @@ class TargetProjector:
         self._codes: np.ndarray | None = None
         self._obs: torch.Tensor | None = None
         self._goal: torch.Tensor | None = None
+        self._frames: dict[int, tuple[int, torch.Tensor]] = {}
+        """Frame code -> (serial, observation projection) under the current target copy."""
 
     def invalidate(self) -> None:
         """Forget the cached projections (the target or the goal pool changed)."""
         self._codes = None
+        self._frames = {}
+
+    def _frame_hits(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which codes are replay frames with a cached projection, and every frame code's
+        serial (0 for codes that are not frames)."""
+        serials = np.zeros(len(codes), dtype=np.int64)
+        if not self.cache or self.source.frame_serials is None:
+            return np.zeros(len(codes), bool), serials
+        keys = decode_codes(codes)
+        frame = keys[:, 2] == FRAME
+        if frame.any():
+            serials[frame] = self.source.frame_serials(keys[frame, 1])
+        held = self._frames
+        pairs = zip(codes.tolist(), serials.tolist(), strict=True)
+        hit = np.array([c in held and held[c][0] == s for c, s in pairs], dtype=bool)
+        return hit & frame, serials
 
     @property
     def cached(self) -> bool:
@@ -273,18 +298,29 @@ class TargetProjector:
         goals, i_goal = distinct_rows(goal_codes, dev)
         next_hit, next_pos = self._split(nexts)
         goal_hit, goal_pos = self._split(goals)
-        missing = np.union1d(nexts[~next_hit], goals[~goal_hit])
+        frame_hit, serials = self._frame_hits(nexts)
+        missing = np.union1d(nexts[~next_hit & ~frame_hit], goals[~goal_hit])
         feats = _encode(self.target, self.source, missing) if len(missing) else None
         p_next = torch.empty(len(nexts), self.target.hidden, device=dev)
         p_goal = torch.empty(len(goals), self.target.hidden, device=dev)
         if next_hit.any():
             p_next[_on(next_hit, dev)] = self._obs[_on(next_pos[next_hit], dev)]  # type: ignore[index]
+        if frame_hit.any():
+            cached = [self._frames[c][1] for c in nexts[frame_hit].tolist()]
+            p_next[_on(frame_hit, dev)] = torch.stack(cached)
         if goal_hit.any():
             p_goal[_on(goal_hit, dev)] = self._goal[_on(goal_pos[goal_hit], dev)]  # type: ignore[index]
         if feats is not None:
-            if (~next_hit).any():
-                rows = _rows_in(nexts[~next_hit], missing, dev)
-                p_next[_on(~next_hit, dev)] = self.target.project_obs(feats[rows])
+            new = ~next_hit & ~frame_hit
+            if new.any():
+                rows = _rows_in(nexts[new], missing, dev)
+                projected = self.target.project_obs(feats[rows])
+                p_next[_on(new, dev)] = projected
+                for code, serial, row in zip(
+                    nexts[new].tolist(), serials[new].tolist(), projected, strict=True
+                ):
+                    if serial:  # a replay frame, kept for this target copy
+                        self._frames[code] = (serial, row)
             if (~goal_hit).any():
                 rows = _rows_in(goals[~goal_hit], missing, dev)
                 p_goal[_on(~goal_hit, dev)] = self.target.project_goal(feats[rows])

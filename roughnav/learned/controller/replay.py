@@ -104,6 +104,9 @@ class PixelReplay:
         # resident once written, so memory follows the frames actually stored.
         self._frames = np.zeros((2 * self.capacity + 1, *frame_shape), dtype=np.uint8)
         self._frames_written = 0
+        # The write number of each slot's frame (0: never written): a frame's identity where
+        # its slot is reused, for caches keyed by frame.
+        self._serials = np.zeros(len(self._frames), dtype=np.int64)
         self._obs = np.zeros(self.capacity, dtype=np.int64)
         self._next_obs = np.zeros(self.capacity, dtype=np.int64)
         self._ints = np.zeros((self.capacity, 4), dtype=np.int32)  # action, maze, goal, done
@@ -126,6 +129,7 @@ class PixelReplay:
         self._frames[slot] = frame
         self._frame = (slot + 1) % len(self._frames)
         self._frames_written += 1
+        self._serials[slot] = self._frames_written
         return slot
 
     def start_episode(self, obs: np.ndarray) -> None:
@@ -165,6 +169,8 @@ class PixelReplay:
         frames = np.asarray(state["frames"])
         self._frames[: len(frames)] = frames
         self._frames_written = int(state["frames_written"])
+        # Serials restart from the frames written: distinct from every earlier one.
+        self._serials[: len(frames)] = self._frames_written - np.arange(len(frames))[::-1]
         n = len(state["obs"])
         self._obs[:n], self._next_obs[:n] = state["obs"], state["next_obs"]
         self._ints[:n] = state["ints"]
@@ -176,6 +182,11 @@ class PixelReplay:
     def frames(self, index: np.ndarray) -> np.ndarray:
         """The stored frames at these indices."""
         return self._frames[np.asarray(index)]
+
+    def frame_serials(self, index: np.ndarray) -> np.ndarray:
+        """The write number of the frames at these indices: two reads of a slot hold the same
+        frame exactly when their serials agree."""
+        return self._serials[np.asarray(index)]
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> PixelBatch:
         """A uniform batch of stored transitions."""

@@ -150,6 +150,26 @@ def _greedy_actions(
         return network(observations, goals).argmax(dim=1).cpu().numpy()
 
 
+class GreedyActor:
+    """Greedy actions towards an episode's goal, its features encoded once per network
+    version (a goal stays for the whole episode; the network changes at each update): the
+    numbers ``network(obs, goal)`` gives, with half the encoder passes between updates."""
+
+    def __init__(self, network: GoalQNetwork) -> None:
+        self.network = network
+        self._key: tuple[int, int, int] | None = None
+        self._goal: torch.Tensor | None = None
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray, goal: np.ndarray, key: tuple[int, int, int]) -> int:
+        """The greedy action at ``obs`` towards ``goal``; ``key`` (maze, goal cell, updates)
+        names the goal's features."""
+        if key != self._key:
+            self._goal, self._key = self.network.encode(goal[None]), key
+        q = self.network.q_values(self.network.encode(obs[None]), self._goal)
+        return int(q.argmax(dim=1)[0])
+
+
 def evaluate_one_step(
     network: GoalQNetwork,
     maze: Maze,
@@ -197,6 +217,7 @@ class CellMemory:
     """Discrete env: transitions as cell indices (``IndexReplay``, 20 bytes each)."""
 
     frames = None
+    frame_serials = None
 
     def __init__(self, capacity: int) -> None:
         self.replay = IndexReplay(capacity)
@@ -244,6 +265,7 @@ class FrameMemory:
     def __init__(self, capacity: int, frame_shape: tuple[int, ...]) -> None:
         self.replay = PixelReplay(capacity, frame_shape)
         self.frames = self.replay.frames
+        self.frame_serials = self.replay.frame_serials
 
     def begin(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         self.replay.start_episode(obs)
@@ -341,9 +363,12 @@ def _train(
     else:
         memory = CellMemory(config.buffer_size)
     pools: list[np.ndarray | None] = [None] * len(mazes)
-    source = PanoramaSource(panoramas, pools, memory.frames, device=device)
+    source = PanoramaSource(
+        panoramas, pools, memory.frames, device=device, frame_serials=memory.frame_serials
+    )
     learner = Learner(config, source, precision)
     network = learner.network
+    actor = GreedyActor(network)
     samplers = [TaskSampler(m, config.goal_distance) for m in mazes]
     eval_sets = [one_step_tasks(m, config.eval_tasks, config.seed) for m in mazes]
     eval_views: list[np.ndarray | None] = [None] * len(mazes)
@@ -464,7 +489,8 @@ def _train(
         if rng.random() < eps:
             action = int(rng.integers(4))
         else:
-            action = int(_greedy_actions(network, obs[None], panoramas[maze_i][[goal_i]])[0])
+            goal_view = panoramas[maze_i][goal_i]
+            action = actor(obs, goal_view, (maze_i, goal_i, learner.updates))
         obs, _, terminated, truncated, info = envs[maze_i].step(action)
         memory.add(maze_i, action, obs, info, goal_i, terminated)
         if terminated or truncated:
