@@ -129,7 +129,14 @@ def expand(
     ``fingerprint(packages, run)`` gives the code digests of a stage (injectable for tests).
     """
     units = _Units(pipeline, fingerprint)
-    train_device, eval_device = _device(), _device(evaluation=True)
+    # Resolved once, and only for a study with trained parts (``auto`` asks torch).
+    devices: dict[bool, str] = {}
+
+    def device(evaluation: bool = False) -> str:
+        if evaluation not in devices:
+            devices[evaluation] = _device(evaluation)
+        return devices[evaluation]
+
     kinds = {m.name: method_kind(m.registry_name, m.entry) for m in study.methods}
     cvae_key = None
     if any("cvae" in k.components for k in kinds.values()):
@@ -154,7 +161,7 @@ def expand(
             (collect.key,),
             config=resolved,
             mazes=data["held_out"],
-            device=train_device,
+            device=device(),
         ).key
     evaluations = []
     for group in study.groups:
@@ -193,10 +200,10 @@ def expand(
                             "render": study.render,
                         },
                         mazes=group.train,
-                        precision=_precision(resolved["precision"], train_device)
+                        precision=_precision(resolved["precision"], device())
                         if "precision" in resolved
                         else None,
-                        device=train_device,
+                        device=device(),
                     ).key
                 for noise in (r for n in study.noise for r in n.realisations()):
                     spec = {
@@ -223,8 +230,8 @@ def expand(
                         mazes=group.evaluate,
                         # A checkpoint's network runs at the precision its config resolves to
                         # here; ``auto`` is every named config's setting.
-                        precision=_precision("auto", eval_device) if trained else None,
-                        device=eval_device if trained else "cpu",
+                        precision=_precision("auto", device(True)) if trained else None,
+                        device=device(True) if trained else "cpu",
                         code={
                             **plugin_code(method.registry_name, method.entry),
                             **noise_code(noise["kind"]),
