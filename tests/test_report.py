@@ -531,3 +531,34 @@ def test_an_index_row_of_a_narrowed_run_says_what_it_ran(tmp_path):
     assert whole["profile"] == "quick" and narrowed["profile"] == "quick, seeds 0 only"
     assert "| quick, seeds 0 only |" in index_markdown([narrowed])
     assert "seeds 0 only" not in results_markdown([whole])
+
+
+def test_each_verdict_says_the_seeds_it_rests_on_and_how_many_agree_alone():
+    from roughnav.report.verdicts import (
+        NOT_REPRODUCED,
+        REPRODUCED,
+        Verdict,
+        seed_support,
+        verdict_markdown,
+    )
+
+    def v(claim, status):
+        return Verdict(claim, status, "a rule")
+
+    pooled = [v("a", REPRODUCED), v("b", NOT_REPRODUCED), v("relabel-50", REPRODUCED)]
+    alone = {
+        0: [v("a", REPRODUCED), v("b", NOT_REPRODUCED)],
+        1: [v("a", NOT_REPRODUCED), v("b", NOT_REPRODUCED)],
+        2: [v("a", REPRODUCED), v("b", NOT_REPRODUCED)],
+    }
+    support = seed_support(pooled, [0, 1, 2], alone)
+    assert support == {
+        "a": "seeds 0, 1, 2; 2 of 3 alone agree",
+        "b": "seeds 0, 1, 2; 3 of 3 alone agree",
+        "relabel-50": "seeds 0, 1, 2, pooled",  # judged on the training curves only
+    }
+    assert seed_support(pooled[:1], [4], None) == {"a": "seed 4 only"}
+    assert seed_support(pooled, [], None) == {}
+    table = verdict_markdown(pooled, support)
+    assert "| claim | verdict | rests on |" in table and "2 of 3 alone agree" in table
+    assert "rests on" not in verdict_markdown(pooled)

@@ -116,7 +116,7 @@ def report_from_export(folder: str | Path, out_dir: str | Path | None = None) ->
 def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     """Write a study's report (figures, CSV, Markdown, HTML) from its ``ReportData``."""
     from roughnav.evaluation import write_table
-    from roughnav.report.verdicts import verdict_markdown, verdicts
+    from roughnav.report.verdicts import seed_support, verdict_markdown, verdicts
 
     study, profile, uri, parent = data.study, data.profile, data.tracking, data.parent_run_id
     title = data.described.get("title")
@@ -160,8 +160,25 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         curve_png = curves_figure(curves, title or study, out / f"{study}-training.png")
     final = final_success(curves) if len(curves) else None
     found = verdicts(table, list(claims or []), final) if len(table) else []
+    seeds = per_seed(results, missing)
+    seeds_verdicts = (
+        seed_verdicts(results, missing, list(claims or [])) if seeds is not None else None
+    )
+    trained_seeds = (
+        sorted(int(s) for s in results.train_seed.unique())
+        if len(results) and "train_seed" in results
+        else []
+    )
+    support = seed_support(found, trained_seeds, seeds_verdicts)
     if found:
-        text += "\n## Claims\n\n" + verdict_markdown(found)
+        ptable = provenance["table"]
+        text += "\n## Claims\n\n" + verdict_markdown(found, support or None)
+        text += (
+            f"\nJudged on runs computed on: CPU {ptable['CPU']}, precision "
+            f'{ptable["precision"]}, device {ptable.get("device", "cpu")}. "Rests on" names '
+            "the training seeds pooled and how many of them, judged alone, give the same "
+            "verdict.\n"
+        )
     short = None
     if "unseen-short" in (claims or []) and len(results) and (results.distance <= 3).any():
         short = short_distance_summary(results)  # Section 5.2 quotes d <= 3: ours 90, HER 78
@@ -189,11 +206,9 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
             "\n\n" + markdown_frame(drawn_cells)
         )
         extra.append(write_table(drawn, out / f"{study}-realisations.csv"))
-    seeds = per_seed(results, missing)
-    seeds_cells = seeds_verdicts = None
+    seeds_cells = None
     if seeds is not None:
         seeds_cells = seed_cells(seeds)
-        seeds_verdicts = seed_verdicts(results, missing, list(claims or []))
         text += (
             "\n## Training seeds (success %, each seed alone; the tables above average them)"
             "\n\n" + markdown_frame(seeds_cells)
@@ -232,7 +247,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     md = atomic_write_text(out / f"{study}-success.md", text)
     judged = {
         "study": study,
-        "verdicts": [v.to_dict() for v in found],
+        "verdicts": [{**v.to_dict(), "rests_on": support.get(v.claim)} for v in found],
         "seeds": {
             str(seed): [v.to_dict() for v in on_seed]
             for seed, on_seed in (seeds_verdicts or {}).items()
@@ -255,6 +270,12 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
             "experiment_id": provenance["experiment_id"],
             "parent_run_id": parent,
             "verdicts": found,
+            "support": support,
+            "computed_on": {
+                "cpu": provenance["table"]["CPU"],
+                "precision": provenance["table"]["precision"],
+                "device": provenance["table"].get("device", "cpu"),
+            },
             "bases": bases or "-",
             "table_html": html_table(table),
             "larger_html": larger is not None and html_larger(larger),

@@ -319,17 +319,45 @@ def verdicts(
     ]
 
 
-def verdict_markdown(found: list[Verdict]) -> str:
-    """A verdict table: claim, verdict, the numbers, the rule."""
+def seed_support(
+    found: list[Verdict], seeds: list[int], on_seed: dict[int, list[Verdict]] | None
+) -> dict[str, str]:
+    """What each pooled verdict rests on: the training seeds, and on how many of them alone
+    the claim gets the same verdict (a verdict one redrawn seed would overturn says so)."""
+    if not seeds:
+        return {}
+    names = ", ".join(str(s) for s in seeds)
+    if len(seeds) == 1:
+        return {v.claim: f"seed {names} only" for v in found}
+    by_claim: dict[str, list[str]] = {}
+    for judged in (on_seed or {}).values():
+        for v in judged:
+            by_claim.setdefault(v.claim, []).append(v.status)
+    out = {}
+    for v in found:
+        statuses = by_claim.get(v.claim)
+        if not statuses:  # judged on the pooled run only (the training curves)
+            out[v.claim] = f"seeds {names}, pooled"
+            continue
+        agree = sum(s == v.status for s in statuses)
+        out[v.claim] = f"seeds {names}; {agree} of {len(statuses)} alone agree"
+    return out
+
+
+def verdict_markdown(found: list[Verdict], support: dict[str, str] | None = None) -> str:
+    """A verdict table: claim, verdict, the numbers, the rule; and what each verdict rests on
+    (``seed_support``) where given."""
     from roughnav.report.markdown import pipe_table
 
     rows = [
         [
             v.claim,
             v.status,
+            *([support.get(v.claim, "-")] if support is not None else []),
             ", ".join(f"{k} {val}" for k, val in v.numbers.items()) or v.why,
             " ".join(v.rule.split()),
         ]
         for v in found
     ]
-    return pipe_table(["claim", "verdict", "numbers (%)", "rule"], rows)
+    columns = ["claim", "verdict", *(["rests on"] if support is not None else [])]
+    return pipe_table([*columns, "numbers (%)", "rule"], rows)
