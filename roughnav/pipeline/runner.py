@@ -24,7 +24,7 @@ from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Unit, expand
-from roughnav.pipeline.worker import execute, unit_payload, watch_parent
+from roughnav.pipeline.worker import available_cores, execute, unit_payload, watch_parent
 from roughnav.pipeline.workspace import Workspace
 from roughnav.progress import read_progress, stop_path
 
@@ -172,14 +172,6 @@ def shutdown(pool: cf.Executor, closer: Any, now: bool = False) -> None:
     else:  # Dask's ClientExecutor has no cancel_futures
         pool.shutdown(wait=True)
         closer.close()
-
-
-def available_cores() -> int:
-    """The cores this process may run on (its affinity mask: taskset, a cluster's cgroup)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # macOS has no affinity masks
-        return os.cpu_count() or 1
 
 
 def _threads(study: Study, workers: int) -> int:

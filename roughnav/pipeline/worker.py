@@ -90,14 +90,20 @@ def _dask_worker() -> Any:
         return None
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask: taskset, a cluster's cgroup)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS has no affinity masks
+        return os.cpu_count() or 1
+
+
 def job_threads(job: dict[str, Any]) -> int:
     """The torch threads a job runs with: the study's ``execution.threads`` or the
     submitter's share where it set them, else (a Dask job) this worker's cores over its task
     slots (``dask worker --nthreads``), so a unit uses the cores of the host running it."""
     if job.get("threads"):
         return int(job["threads"])
-    from roughnav.pipeline.runner import available_cores
-
     worker = _dask_worker()
     slots = max(1, int(worker.state.nthreads)) if worker is not None else 1
     return max(1, available_cores() // slots)
