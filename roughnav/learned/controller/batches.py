@@ -137,9 +137,6 @@ class PanoramaSource:
             self._copies[(kind, maze)] = held
         return held[1]
 
-    def _index(self, rows: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(rows, dtype=np.int64), device=self.device)
-
     def images(self, codes: np.ndarray) -> np.ndarray | torch.Tensor:
         """The panoramas of key codes, stacked in their order (a device tensor when
         ``resident``)."""
@@ -175,21 +172,21 @@ class PanoramaSource:
             if self.frames is None:
                 raise ValueError("frame keys need a source with replay frames")
             pixels = torch.from_numpy(np.ascontiguousarray(self.frames(keys[frame, 1])))
-            out[self._index(np.flatnonzero(frame))] = pixels.to(self.device)
+            out[_on(np.flatnonzero(frame), self.device)] = pixels.to(self.device)
         for m in np.unique(keys[~frame, 0]):
             rows = (keys[:, 0] == m) & ~frame
             true = rows & (keys[:, 2] == TRUE_VIEW)
             pooled = rows & (keys[:, 2] != TRUE_VIEW)
             if true.any():
                 cells = self._on_device("cells", int(m), self.panoramas[m])
-                out[self._index(np.flatnonzero(true))] = cells[self._index(keys[true, 1])]
+                out[_on(np.flatnonzero(true), self.device)] = cells[_on(keys[true, 1], self.device)]
             if pooled.any():
                 pool = self.pools[m]
                 if pool is None:
                     raise ValueError(f"maze {m} has no pool of generated goals")
                 held = self._on_device("pool", int(m), pool)
-                picked = held[self._index(keys[pooled, 1]), self._index(keys[pooled, 2])]
-                out[self._index(np.flatnonzero(pooled))] = picked
+                picked = held[_on(keys[pooled, 1], self.device), _on(keys[pooled, 2], self.device)]
+                out[_on(np.flatnonzero(pooled), self.device)] = picked
         return out
 
     def cacheable_codes(self) -> np.ndarray:
