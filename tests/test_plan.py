@@ -98,6 +98,42 @@ def test_training_work_counts_replay_samples_and_calibration_doubles_the_smoke_w
     assert double.cvae_data.views == 600 and double.evaluation.n_tasks == 4
 
 
+def test_controller_work_counts_the_distinct_panoramas_its_updates_encode(tmp_path):
+    from roughnav.pipeline.plan import ROW_WORK, encoded_panoramas, expected_distinct, work
+    from roughnav.pipeline.units import expand
+
+    assert expected_distinct(10, 1) == pytest.approx(1, rel=0.1)  # one draw, one item
+    assert expected_distinct(10, 1000) == pytest.approx(10)  # every item, however many draws
+    config = {"total_steps": 300, "learning_starts": 100, "update_every": 2, "batch_size": 8}
+    updates, rows = 100, 8
+    # A maze of 4 cells: each update encodes at most those 4 (no CVAE, so true goals only).
+    small = encoded_panoramas(config, 4, "discrete", relabels=False)
+    assert updates * ROW_WORK * rows < small <= updates * (4 + ROW_WORK * rows)
+    # A huge maze: every observation, next observation and goal is its own panorama.
+    huge = encoded_panoramas(config, 10**9, "discrete", relabels=False)
+    assert huge == pytest.approx(updates * (3 + ROW_WORK) * rows, rel=1e-3)
+    # Generated goals come from a pool of several a cell: more distinct goals than true ones.
+    pooled = {**config, "relabel_proportion": 0.5, "pool_size": 4}
+    assert encoded_panoramas(pooled, 20, "discrete", True) > encoded_panoramas(
+        pooled, 20, "discrete", False
+    )
+    # Continuous replay frames are all distinct, whatever the maze.
+    assert encoded_panoramas(config, 4, "continuous", False) >= updates * 2 * rows
+    # A study's training unit in a larger maze is more work than the same one in a smaller.
+    amounts = {}
+    for size in (7, 13):
+        doc = study_copy(TUNING, name=f"work{size}")
+        del doc["study"]["tune"]
+        doc["study"]["groups"] = [{"name": "g", "train": [f"{size}:0"], "evaluate": [f"{size}:0"]}]
+        units = expand(resolve_study(write_study(tmp_path, doc)), PIPELINE)
+        by_key = {u.key: u for u in units}
+        (train,) = [u for u in units if u.stage == "train"]
+        job = work(train, by_key)
+        assert job.measure == "panoramas" and job.kind == "train/controller/discrete"
+        amounts[size] = job.amount
+    assert amounts[13] > 1.2 * amounts[7]
+
+
 def test_a_calibration_whose_smoke_unit_fails_is_a_one_line_error(tmp_path, monkeypatch, capsys):
     from roughnav.cli import main
     from roughnav.pipeline import runner

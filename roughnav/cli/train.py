@@ -9,11 +9,14 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from roughnav.cli.parsing import device_option, parse_device, parse_maze_spec
+from roughnav.cli.parsing import device_option, parse_device
 from roughnav.env_kind import ENVS, EnvKind, check_env
 from roughnav.errors import RoughnavError
 from roughnav.learned.device import using_device
 from roughnav.learned.precision import check_precision
+
+#: The --mazes flag of every training command.
+MAZES_HELP = "Training mazes: SIZE:SEEDS (labmaze), paper:SIZE:SEEDS or file:PATH."
 
 PRECISION_DEFAULT = "auto"
 PRECISION_HELP = "auto | float32 | bfloat16 (auto: bf16 only where the CPU runs it natively)."
@@ -78,7 +81,7 @@ def cvae(
 
 @train_app.command("controller")
 def controller(
-    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help=MAZES_HELP),
     config: str | None = typer.Option(
         None,
         "--config",
@@ -123,7 +126,7 @@ def controller(
         raise RoughnavError("--relabel > 0 needs --cvae CHECKPOINT for the generated goals")
     if steps is not None:
         cfg = with_changes(cfg, total_steps=steps)
-    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    specs = training_mazes(mazes)
     with _progress() as bar, using_device(device):
         task = bar.add_task(f"controller ({config})", total=cfg.total_steps)
         summary = run_controller_training(
@@ -147,6 +150,13 @@ def controller(
         text += f"{row['eval/one_step_success_true_goal']:.2f} (true goals)"
         typer.echo(f"{text}, loss {row['train/loss']:.3f}")
     typer.echo(f"wrote {summary['checkpoint']}")
+
+
+def training_mazes(refs: list[str]) -> list:
+    """The mazes of the --mazes references (a one-line error naming a bad one)."""
+    from roughnav.pipeline.registry import resolve_mazes
+
+    return resolve_mazes(refs)
 
 
 def runtime_line(runtime: dict[str, str]) -> str:
@@ -173,7 +183,7 @@ def _baseline_config(configs: dict, kind: str, config: str | None, env: str, see
 def _run_baseline(
     run, cfg, config: str, kind: str, mazes: list[str], out: Path, as_json: bool, device: str | None
 ):
-    specs = [(size, s) for size, seeds in map(parse_maze_spec, mazes) for s in seeds]
+    specs = training_mazes(mazes)
     with _progress() as bar, using_device(device):
         task = bar.add_task(f"{kind} ({config})", total=cfg.total_steps)
         summary = run(cfg, specs, out, progress=lambda n, t, row: bar.update(task, completed=n))
@@ -191,7 +201,7 @@ def _run_baseline(
 
 @train_app.command("her")
 def her(
-    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help=MAZES_HELP),
     config: str | None = typer.Option(
         None, "--config", help="smoke | quick | continuous-quick | paper."
     ),
@@ -222,7 +232,7 @@ def her(
 
 @train_app.command("map-planner")
 def map_planner(
-    mazes: list[str] = typer.Option(["13:0"], "--mazes", help="Training mazes SIZE:SEEDS."),
+    mazes: list[str] = typer.Option(["13:0"], "--mazes", help=MAZES_HELP),
     config: str | None = typer.Option(
         None, "--config", help="smoke | quick | continuous-quick | paper."
     ),

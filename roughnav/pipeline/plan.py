@@ -2,8 +2,10 @@
 this machine, the total, and the wall time at a number of workers.
 
 A unit's work is counted in its stage's own measure (``work``): views collected, samples a
-training run learns from (CVAE: epochs times views; the controller and the baselines: updates
-times the batch size), episodes times their step budget of an evaluation. Seconds per
+training run learns from (CVAE: epochs times views; the baselines: updates times the batch
+size), panoramas the controller's updates encode (each batch encodes its distinct panoramas
+once, so an update costs more in a larger maze: ``encoded_panoramas``), episodes times their
+step budget of an evaluation. Seconds per
 measure come from a calibration on this machine (``calibrate``): the study's own ``smoke``
 profile run twice in a scratch workspace, at its size and at twice its steps, epochs, views
 and tasks, so each kind of unit gives a fixed cost (start-up, a first evaluation) and a cost
@@ -18,12 +20,15 @@ measured time; it is meant to tell minutes from hours from days.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from roughnav.errors import RoughnavError
 from roughnav.pipeline.graph import Pipeline
@@ -34,7 +39,7 @@ from roughnav.pipeline.workspace import Workspace
 #: The calibration's second run scales the smoke profile's work by this factor.
 SCALE = 2
 #: The format of a stored calibration.
-FORMAT = 1
+FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -46,7 +51,7 @@ class Work:
     'evaluate/our-oracle/discrete', 'report'."""
     amount: float
     measure: str
-    """'views', 'samples', 'episode steps' or 'reports'."""
+    """'views', 'samples', 'panoramas', 'episode steps' or 'reports'."""
 
 
 #: Config fields of a training component's update cadence: env steps per update, and
@@ -60,6 +65,43 @@ def samples(config: dict[str, Any]) -> float:
     every = next((config[k] for k in _CADENCE if k in config), 1)
     updates = max(0, config["total_steps"] - config.get("learning_starts", 0)) / every
     return updates * config.get("gradient_steps", 1) * config["batch_size"]
+
+
+#: An update's own work besides encoding (heads, loss, optimiser), in encoded panoramas per
+#: row of the batch: measured on the quick config at 7x7 and 15x15, where an update took
+#: 0.05 s plus 3.5 ms a distinct panorama on one core (so 0.05 / 0.0035 / 128 rows).
+ROW_WORK = 0.11
+
+
+def expected_distinct(items: float, draws: float) -> float:
+    """The expected number of distinct items among ``draws`` uniform draws from ``items``."""
+    return float(items * -np.expm1(-draws / items)) if items > 0 else 0.0
+
+
+def encoded_panoramas(config: dict[str, Any], cells: int, env: str, relabels: bool) -> float:
+    """The panoramas a controller's training encodes, in all its updates: per update the
+    expected distinct ones among observations, next observations (cells in the discrete env,
+    replay frames, all distinct, in the continuous one) and goals (true ones, or a pooled
+    generated one with the relabel proportion when a CVAE is given), plus ``ROW_WORK`` a row.
+    """
+    rows = config["batch_size"]
+    relabel = config.get("relabel_proportion", 0.0) if relabels else 0.0
+    true_goals = rows * (1 - relabel)
+    if env == "continuous":
+        per_update = 2 * rows + expected_distinct(cells, true_goals)
+    else:
+        per_update = expected_distinct(cells, 2 * rows + true_goals)
+    pooled = cells * config.get("pool_size", 1)
+    per_update += expected_distinct(pooled, rows * relabel) + ROW_WORK * rows
+    return samples(config) / rows * per_update
+
+
+@functools.lru_cache(maxsize=256)
+def _free_cells(refs: tuple[str, ...]) -> int:
+    """Free cells of the mazes the references name (built, or read from their files)."""
+    from roughnav.pipeline.registry import resolve_mazes
+
+    return sum(len(m.free_cells) for m in resolve_mazes(list(refs)))
 
 
 def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
@@ -77,6 +119,11 @@ def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
         return Work("train-cvae", float(config["epochs"] * views), "samples")
     if unit.stage == "train":
         kind = f"train/{unit.spec['component']}/{unit.spec['env']}"
+        if unit.spec["component"] == "controller":
+            relabels = any(by_key[k].stage == "train-cvae" for k in unit.inputs)
+            cells = _free_cells(tuple(unit.spec["mazes"]))
+            amount = encoded_panoramas(config, cells, unit.spec["env"], relabels)
+            return Work(kind, amount, "panoramas")
         return Work(kind, samples(config), "samples")
     if unit.stage == "evaluate":
         method = unit.spec["method"]
