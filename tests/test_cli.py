@@ -72,6 +72,8 @@ def test_maze_export_then_show_file(tmp_path, capsys):
         (["train", "controller", "--config", "nope"], "unknown controller config 'nope'"),
         (["train", "controller", "--relabel", "0.5"], "--relabel > 0 needs --cvae"),
         (["train", "controller", "--env", "water"], "unknown env 'water'"),
+        (["train", "controller", "--mazes", "paper:8:0"], "maze size 8 is invalid"),
+        (["train", "her", "--mazes", "mosaic:7:0"], "is not an integer"),
     ],
 )
 def test_bad_inputs_get_one_line_errors(args, message, capsys):

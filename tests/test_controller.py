@@ -310,9 +310,14 @@ def test_soft_update_moves_the_target_by_tau_and_hard_update_copies():
 
 
 def test_train_controller_without_a_cvae_says_it_trains_with_p_zero(tmp_path, capsys):
+    import json
+
     from roughnav.cli import main
 
-    args = ["train", "controller", "--mazes", "5:0", "--steps", "30", "--out", str(tmp_path)]
+    args = ["train", "controller", "--mazes", "paper:5:0", "--steps", "30", "--out", str(tmp_path)]
+    assert main([*args, "--json"]) == 0  # a paper-style reference, as study files name them
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["checkpoint"]
+    args[3] = "5:0"
     assert main(args) == 0
     captured = capsys.readouterr()
     assert "relabels with p = 0.5, but without --cvae" in captured.err

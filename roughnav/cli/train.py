@@ -106,6 +106,7 @@ def controller(
     from roughnav.roughmap import check_proportion
 
     check_env(env)
+    specs = training_mazes(mazes)
     config = config or ("continuous" if env == EnvKind.CONTINUOUS else "quick")
     if config not in CONTROLLER_CONFIGS:
         allowed = ", ".join(CONTROLLER_CONFIGS)
@@ -126,7 +127,6 @@ def controller(
         raise RoughnavError("--relabel > 0 needs --cvae CHECKPOINT for the generated goals")
     if steps is not None:
         cfg = with_changes(cfg, total_steps=steps)
-    specs = training_mazes(mazes)
     with _progress() as bar, using_device(device):
         task = bar.add_task(f"controller ({config})", total=cfg.total_steps)
         summary = run_controller_training(
