@@ -210,7 +210,9 @@ def test_a_resident_source_gives_the_host_sources_loss_and_gradients():
             online, TargetProjector(target, source, cache=True), source, batch, config
         )
         loss.backward()
-        results.append((float(loss.detach()), accuracy, [p.grad.clone() for p in online.parameters()]))
+        results.append(
+            (float(loss.detach()), accuracy, [p.grad.clone() for p in online.parameters()])
+        )
     (a, acc_a, grads_a), (b, acc_b, grads_b) = results
     assert a == pytest.approx(b, rel=1e-6) and acc_a == acc_b
     for ga, gb in zip(grads_a, grads_b, strict=True):
