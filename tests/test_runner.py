@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -853,3 +854,35 @@ def _cut_map_planner_training(unit, path: Path) -> None:
 
 class _Cut(Exception):
     pass
+
+
+_CTRL_C_BETWEEN_UNITS = """
+import os, signal, sys, time
+from roughnav.pipeline.runner import make_executor
+
+if __name__ == "__main__":
+    pool, _, _ = make_executor("local", 1, None)
+    worker = pool.submit(os.getpid).result()
+    os.kill(worker, signal.SIGINT)  # what a terminal's Ctrl-C does to the whole process group
+    time.sleep(1.5)
+    print(worker, pool.submit(os.getpid).result())
+    pool.shutdown()
+"""
+
+
+def test_a_local_worker_between_units_is_deaf_to_ctrl_c(tmp_path):
+    # Ctrl-C reached an idle worker too: it died printing a traceback ("Process SpawnProcess-1:")
+    # over the run's one-line interrupted message. The run ends its workers itself.
+    script = tmp_path / "run.py"
+    script.write_text(_CTRL_C_BETWEEN_UNITS)
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=partial(signal.signal, signal.SIGINT, signal.SIG_DFL),
+    )
+    assert done.returncode == 0, done.stderr
+    first, second = done.stdout.split()
+    assert first == second  # the same worker, alive
+    assert done.stderr == ""

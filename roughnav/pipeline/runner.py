@@ -9,7 +9,6 @@ once all its inputs are finished; a failed unit blocks only its consumers.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing
 import os
 import platform
 import time
@@ -24,7 +23,13 @@ from roughnav.pipeline.fingerprint import invocation_provenance
 from roughnav.pipeline.graph import Pipeline
 from roughnav.pipeline.schema import Study
 from roughnav.pipeline.units import Unit, expand
-from roughnav.pipeline.worker import available_cores, execute, unit_payload, watch_parent
+from roughnav.pipeline.worker import (
+    WorkerContext,
+    available_cores,
+    execute,
+    unit_payload,
+    watch_parent,
+)
 from roughnav.pipeline.workspace import Workspace
 from roughnav.progress import read_progress, stop_path
 
@@ -97,10 +102,9 @@ def make_executor(kind: str, workers: int, address: str | None) -> tuple[cf.Exec
     """
     check_executor(kind, workers)
     if kind == "local":
-        context = multiprocessing.get_context("spawn")
         pool = cf.ProcessPoolExecutor(
             max_workers=workers,
-            mp_context=context,
+            mp_context=WorkerContext(),  # spawned, deaf to Ctrl-C: the run ends them itself
             initializer=watch_parent,  # a killed run takes its workers with it
             initargs=(os.getpid(),),
         )

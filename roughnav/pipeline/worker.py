@@ -8,8 +8,10 @@ unit behind.
 
 from __future__ import annotations
 
+import multiprocessing.context
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -24,6 +26,31 @@ from roughnav.pipeline.workspace import Workspace
 from roughnav.plugins import import_object
 from roughnav.progress import ProgressFile, StopRequested
 from roughnav.sim import render_defaults, render_settings_from
+
+
+class _WorkerProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker that never sees a terminal's Ctrl-C: SIGINT is blocked while it
+    starts, and the child inherits the mask across ``exec``. Ctrl-C reaches the whole process
+    group; the run that owns the pool handles it and ends its workers itself, while a worker
+    that took it between units would die printing a traceback (and one starting up, in the
+    middle of its imports)."""
+
+    def start(self) -> None:
+        """Start the process with SIGINT blocked in the thread that starts it."""
+        if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+            super().start()
+            return
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            super().start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+class WorkerContext(multiprocessing.context.SpawnContext):
+    """The multiprocessing context of a local pool: spawned workers deaf to Ctrl-C."""
+
+    Process = _WorkerProcess
 
 
 def watch_parent(parent_pid: int, every_s: float = 1.0) -> None:
