@@ -5,11 +5,10 @@ A unit's work is counted in its stage's own measure (``work``): views collected,
 training run learns from (CVAE: epochs times views; the baselines: updates times the batch
 size), panoramas the controller's updates encode (each batch encodes its distinct panoramas
 once, so an update costs more in a larger maze: ``encoded_panoramas``), episodes times their
-step budget of an evaluation. Seconds per
-measure come from a calibration on this machine (``calibrate``): the study's own ``smoke``
-profile run twice in a scratch workspace, at its size and at twice its steps, epochs, views
-and tasks, so each kind of unit gives a fixed cost (start-up, a first evaluation) and a cost
-per measure (a line through its points). Calibrations are kept per machine kind (CPU model,
+step budget of an evaluation. Seconds per measure come from a calibration on this machine
+(``calibrate``): the study's own ``smoke`` profile run twice in a scratch workspace, at its
+size and at twice its steps, epochs, views and tasks, so each kind of unit gives a fixed cost
+(start-up, a first evaluation) and a cost per measure (a line through its points). Calibrations are kept per machine kind (CPU model,
 torch capability, threads, precision) under the cache directory; a study whose kinds of unit
 are all calibrated plans at once.
 
