@@ -8,9 +8,9 @@ once, so an update costs more in a larger maze: ``encoded_panoramas``), episodes
 step budget of an evaluation. Seconds per measure come from a calibration on this machine
 (``calibrate``): the study's own ``smoke`` profile run twice in a scratch workspace, at its
 size and at twice its steps, epochs, views and tasks, so each kind of unit gives a fixed cost
-(start-up, a first evaluation) and a cost per measure (a line through its points). Calibrations are kept per machine kind (CPU model,
-torch capability, threads, precision) under the cache directory; a study whose kinds of unit
-are all calibrated plans at once.
+(start-up, a first evaluation) and a cost per measure (a line through its points).
+Calibrations are kept per machine kind (CPU model, torch capability, threads, precision) under
+the cache directory; a study whose kinds of unit are all calibrated plans at once.
 
 An estimate is a straight line through a small calibration: panoramas of mazes not yet
 rendered, evaluation episodes that end early and a machine busy with other work all move the
