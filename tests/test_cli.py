@@ -74,6 +74,8 @@ def test_maze_export_then_show_file(tmp_path, capsys):
         (["train", "controller", "--env", "water"], "unknown env 'water'"),
         (["train", "controller", "--mazes", "paper:8:0"], "maze size 8 is invalid"),
         (["train", "her", "--mazes", "mosaic:7:0"], "is not an integer"),
+        (["train", "controller", "--mazes", "paper:7:x"], "maze 'paper:7:x': seeds 'x' are"),
+        (["maze", "stats", "paper:7:3-1"], "maze 'paper:7:3-1': seeds '3-1': HI is below LO"),
     ],
 )
 def test_bad_inputs_get_one_line_errors(args, message, capsys):

@@ -113,7 +113,7 @@ def test_cells_on_walls_are_rejected():
 # 2x2 blocks 0.02-0.08 per free tile, and 12 independent cycles at 15x15 (the training size).
 #: How far (relative, shares under 1% against 1%) the five evaluation mazes of a size may be
 #: from the paper's statistics: the generator was fitted to within this.
-PAPER_TOLERANCE = {13: 0.2, 17: 0.15, 19: 0.15, 21: 0.15}
+PAPER_TOLERANCE = dict.fromkeys((13, 17, 19, 21), 0.15)
 
 
 @pytest.mark.parametrize("size", sorted(PAPER_TOLERANCE))

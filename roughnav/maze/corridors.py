@@ -50,7 +50,7 @@ class CorridorShape:
 
 #: The fitted shape at each size of the paper's larger-mazes table.
 PAPER_FIT: dict[int, CorridorShape] = {
-    13: CorridorShape(5, 7, 63, 0.06, 0.22, 2.2, 0.95, 0.09),
+    13: CorridorShape(5, 8, 71, 0.0, 0.34, 1.46, 0.94, 0.115),
     17: CorridorShape(12, 3, 59, 0.47, 0.86, 1.9, 1.0, 0.8),
     19: CorridorShape(21, 2, 19, 0.19, 0.03, 1.9, 0.95, 0.18),
     21: CorridorShape(20, 5, 29, 0.0, 1.0, 2.0, 0.7, None),

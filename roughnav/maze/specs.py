@@ -34,7 +34,15 @@ def parse_seed_range(text: str, flag: str) -> tuple[int, ...]:
         seeds = tuple(range(a, min(b, a + MAX_SEEDS) + 1))
         count = b - a + 1
     else:
-        seeds = parse_int_list(text, flag)
+        try:
+            seeds = tuple(int(v) for v in text.split(",") if v.strip())
+        except ValueError:
+            raise RoughnavError(
+                f"{flag} seeds {text!r} are not LO-HI or comma-separated integers "
+                "(for example 0-4 or 0,3)"
+            ) from None
+        if not seeds:
+            raise RoughnavError(f"{flag} has no seeds: give LO-HI or comma-separated integers")
         count = len(seeds)
     if count > MAX_SEEDS:
         raise RoughnavError(
@@ -45,16 +53,20 @@ def parse_seed_range(text: str, flag: str) -> tuple[int, ...]:
     return seeds
 
 
-def parse_maze_spec(text: str, flag: str = "--mazes") -> tuple[int, tuple[int, ...]]:
-    """'SIZE:SEEDS' (seeds as LO-HI or a comma list) to (size, seeds)."""
+def parse_maze_spec(
+    text: str, flag: str = "--mazes", ref: str | None = None
+) -> tuple[int, tuple[int, ...]]:
+    """'SIZE:SEEDS' (seeds as LO-HI or a comma list) to (size, seeds); errors name ``ref``
+    (the whole reference, style and all) where given, else the text."""
+    name = f"{flag} {(text if ref is None else ref)!r}"
     size, sep, seeds = text.partition(":")
     if not sep or not size or not seeds:
-        raise RoughnavError(f"{flag} {text!r} is not SIZE:SEEDS (for example 15:0-4 or 13:0,3)")
+        raise RoughnavError(f"{name} is not SIZE:SEEDS (for example 15:0-4 or 13:0,3)")
     try:
         size_value = int(size)
     except ValueError:
-        raise RoughnavError(f"{flag} {text!r}: size {size!r} is not an integer") from None
-    return size_value, parse_seed_range(seeds, flag)
+        raise RoughnavError(f"{name}: size {size!r} is not an integer") from None
+    return size_value, parse_seed_range(seeds, f"{name}:")
 
 
 def parse_generated_ref(ref: str, flag: str = "maze") -> tuple[str, int, tuple[int, ...]]:
@@ -64,7 +76,7 @@ def parse_generated_ref(ref: str, flag: str = "maze") -> tuple[str, int, tuple[i
 
     head, sep, rest = str(ref).partition(":")
     style, spec = (head, rest) if sep and head in STYLES else ("labmaze", str(ref))
-    size, seeds = parse_maze_spec(spec, flag)
+    size, seeds = parse_maze_spec(spec, flag, str(ref))
     check_size(size)
     return style, size, seeds
 
