@@ -243,6 +243,59 @@ def test_kill_9_mid_trial_then_rerun_keeps_finished_trials_and_retries_the_inter
     assert sorted(t["params"][P] for t in complete) == [0.1, 0.2, 0.3]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_an_interrupted_search_ends_its_units_in_flight_at_once(tmp_path, warm, how):
+    # A trial's local workers do not take Ctrl-C themselves: the search ends them (it used to
+    # wait for them, here a training that would run for many minutes).
+    from functools import partial
+
+    folder, workspace = warm
+    controller = {**TINY["study"]["components"]["controller"]}
+    controller["changes"] = {**controller["changes"], "total_steps": 100_000, "eval_every": 40}
+    components = {**TINY["study"]["components"], "controller": controller}
+    grid = {"space": {P: {"type": "categorical", "choices": [0.7]}}, "sampler": {"kind": "grid"}}
+    path = write(tmp_path, {**grid, "seeds_per_trial": 1, "n_trials": 1}, components=components)
+    journal = f"journal:{tmp_path / 'cut.journal'}"
+    started = time.time()
+    proc = subprocess.Popen(
+        _cli(path, workspace.root, "--storage", journal, "--out", str(tmp_path / "r")),
+        start_new_session=True,
+        preexec_fn=partial(signal.signal, signal.SIGINT, signal.SIG_DFL),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.time() + 300
+        progress = workspace.root / "progress"
+        while time.time() < deadline and proc.poll() is None:
+            records = [json.loads(f.read_text() or "{}") for f in progress.glob("*.json")]
+            if any(
+                r.get("what") == "steps" and r.get("done", 0) > 0 and r.get("time", 0) > started
+                for r in records
+            ):
+                break  # this search's controller is training
+            time.sleep(0.2)
+        else:
+            pytest.fail(f"the trial never trained: {proc.communicate(timeout=5)}")
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
+        else:
+            os.kill(proc.pid, signal.SIGTERM)  # a cluster's wall time: the search alone
+        _, err = proc.communicate(timeout=60)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("roughnav: interrupted"), err
+    assert "Traceback" not in err and "SpawnProcess" not in err, err
+    states = [t.state.name for t in _load(tmp_path / "cut.journal").trials]
+    assert states == ["FAIL"]  # failed, so the next run retries it (recover_trials)
+
+
 def _exited_pid() -> int:
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     child.wait()

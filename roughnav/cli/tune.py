@@ -44,7 +44,7 @@ def tune(
 ) -> None:
     """Tune a study's component fields with Optuna: multi-seed trials as cached units."""
     from roughnav.cli.display import make_display
-    from roughnav.cli.study import _load, _workspace
+    from roughnav.cli.study import _load, _workspace, sigterm_interrupts
     from roughnav.pipeline.tuning import tune_study
     from roughnav.report.tuning import write_tuning_report
 
@@ -54,7 +54,10 @@ def tune(
     if study.tune is None:
         raise RoughnavError(f"study {study.name!r} has no 'tune:' section to tune")
     ws = _workspace(workspace)
-    with make_display(f"tune {study.name} ({study.profile})", quiet) as display:
+    with (
+        make_display(f"tune {study.name} ({study.profile})", quiet) as display,
+        sigterm_interrupts(),
+    ):
         result = tune_study(
             study,
             pipeline,

@@ -29,6 +29,7 @@ trial's units nested under it.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import time
@@ -358,6 +359,30 @@ def trial_rows(optuna_study: Any) -> list[dict[str, Any]]:
     return rows
 
 
+class _OneLineFormatter(logging.Formatter):
+    """Optuna's log records as one line each: the message without its traceback."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        """'[W 2026-01-01 12:00:00,000] message'."""
+        return f"[{record.levelname[:1]} {self.formatTime(record)}] {record.getMessage()}"
+
+
+def one_line_optuna_logs() -> None:
+    """Optuna's warnings on stderr without tracebacks: a failed trial's warning names its
+    error, roughnav prints the trial's outcome, and a failed unit's traceback is kept in the
+    workspace's failure record; an interrupted search otherwise printed Optuna's traceback of
+    the interrupt."""
+    import optuna
+
+    logger = logging.getLogger("optuna")
+    if any(isinstance(h.formatter, _OneLineFormatter) for h in logger.handlers):
+        return
+    optuna.logging.disable_default_handler()
+    handler = logging.StreamHandler()
+    handler.setFormatter(_OneLineFormatter())
+    logger.addHandler(handler)
+
+
 def tune_study(
     study: Study,
     pipeline: Pipeline,
@@ -383,6 +408,7 @@ def tune_study(
     target = n_trials or tune.n_trials
     workspace.root.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    one_line_optuna_logs()
     backend = open_storage(storage, workspace, study, tune)
     name = f"{study.name}-{study.profile}"
     optuna_study = optuna.create_study(
@@ -447,13 +473,15 @@ def tune_study(
                 on_trial({"number": trial.number, "state": state, "params": params, "value": value})
 
     pool = make_executor(executor, workers, address)  # one for every trial: workers stay warm
+    ended_early = True  # interrupted (or failed): a local pool's units in flight end at once
     try:
         while len(optuna_study.get_trials(deepcopy=False, states=ended)) < target:
             if tune.sampler.kind == "grid" and _grid_done(optuna_study, tune):
                 break
             optuna_study.optimize(objective, n_trials=1, catch=())
+        ended_early = False
     finally:
-        shutdown(*pool[:2])
+        shutdown(*pool[:2], now=ended_early)
         if tracking:
             from roughnav.tracking import end_run
 
