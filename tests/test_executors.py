@@ -167,3 +167,60 @@ def test_the_slurm_example_config_asks_for_gpu_jobs_whose_workers_offer_the_gpu(
     assert "#SBATCH --gres=gpu:1" in script
     assert "--nthreads 1" in script and "--resources GPU=1" in script
     assert "source /shared/roughnav/.venv/bin/activate" in script
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_on_a_dask_cluster_returns_without_waiting_for_its_units(tmp_path):
+    """SIGTERM (a cluster's wall time) on a run whose unit trains for minutes on a Dask
+    worker: the run releases its futures and exits 130 at once, the unit still in flight."""
+    from distributed import Client
+
+    port = _free_port()
+    scheduler = subprocess.Popen(
+        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+         "--dashboard-address", ":0", "--no-show"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    worker = run = None
+    try:
+        _wait_for_port(port, scheduler, 60)
+        address = f"tcp://127.0.0.1:{port}"
+        worker = subprocess.Popen(
+            [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=120)
+        # Progress every total_steps / 20 steps: the first record comes in seconds.
+        long = {"map-planner": {"config": "smoke", "changes": {"total_steps": 60_000}}}
+        path = write_study(tmp_path, tiny_with(seeds=[0], components=long))
+        workspace = tmp_path / "ws"
+        started = time.time()
+        run = subprocess.Popen(
+            [_bin("roughnav"), "study", "run", str(path), "--workspace", str(workspace),
+             "--executor", "dask", "--address", address, "-q"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        )  # fmt: skip
+        deadline = time.time() + 240
+        while time.time() < deadline and run.poll() is None:
+            records = [p.read_text() for p in (workspace / "progress").glob("*.json")]
+            records = [json.loads(r) for r in records if r]
+            if any(r.get("done", 0) > 0 and r.get("time", 0) > started for r in records):
+                break  # the training unit is running on the worker
+            time.sleep(0.2)
+        else:
+            run.kill()
+            pytest.fail(f"the unit never ran: {run.communicate(timeout=30)}")
+        run.send_signal(signal.SIGTERM)
+        cut = time.time()
+        _, err = run.communicate(timeout=60)
+        assert run.returncode == 130, err
+        assert "interrupted:" in err and "Traceback" not in err, err
+        assert time.time() - cut < 30  # the training goes on for minutes: not waited for
+        assert not list((workspace / "units" / "train").glob("*/unit.json"))  # still running
+    finally:
+        for proc in (run, worker, scheduler):
+            if proc is not None and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=30)
