@@ -8,6 +8,8 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -45,6 +47,48 @@ def _wait_for_port(port: int, proc: subprocess.Popen, seconds: float) -> None:
 
 def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
+
+
+def _stop(proc: subprocess.Popen | None) -> None:
+    """SIGTERM a process group started by a test (SIGKILL if it lingers)."""
+    if proc is None or proc.poll() is not None:
+        return
+    os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+
+
+@contextmanager
+def _dask_cluster(workers: dict[str, list[str]]) -> Iterator[str]:
+    """A real scheduler and one single-threaded worker per name (with its extra flags); the
+    scheduler's address once every worker has joined."""
+    from distributed import Client
+
+    port = _free_port()
+    scheduler = subprocess.Popen(
+        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+         "--dashboard-address", ":0", "--no-show"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    procs = []
+    try:
+        _wait_for_port(port, scheduler, 60)
+        address = f"tcp://127.0.0.1:{port}"
+        for name, extra in workers.items():
+            procs.append(subprocess.Popen(
+                [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                 "--no-dashboard", "--name", name, *extra],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+            ))  # fmt: skip
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(len(workers), timeout=120)
+        yield address
+    finally:
+        for proc in (*procs, scheduler):
+            _stop(proc)
 
 
 @pytest.mark.slow
@@ -108,26 +152,7 @@ def test_a_real_mlflow_server_receives_the_runs_and_reports_as_the_embedded_stor
 def test_a_real_dask_cluster_places_units_by_resource_and_gives_the_local_results(tmp_path):
     """Two workers, one offering a GPU (faked on the CPU: the study's training units ask for
     it through execution.resources): training lands there, the rest on the other."""
-    from distributed import Client
-
-    port = _free_port()
-    scheduler = subprocess.Popen(
-        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-         "--dashboard-address", ":0", "--no-show"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    workers = []
-    try:
-        _wait_for_port(port, scheduler, 60)
-        address = f"tcp://127.0.0.1:{port}"
-        for name, extra in (("gpu", ["--resources", "GPU=1"]), ("cpu", [])):
-            workers.append(subprocess.Popen(
-                [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-                 "--no-dashboard", "--name", name, *extra],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-            ))  # fmt: skip
-        with Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=120)
+    with _dask_cluster({"gpu": ["--resources", "GPU=1"], "cpu": []}) as address:
         doc = tiny_with(execution={"threads": 1, "resources": {"train": {"GPU": 1}}})
         study = resolve_study(write_study(tmp_path, doc))
         local = run_study(study, PIPELINE, Workspace(tmp_path / "local"))
@@ -146,11 +171,6 @@ def test_a_real_dask_cluster_places_units_by_resource_and_gives_the_local_result
             ran.setdefault(record["stage"], set()).add(record["provenance"]["dask_worker"])
         assert ran["train"] == {"gpu"}  # both seeds' Map Planner
         assert ran["evaluate"] == ran["report"] == {"cpu"}
-    finally:
-        for proc in (*workers, scheduler):
-            if proc is not None:
-                os.killpg(proc.pid, signal.SIGTERM)
-                proc.wait(timeout=30)
 
 
 def test_the_slurm_example_config_asks_for_gpu_jobs_whose_workers_offer_the_gpu(tmp_path):
@@ -173,54 +193,35 @@ def test_the_slurm_example_config_asks_for_gpu_jobs_whose_workers_offer_the_gpu(
 def test_an_interrupted_run_on_a_dask_cluster_returns_without_waiting_for_its_units(tmp_path):
     """SIGTERM (a cluster's wall time) on a run whose unit trains for minutes on a Dask
     worker: the run releases its futures and exits 130 at once, the unit still in flight."""
-    from distributed import Client
-
-    port = _free_port()
-    scheduler = subprocess.Popen(
-        [_bin("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-         "--dashboard-address", ":0", "--no-show"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    worker = run = None
-    try:
-        _wait_for_port(port, scheduler, 60)
-        address = f"tcp://127.0.0.1:{port}"
-        worker = subprocess.Popen(
-            [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-             "--no-dashboard"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-        )  # fmt: skip
-        with Client(address, timeout=30) as client:
-            client.wait_for_workers(1, timeout=120)
-        # Progress every total_steps / 20 steps: the first record comes in seconds.
-        long = {"map-planner": {"config": "smoke", "changes": {"total_steps": 60_000}}}
-        path = write_study(tmp_path, tiny_with(seeds=[0], components=long))
-        workspace = tmp_path / "ws"
-        started = time.time()
-        run = subprocess.Popen(
-            [_bin("roughnav"), "study", "run", str(path), "--workspace", str(workspace),
-             "--executor", "dask", "--address", address, "-q"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        )  # fmt: skip
-        deadline = time.time() + 240
-        while time.time() < deadline and run.poll() is None:
-            records = [p.read_text() for p in (workspace / "progress").glob("*.json")]
-            records = [json.loads(r) for r in records if r]
-            if any(r.get("done", 0) > 0 and r.get("time", 0) > started for r in records):
-                break  # the training unit is running on the worker
-            time.sleep(0.2)
-        else:
-            run.kill()
-            pytest.fail(f"the unit never ran: {run.communicate(timeout=30)}")
-        run.send_signal(signal.SIGTERM)
-        cut = time.time()
-        _, err = run.communicate(timeout=60)
-        assert run.returncode == 130, err
-        assert "interrupted:" in err and "Traceback" not in err, err
-        assert time.time() - cut < 30  # the training goes on for minutes: not waited for
-        assert not list((workspace / "units" / "train").glob("*/unit.json"))  # still running
-    finally:
-        for proc in (run, worker, scheduler):
-            if proc is not None and proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=30)
+    run = None
+    with _dask_cluster({"worker": []}) as address:
+        try:
+            # Progress every total_steps / 20 steps: the first record comes in seconds.
+            long = {"map-planner": {"config": "smoke", "changes": {"total_steps": 60_000}}}
+            path = write_study(tmp_path, tiny_with(seeds=[0], components=long))
+            workspace = tmp_path / "ws"
+            started = time.time()
+            run = subprocess.Popen(
+                [_bin("roughnav"), "study", "run", str(path), "--workspace", str(workspace),
+                 "--executor", "dask", "--address", address, "-q"],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+            )  # fmt: skip
+            deadline = time.time() + 240
+            while time.time() < deadline and run.poll() is None:
+                records = [p.read_text() for p in (workspace / "progress").glob("*.json")]
+                records = [json.loads(r) for r in records if r]
+                if any(r.get("done", 0) > 0 and r.get("time", 0) > started for r in records):
+                    break  # the training unit is running on the worker
+                time.sleep(0.2)
+            else:
+                run.kill()
+                pytest.fail(f"the unit never ran: {run.communicate(timeout=30)}")
+            run.send_signal(signal.SIGTERM)
+            cut = time.time()
+            _, err = run.communicate(timeout=60)
+            assert run.returncode == 130, err
+            assert "interrupted:" in err and "Traceback" not in err, err
+            assert time.time() - cut < 30  # the training goes on for minutes: not waited for
+            assert not list((workspace / "units" / "train").glob("*/unit.json"))  # still running
+        finally:
+            _stop(run)
