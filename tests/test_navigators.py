@@ -237,6 +237,33 @@ def test_the_diagnosis_counts_outcomes_edges_and_false_deletions():
     assert found.histogram.set_index("bin").loc["0.0-0.2", "edges"] == 1  # the failing edge
 
 
+def test_the_block_table_shows_deletions_kept_across_a_block():
+    """A controller that always fails the only way into RING's dead end: the authors'
+    navigator deletes it in the block's first task and every later task has no route; the
+    paper's rebuilds the map per task, so no task starts without one."""
+    import pandas as pd
+
+    failing = frozenset({((3, 3), (4, 3))})
+    tasks = [Task(4, i, (1, 1), (5, 3)) for i in range(8)]
+    base = {"method": "m", "maze": "ring", "train_seed": 0, "distance": 4}
+    tables = {}
+    for name in ("authors", "paper"):
+        records = run_block({"navigator": name}, tasks, failing).records
+        results = pd.DataFrame(
+            [{**base, "task": i, "outcome": r.outcome} for i, r in enumerate(records)]
+        )
+        edges = pd.DataFrame(columns=list(EDGE_COLUMNS))
+        tables[name] = diagnose(results, edges)
+    authors = tables["authors"].blocks.set_index("part")
+    assert authors.episodes.tolist() == [2, 2, 2, 2]
+    assert authors["no-route"].tolist() == [0.5, 1.0, 1.0, 1.0]  # task 0 cut the bridge
+    assert authors.loc[1, "no-path"] == 0.5
+    paper = tables["paper"].blocks.set_index("part")
+    assert paper["no-route"].tolist() == [0.0] * 4 and paper["no-path"].tolist() == [1.0] * 4
+    summary = tables["authors"].summary()
+    assert (summary["m/no_route_first_part"], summary["m/no_route_last_part"]) == (0.5, 1.0)
+
+
 def test_cli_evaluate_takes_paper_style_mazes(capsys):
     import json
 

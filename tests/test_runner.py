@@ -713,6 +713,8 @@ def test_diagnose_reads_the_edge_tables_of_a_tracked_study(tmp_path, capsys, mon
     }
     text = (tmp_path / "diagnosis.md").read_text()
     assert "| random | 1 | 16 |" in text  # 2 seeds x 2 mazes x 4 tasks at distance 1
+    through = text.split("## Through a block")[1].split("## Per-edge")[0]
+    assert "| random | 1 | 8 |" in through  # the first of 4 tasks, 2 seeds x 2 mazes x 2 d
     assert main([*args, "--method", "her"]) == 2
     assert "--method her: not in the study's runs" in capsys.readouterr().err
     # --seed diagnoses one training seed's units alone.

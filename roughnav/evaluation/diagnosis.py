@@ -4,6 +4,9 @@ Read from an evaluation's two tables: the per-episode results (``outcome``: goal
 no-path, no-route) and the per-episode edge table (``roughnav.evaluation.protocol.EDGE_COLUMNS``).
 
 - outcomes: the share of episodes ending each way, per method and distance;
+- blocks: the same shares by an episode's place in its block (quarters of the block's tasks,
+  in the order they ran): a no-route share that grows through a block is deletions kept
+  across its tasks (the ``authors`` navigator), which a fresh map per task never shows;
 - edges: the controller's per-edge success with generated goals (successes / attempts over
   truly traversable edges), split by whether the landmark's rough patch was wrong;
 - deletions: how many deletions hit a truly traversable edge (a false deletion: the
@@ -24,6 +27,10 @@ OUTCOMES = ("goal", "budget", "no-path", "no-route")
 """no-path: deletions cut the last route mid-episode; no-route: there was none at the start
 (map noise walled it off, or an earlier task of a kept-map block deleted it)."""
 HISTOGRAM_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
+BLOCK_PARTS = 4
+"""The block table splits each block's tasks, in the order they ran, into this many parts."""
+BLOCK_KEYS = ("method", "maze", "train_seed", "distance", "group", "noise", "noise_kind")
+"""Result columns that name a block (those present): one map's run of tasks."""
 
 
 @dataclass
@@ -32,6 +39,8 @@ class Diagnosis:
 
     outcomes: pd.DataFrame
     """method, distance, episodes and the share of each outcome."""
+    blocks: pd.DataFrame
+    """method, part (1..BLOCK_PARTS of each block's tasks), episodes, share of each outcome."""
     edges: pd.DataFrame
     """method, patch (exact | wrong | all), attempts, successes, per-edge success."""
     deletions: pd.DataFrame
@@ -52,19 +61,45 @@ class Diagnosis:
             out[f"{row.method}/false_deletion_rate"] = float(row.false_rate)
         for _, row in self.belief.iterrows():
             out[f"{row.method}/lost_share"] = float(row.lost_share)
+        for method, part in self.blocks.groupby("method", sort=True):
+            part = part.sort_values("part")
+            out[f"{method}/no_route_first_part"] = float(part["no-route"].iloc[0])
+            out[f"{method}/no_route_last_part"] = float(part["no-route"].iloc[-1])
         return out
 
 
-def outcome_table(results: pd.DataFrame) -> pd.DataFrame:
-    """The share of episodes ending each way, per method and distance."""
+def _outcome_shares(results: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """Episodes and the share of each outcome per group of ``by`` (integer columns kept)."""
     rows = []
-    for (method, distance), frame in results.groupby(["method", "distance"], sort=True):
-        row = {"method": method, "distance": int(distance), "episodes": len(frame)}
+    for values, frame in results.groupby(by, sort=True):
+        row: dict[str, object] = dict(zip(by, values, strict=True))
+        row["episodes"] = len(frame)
         counts = frame.outcome.value_counts()
         for outcome in OUTCOMES:
             row[outcome] = float(counts.get(outcome, 0)) / len(frame)
         rows.append(row)
-    return pd.DataFrame(rows, columns=["method", "distance", "episodes", *OUTCOMES])
+    table = pd.DataFrame(rows, columns=[*by, "episodes", *OUTCOMES])
+    return table.astype({c: int for c in by if c != "method"})
+
+
+def outcome_table(results: pd.DataFrame) -> pd.DataFrame:
+    """The share of episodes ending each way, per method and distance."""
+    return _outcome_shares(results, ["method", "distance"])
+
+
+def block_table(results: pd.DataFrame, parts: int = BLOCK_PARTS) -> pd.DataFrame:
+    """The share of episodes ending each way by their place in their block, per method.
+
+    A block's tasks, in the order they ran (``task``), are split into ``parts`` equal parts;
+    part 1 holds each block's first tasks."""
+    if results.empty or "task" not in results:
+        return pd.DataFrame(columns=["method", "part", "episodes", *OUTCOMES])
+    keys = [k for k in BLOCK_KEYS if k in results]
+    blocks = results.groupby(keys, sort=False, dropna=False).task
+    position = blocks.rank(method="first").to_numpy() - 1
+    size = blocks.transform("size").to_numpy()
+    frame = results.assign(part=(position * parts // size).astype(int) + 1)
+    return _outcome_shares(frame, ["method", "part"])
 
 
 def edge_success_table(edges: pd.DataFrame) -> pd.DataFrame:
@@ -172,6 +207,7 @@ def diagnose(results: pd.DataFrame, edges: pd.DataFrame) -> Diagnosis:
     per_edge = pooled_edges(edges)
     return Diagnosis(
         outcomes=outcome_table(results),
+        blocks=block_table(results),
         edges=edge_success_table(edges),
         deletions=deletion_table(edges),
         histogram=histogram_table(per_edge),

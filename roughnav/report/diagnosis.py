@@ -88,6 +88,12 @@ def diagnosis_markdown(diagnosis: Diagnosis, title: str) -> str:
         f"# Diagnosis: {title}",
         "## How episodes end (share per distance)",
         _fmt(diagnosis.outcomes),
+        "## Through a block (share per part of each block's tasks, in the order they ran)",
+        "A block is one map's run of tasks (a maze, a training seed, a distance). A navigator "
+        "that keeps its deletions across a block (`authors`) starts later tasks on a map that "
+        "earlier ones cut: a no-route share that grows from part 1 to the last part is "
+        "deletions kept across tasks. With a fresh map per task (`paper`) it cannot grow.",
+        _fmt(diagnosis.blocks),
         "## Per-edge success with generated goals (truly traversable edges)",
         "patch: exact = the landmark's rough patch is the true one; wrong = map noise changed it.",
         _fmt(diagnosis.edges),
