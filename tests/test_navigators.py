@@ -8,7 +8,6 @@ import torch
 
 from roughnav.envs import DiscreteMazeEnv
 from roughnav.errors import RoughnavError
-from roughnav.evaluation.diagnosis import diagnose
 from roughnav.evaluation.methods import MethodSetup, navigator_for
 from roughnav.evaluation.protocol import (
     EDGE_COLUMNS,
@@ -28,6 +27,7 @@ from roughnav.planning import (
     navigate,
     run_lockstep,
 )
+from roughnav.report.failures import diagnose
 from roughnav.roughmap import RoughMap
 
 # A ring: two routes between (1,1) and (1,5); a dead end hangs below (3,3).

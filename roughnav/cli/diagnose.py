@@ -53,8 +53,8 @@ def diagnose(
 ) -> None:
     """Outcomes per distance, per-edge success and false deletions of a study's methods."""
     from roughnav.cli.study import _workspace, report_folder, tracked_name
-    from roughnav.evaluation.diagnosis import diagnose as run_diagnosis
     from roughnav.report.diagnosis import diagnosis_markdown, write_diagnosis
+    from roughnav.report.failures import diagnose as run_diagnosis
     from roughnav.report.tracked import evaluate_runs, unit_tables
     from roughnav.tracking import tracking_uri
 

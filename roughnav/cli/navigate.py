@@ -293,8 +293,8 @@ def evaluate(
     built = build_method(label, entry, label, options, env, checkpoints, navigator=navigator)
     result = run_evaluation(built, maze_list, config, seeds)
     if diagnose_out is not None:
-        from roughnav.evaluation.diagnosis import diagnose
         from roughnav.report.diagnosis import write_diagnosis
+        from roughnav.report.failures import diagnose
 
         found = diagnose(result.results, result.edges)
         title = f"{method} on {', '.join(mazes)}"

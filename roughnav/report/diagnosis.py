@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from roughnav.evaluation.diagnosis import Diagnosis
+from roughnav.report.failures import Diagnosis
 from roughnav.report.markdown import markdown_frame
 from roughnav.report.plotting import plt, save_figure
 
