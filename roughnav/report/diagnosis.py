@@ -92,7 +92,9 @@ def diagnosis_markdown(diagnosis: Diagnosis, title: str) -> str:
         "A block is one map's run of tasks (a maze, a training seed, a distance). A navigator "
         "that keeps its deletions across a block (`authors`) starts later tasks on a map that "
         "earlier ones cut: a no-route share that grows from part 1 to the last part is "
-        "deletions kept across tasks. With a fresh map per task (`paper`) it cannot grow.",
+        "deletions kept across tasks. With a fresh map per task (`paper`, or "
+        "`persist_deletions: false`) only the rough map leaves a task without a route, "
+        "wherever the task falls in its block.",
         _fmt(diagnosis.blocks),
         "## Per-edge success with generated goals (truly traversable edges)",
         "patch: exact = the landmark's rough patch is the true one; wrong = map noise changed it.",

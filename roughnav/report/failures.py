@@ -6,7 +6,8 @@ no-path, no-route) and the per-episode edge table (``roughnav.evaluation.protoco
 - outcomes: the share of episodes ending each way, per method and distance;
 - blocks: the same shares by an episode's place in its block (quarters of the block's tasks,
   in the order they ran): a no-route share that grows through a block is deletions kept
-  across its tasks (the ``authors`` navigator), which a fresh map per task never shows;
+  across its tasks (the ``authors`` navigator); with a fresh map per task only the rough map
+  leaves a task without a route, wherever it falls in its block;
 - edges: the controller's per-edge success with generated goals (successes / attempts over
   truly traversable edges), split by whether the landmark's rough patch was wrong;
 - deletions: how many deletions hit a truly traversable edge (a false deletion: the
