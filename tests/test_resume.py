@@ -136,6 +136,40 @@ def test_a_continuous_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(
         assert torch.equal(tensor, resumed.network.state_dict()[name]), name
 
 
+@pytest.mark.slow
+def test_a_continuous_controller_unit_takes_up_its_state_through_the_entry_point(tmp_path):
+    """The train stage's entry point hands a continuous-env run its resume file as it does a
+    discrete one: a killed unit's rerun starts from the saved step, to the same bits."""
+    from roughnav.learned.controller import CONTROLLER_CONFIGS, load_controller
+    from roughnav.learned.entry import run_controller_training
+
+    mazes = [generate_maze(5, 0)]
+    config = with_changes(
+        CONTROLLER_CONFIGS["continuous"],
+        **dict(total_steps=120, learning_starts=40, batch_size=8, target_period=30),
+        **dict(eval_every=100, eval_tasks=1, episode_length=12, relabel_proportion=0.0),
+        precision="float32",
+    )
+    whole = train_controller(mazes, config, env="continuous")
+    path = tmp_path / "resume.pt"
+
+    def interrupt(step: int, total: int, row: dict) -> None:
+        if step == 90:
+            raise Interrupted
+
+    with pytest.raises(Interrupted):
+        train_controller(
+            mazes, config, progress=interrupt, resume=SaveAt(path, 75), env="continuous"
+        )
+    assert path.is_file()
+    summary = run_controller_training(config, mazes, tmp_path, env="continuous", resume=path)
+    assert summary["runtime"]["resumed_from_step"] == 75 and not path.exists()
+    resumed = load_controller(summary["checkpoint"])
+    assert _untimed(resumed.history) == _untimed(whole.history)
+    for name, tensor in whole.network.state_dict().items():
+        assert torch.equal(tensor, resumed.network.state_dict()[name]), name
+
+
 def _her_config(**changes):
     from roughnav.baselines.her import her_config
 

@@ -46,7 +46,7 @@ def run_her_training(
     """Train SB3 DQN + HER on the mazes; write ``name``.pt.
 
     ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
-    ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
+    ``resume_every_s`` seconds, taken up by a rerun, removed at the end (either env)."""
     mazes = as_mazes(maze_specs)
     state = Resume.of(resume, resume_every_s, HER_RESUME_KIND)
     result = train_her(mazes, config, progress=progress, resume=state)
@@ -67,7 +67,7 @@ def run_map_planner_training(
 ) -> dict[str, Any]:
     """Train Map Planner's UVFA with HER on the mazes' true states; write ``name``.pt.
 
-    ``resume``: as for ``run_her_training`` (discrete env only)."""
+    ``resume``: as for ``run_her_training``."""
     mazes = as_mazes(maze_specs)
     state = Resume.of(resume, resume_every_s, MAP_PLANNER_RESUME_KIND)
     result = train_map_planner(mazes, config, progress=progress, resume=state)

@@ -20,7 +20,6 @@ from roughnav.learned.controller import (
     Resume,
     save_controller,
     train_controller,
-    train_controller_continuous,
 )
 from roughnav.learned.cvae import (
     CVAEConfig,
@@ -123,7 +122,7 @@ def run_controller_training(
     retrieval index ``pool_index`` under ``pool_source: retrieval``); checkpoint it.
 
     ``resume``: a file (or a ``Resume``) for the run's mid-run state, written every
-    ``resume_every_s`` seconds, taken up by a rerun, removed at the end; discrete env only."""
+    ``resume_every_s`` seconds, taken up by a rerun, removed at the end (either env)."""
     mazes = as_mazes(maze_specs)
     if config.pool_source == "retrieval":
         if pool_index is None:
@@ -133,11 +132,8 @@ def run_controller_training(
         generator = load_cvae(cvae_checkpoint).generator(seed=config.seed)
     else:
         generator = None
-    if env == EnvKind.CONTINUOUS:
-        result = train_controller_continuous(mazes, config, generator=generator, progress=progress)
-    else:
-        state = Resume.of(resume, resume_every_s)
-        result = train_controller(mazes, config, generator, progress, resume=state)
+    state = Resume.of(resume, resume_every_s)
+    result = train_controller(mazes, config, generator, progress, env=env, resume=state)
     checkpoint = save_controller(result, Path(out_dir) / f"{name}.pt")
     last = result.history[-1] if result.history else {}
     metrics = {k: float(v) for k, v in last.items() if isinstance(v, (int, float, np.floating))}

@@ -13,7 +13,8 @@ generator's random state before it. That state matters because ``CVAEGenerator.p
 draws z from the generator's own stream, not from the per-round seed ``generate_pool``
 offers it: a pool depends on every draw before it. A generator with such hidden state
 offers ``get_rng_state``/``set_rng_state``; one without (the retrieval pool) must be a
-function of its seed. Discrete env only: the continuous env's pybullet state is not saved.
+function of its seed. In the continuous env the sphere's position and velocity are the env's
+state (``ContinuousMazeEnv.state``), and the replay's frames are saved with it.
 """
 
 from __future__ import annotations
