@@ -30,7 +30,9 @@ OUTCOMES = ("goal", "budget", "no-path", "no-route")
 HISTOGRAM_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
 BLOCK_PARTS = 4
 """The block table splits each block's tasks, in the order they ran, into this many parts."""
-BLOCK_KEYS = ("method", "maze", "train_seed", "distance", "group", "noise", "noise_kind")
+BLOCK_KEYS = (
+    "method", "maze", "train_seed", "distance", "group", "noise", "noise_kind", "noise_seed"
+)  # fmt: skip
 """Result columns that name a block (those present): one map's run of tasks."""
 
 
