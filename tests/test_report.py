@@ -319,6 +319,22 @@ def test_each_claim_rule_reproduces_rejects_and_says_when_it_cannot_test():
         assert yes.numbers, claim
 
 
+def test_a_rule_met_exactly_is_met_despite_floating_point():
+    from roughnav.report.verdicts import verdicts
+
+    # 0.1 + 0.2 > 0.3 in floating point: 30% is still HER's 10% plus 20 points.
+    (found,) = verdicts(
+        _rows(_r("her", 13, 1, 0.1), _r("our-oracle", 13, 1, 0.3)), ["continuous-her"]
+    )
+    assert found.status == "reproduced"
+    five = [
+        _r("our-oracle", 13, 5, 0.2, group="one-13"),
+        _r("our-oracle", 13, 5, 0.3, group="five-13"),
+    ]
+    (found,) = verdicts(_rows(*five), ["multi-maze"])
+    assert found.status == "reproduced"
+
+
 def test_the_interval_contains_the_mean_and_shrinks_with_more_tasks():
     from roughnav.report.intervals import success_intervals
 

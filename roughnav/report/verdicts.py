@@ -62,6 +62,12 @@ def _pct(x: float | None) -> float | None:
     return None if x is None or np.isnan(x) else round(100 * float(x), 1)
 
 
+def _at_least(value: float, bound: float) -> bool:
+    """``value >= bound`` for success rates, a rounding error short counting as met (0.3 is
+    at least 0.1 plus 20 points, though ``0.1 + 0.2 > 0.3`` in floating point)."""
+    return bool(value >= bound - 1e-9)
+
+
 def _verdict(claim: str, ok: bool, rule: str, numbers: dict[str, Any]) -> Verdict:
     published = _published(claim)
     if published:
@@ -238,7 +244,7 @@ def continuous_her(table: pd.DataFrame) -> Verdict:
     her, ours = _cell(table, "her", 1), _cell(table, "our-oracle", 1)
     if her is None or ours is None:
         return _untestable("continuous-her", rule, "needs her and our-oracle at distance 1")
-    ok = her <= 0.50 and ours >= her + 0.20
+    ok = her <= 0.50 and _at_least(ours, her + 0.20)
     return _verdict("continuous-her", ok, rule, {"her d1": _pct(her), "our-oracle d1": _pct(ours)})
 
 
@@ -251,7 +257,7 @@ def multi_maze(table: pd.DataFrame) -> Verdict:
     one = _rates(table, "our-oracle", group="one-13").mean()
     five = _rates(table, "our-oracle", group="five-13").mean()
     numbers = {"one maze 13x13": _pct(one), "five mazes 13x13": _pct(five)}
-    return _verdict("multi-maze", bool(five >= one + 0.10), rule, numbers)
+    return _verdict("multi-maze", _at_least(five, one + 0.10), rule, numbers)
 
 
 def larger_mazes(table: pd.DataFrame) -> Verdict:
