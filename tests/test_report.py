@@ -333,6 +333,32 @@ def test_a_rule_met_exactly_is_met_despite_floating_point():
     ]
     (found,) = verdicts(_rows(*five), ["multi-maze"])
     assert found.status == "reproduced"
+    # HER at d = 1 and 2: 40% and 96%, a mean of 0.6799999999999999, 10 points from 78%.
+    near = [_r("our-oracle", 13, 1, 0.9), _r("her", 13, 1, 0.4), _r("her", 13, 2, 0.96)]
+    (found,) = verdicts(_rows(*near), ["unseen-short"])
+    assert found.status == "reproduced"
+    # Map Planner's mean of 17% is HER's 12% plus 5 points, though 0.12 + 0.05 < 0.17.
+    far = [_r("map-planner", 13, 1, 0.34), _r("map-planner", 13, 15, 0.0)]
+    far += [_r("her", 13, 1, 0.24), _r("her", 13, 15, 0.0)]
+    (found,) = verdicts(_rows(*far), ["unseen-mapplanner"])
+    assert found.status == "reproduced"
+    # A pooled mean of three 10% cells is 0.10000000000000002: still at most 10%.
+    (found,) = verdicts(_rows(_r("random", 15, 10, (0.1 + 0.1 + 0.1) / 3)), ["seen-random"])
+    assert found.status == "reproduced"
+
+
+def test_continuous_her_needs_our_method_ahead_of_every_baseline_on_average():
+    from roughnav.report.verdicts import verdicts
+
+    short = [_r("her", 13, 1, 0.1), _r("our-oracle", 13, 1, 0.5)]
+    short += [_r("her", 13, 5, 0.0), _r("our-oracle", 13, 5, 0.1)]
+    (alone,) = verdicts(_rows(*short), ["continuous-her"])
+    assert alone.status == "reproduced"
+    planner = [_r("map-planner", 13, 1, 0.9), _r("map-planner", 13, 5, 0.6)]
+    (behind,) = verdicts(_rows(*short, *planner), ["continuous-her"])
+    assert behind.status == "not reproduced"
+    assert behind.numbers["map-planner mean"] == 75.0
+    assert behind.numbers["our-oracle mean"] == 30.0
 
 
 def test_the_interval_contains_the_mean_and_shrinks_with_more_tasks():

@@ -62,10 +62,24 @@ def _pct(x: float | None) -> float | None:
     return None if x is None or np.isnan(x) else round(100 * float(x), 1)
 
 
-def _at_least(value: float, bound: float) -> bool:
-    """``value >= bound`` for success rates, a rounding error short counting as met (0.3 is
-    at least 0.1 plus 20 points, though ``0.1 + 0.2 > 0.3`` in floating point)."""
-    return bool(value >= bound - 1e-9)
+_ROUNDING = 1e-9
+
+
+def _at_least(value: Any, bound: Any) -> bool:
+    """``value >= bound`` (every element) for success rates, a rounding error short counting
+    as met (0.3 is at least 0.1 plus 20 points, though ``0.1 + 0.2 > 0.3`` in floating point)."""
+    return bool(np.all(np.asarray(value) >= np.asarray(bound) - _ROUNDING))
+
+
+def _at_most(value: Any, bound: Any) -> bool:
+    """``value <= bound`` (every element), a rounding error over counting as met (a pooled
+    mean of 0.1, 0.1 and 0.1 is ``0.10000000000000002``)."""
+    return bool(np.all(np.asarray(value) <= np.asarray(bound) + _ROUNDING))
+
+
+def _above(value: Any, bound: Any) -> bool:
+    """``value > bound`` (every element) by more than a rounding error."""
+    return bool(np.all(np.asarray(value) > np.asarray(bound) + _ROUNDING))
 
 
 def _verdict(claim: str, ok: bool, rule: str, numbers: dict[str, Any]) -> Verdict:
@@ -98,7 +112,7 @@ def seen_random(table: pd.DataFrame) -> Verdict:
         return _untestable("seen-random", rule, "no random-policy results at distance 10")
     pairs = zip(rows.maze_size, rows["mean"], strict=True)
     numbers = {f"random d10 {s}x{s}": _pct(m) for s, m in pairs}
-    return _verdict("seen-random", bool((rows["mean"] <= 0.10).all()), rule, numbers)
+    return _verdict("seen-random", _at_most(rows["mean"], 0.10), rule, numbers)
 
 
 def seen_ordering(table: pd.DataFrame) -> Verdict:
@@ -117,9 +131,9 @@ def seen_ordering(table: pd.DataFrame) -> Verdict:
             theirs = _rates(table, b, maze_size=size).mean()
             numbers[f"{b} {size}x{size}"] = _pct(theirs)
             if size == 13 and b == "map-planner":
-                ok &= bool(theirs >= ours)
+                ok &= _at_least(theirs, ours)
             else:
-                ok &= bool(ours >= theirs)
+                ok &= _at_least(ours, theirs)
     return _verdict("seen-ordering", ok, rule, numbers)
 
 
@@ -135,7 +149,7 @@ def seen_her_greedy(table: pd.DataFrame) -> Verdict:
     her = _rates(table, "her", maze_size=size, distance=far).mean()
     rnd = _rates(table, "random", maze_size=size, distance=far).mean()
     numbers = {f"her d>=5 {size}x{size}": _pct(her), f"random d>=5 {size}x{size}": _pct(rnd)}
-    return _verdict("seen-her-greedy", bool(her < rnd), rule, numbers)
+    return _verdict("seen-her-greedy", _above(rnd, her), rule, numbers)
 
 
 def oracle_vs_pred(table: pd.DataFrame) -> Verdict:
@@ -145,7 +159,7 @@ def oracle_vs_pred(table: pd.DataFrame) -> Verdict:
         return _untestable("oracle-vs-pred", rule, "needs our-oracle and our-pred")
     oracle, pred = _rates(table, "our-oracle").mean(), _rates(table, "our-pred").mean()
     numbers = {"our-oracle": _pct(oracle), "our-pred": _pct(pred)}
-    return _verdict("oracle-vs-pred", bool(pred <= oracle), rule, numbers)
+    return _verdict("oracle-vs-pred", _at_most(pred, oracle), rule, numbers)
 
 
 def unseen_short(table: pd.DataFrame) -> Verdict:
@@ -157,7 +171,7 @@ def unseen_short(table: pd.DataFrame) -> Verdict:
     if ours.empty or her.empty:
         return _untestable("unseen-short", rule, "needs our-oracle and her at distances <= 3")
     o, h = float(ours.mean()), float(her.mean())
-    ok = o >= 0.80 and abs(h - 0.78) <= 0.10
+    ok = _at_least(o, 0.80) and _at_most(abs(h - 0.78), 0.10)
     return _verdict("unseen-short", ok, rule, {"our-oracle d<=3": _pct(o), "her d<=3": _pct(h)})
 
 
@@ -171,7 +185,7 @@ def unseen_mapplanner(table: pd.DataFrame) -> Verdict:
     if far.empty:
         return _untestable("unseen-mapplanner", rule, "no distances beyond 10")
     mp, her = _rates(table, "map-planner").mean(), _rates(table, "her").mean()
-    ok = bool(far.mean() <= 0.10 and mp <= her + 0.05)
+    ok = _at_most(far.mean(), 0.10) and _at_most(mp, her + 0.05)
     numbers = {"map-planner d>10": _pct(far.mean()), "map-planner": _pct(mp), "her": _pct(her)}
     return _verdict("unseen-mapplanner", ok, rule, numbers)
 
@@ -189,7 +203,7 @@ def imprecise_10(table: pd.DataFrame) -> Verdict:
     if rates.empty:
         return _untestable("imprecise-10", rule, "no our-oracle results at 10% flip noise")
     numbers = {f"flip 0.1 d{d}": _pct(v) for d, v in rates.items()}
-    return _verdict("imprecise-10", bool((rates >= 0.60).all()), rule, numbers)
+    return _verdict("imprecise-10", _at_least(rates, 0.60), rule, numbers)
 
 
 def imprecise_scenarios(table: pd.DataFrame) -> Verdict:
@@ -206,7 +220,7 @@ def imprecise_scenarios(table: pd.DataFrame) -> Verdict:
         return _untestable("imprecise-scenarios", rule, "needs all three scenarios at 10%")
     average = float(np.mean(list(means.values())))
     numbers = {**{k: _pct(v) for k, v in means.items()}, "average": _pct(average)}
-    return _verdict("imprecise-scenarios", average >= 0.65, rule, numbers)
+    return _verdict("imprecise-scenarios", _at_least(average, 0.65), rule, numbers)
 
 
 def ablation(table: pd.DataFrame) -> Verdict:
@@ -223,11 +237,11 @@ def ablation(table: pd.DataFrame) -> Verdict:
     if dyna.empty or none.empty:
         return _untestable("ablation", rule, "no distances >= 10")
     shared = dyna.index.intersection(open_loop.index)
-    ok = bool(
-        (dyna[shared] >= open_loop[shared]).all()
-        and dyna[shared].mean() > open_loop[shared].mean()
-        and dyna.mean() >= 0.50
-        and (none <= 0.10).all()
+    ok = (
+        _at_least(dyna[shared], open_loop[shared])
+        and _above(dyna[shared].mean(), open_loop[shared].mean())
+        and _at_least(dyna.mean(), 0.50)
+        and _at_most(none, 0.10)
     )
     numbers = {
         "our-dyna-map d>=10": _pct(dyna.mean()),
@@ -239,13 +253,22 @@ def ablation(table: pd.DataFrame) -> Verdict:
 
 def continuous_her(table: pd.DataFrame) -> Verdict:
     """At distance 1, HER's success is at most 50% (the paper: about 40%) and our-oracle's is
-    at least HER's plus 20 points."""
+    at least HER's plus 20 points; and our-oracle's mean success over the distances run is at
+    least every baseline's run (her, map-planner, random: "still outperforms the baselines")."""
     rule = continuous_her.__doc__ or ""
     her, ours = _cell(table, "her", 1), _cell(table, "our-oracle", 1)
     if her is None or ours is None:
         return _untestable("continuous-her", rule, "needs her and our-oracle at distance 1")
-    ok = her <= 0.50 and _at_least(ours, her + 0.20)
-    return _verdict("continuous-her", ok, rule, {"her d1": _pct(her), "our-oracle d1": _pct(ours)})
+    numbers = {"her d1": _pct(her), "our-oracle d1": _pct(ours)}
+    ok = _at_most(her, 0.50) and _at_least(ours, her + 0.20)
+    mean = _rates(table, "our-oracle").mean()
+    numbers["our-oracle mean"] = _pct(mean)
+    for baseline in ("her", "map-planner", "random"):
+        if baseline in set(table.method):
+            theirs = _rates(table, baseline).mean()
+            numbers[f"{baseline} mean"] = _pct(theirs)
+            ok &= _at_least(mean, theirs)
+    return _verdict("continuous-her", ok, rule, numbers)
 
 
 def multi_maze(table: pd.DataFrame) -> Verdict:
@@ -282,7 +305,7 @@ def larger_mazes(table: pd.DataFrame) -> Verdict:
         "our-oracle mean": _pct(ours[shared].mean()),
         "paper mean": round(float(cells[shared].mean()), 1),
     }
-    return _verdict("larger-mazes", bool(gap.mean() <= 10), rule, numbers)
+    return _verdict("larger-mazes", _at_most(gap.mean(), 10), rule, numbers)
 
 
 def relabel_50(table: pd.DataFrame, final: pd.Series | None = None) -> Verdict:
@@ -293,7 +316,7 @@ def relabel_50(table: pd.DataFrame, final: pd.Series | None = None) -> Verdict:
     if final is None or not all(any(np.isclose(final.index, p)) for p in wanted):
         return _untestable("relabel-50", rule, "needs training curves for p = 0, 0.25, 0.5, 1")
     rates = {p: float(final[np.isclose(final.index, p)].iloc[0]) for p in wanted}
-    ok = rates[0.5] >= max(rates.values())
+    ok = _at_least(rates[0.5], max(rates.values()))
     return _verdict("relabel-50", ok, rule, {f"p={p:g}": _pct(v) for p, v in rates.items()})
 
 
