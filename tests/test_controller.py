@@ -225,6 +225,23 @@ def test_training_on_a_small_maze_learns_one_step_moves():
     # Chance (a uniformly random move reaches an adjacent goal) is about 0.25-0.35. Measured
     # (float32): 0.98 / 1.00 for seeds 0 / 1 at 1,000 steps, 0.70 / 0.84 at 750.
     assert result.history[-1]["eval/one_step_success_true_goal"] >= 0.6
+    assert result.history[-1]["train/encoder_live_channels"] > 0.25
+
+
+def test_a_dead_conv_block_reads_as_no_live_channels():
+    from roughnav.learned.encoder import ViewEncoder, live_channels
+
+    torch.manual_seed(0)
+    views = default_cache().get(generate_maze(7, 0))[:16]
+    encoder = ViewEncoder(batch_norm=True)
+    assert live_channels(encoder, views) > 0.25
+    before = encoder.net[2].running_mean.clone()
+    with torch.no_grad():  # the second block's pre-activations negative for every input
+        encoder.net[4].weight.zero_()
+        encoder.net[4].bias.fill_(-1.0)
+    assert live_channels(encoder, views) == 0.0
+    assert torch.equal(encoder.net[2].running_mean, before)  # the probe ran in eval mode
+    assert encoder.training
 
 
 def test_continuous_training_stores_compact_pixels_and_learns_curves():
@@ -246,6 +263,7 @@ def test_continuous_training_stores_compact_pixels_and_learns_curves():
     # One uint8 panorama per transition plus a frame per episode start, not four panoramas.
     assert row["train/replay_bytes_per_transition"] < 1.2 * 8 * 32 * 32 * 3
     assert 0.0 <= row["eval/one_step_success_true_goal"] <= 1.0
+    assert 0.0 <= row["train/encoder_live_channels"] <= 1.0
     assert "eval/one_step_success" not in row  # no generator, no generated-goal success
 
 

@@ -148,7 +148,8 @@ def controller(
         if generated is not None:
             text += f"one-step success {generated:.2f} (generated goals), "
         text += f"{row['eval/one_step_success_true_goal']:.2f} (true goals)"
-        typer.echo(f"{text}, loss {row['train/loss']:.3f}")
+        live = row["train/encoder_live_channels"]
+        typer.echo(f"{text}, loss {row['train/loss']:.3f}, encoder channels alive {live:.2f}")
     typer.echo(f"wrote {summary['checkpoint']}")
 
 

@@ -32,6 +32,25 @@ class ViewEncoder(nn.Module):
         return self.net(views)
 
 
+@torch.no_grad()
+def live_channels(encoder: ViewEncoder, views: np.ndarray | torch.Tensor) -> float:
+    """The smallest share, over the conv blocks, of channels positive after the block's ReLU
+    for at least one of ``views`` (uint8 ..., H, W, 3). 0 means a dead block: every feature
+    after it is a constant, so nothing downstream sees the image (a dying-ReLU collapse)."""
+    device = next(encoder.parameters()).device
+    x = views_to_tensor(views, device).to(memory_format=torch.channels_last)
+    training = encoder.training
+    encoder.eval()  # a BatchNorm's running statistics stay as they were
+    shares = []
+    for layer in encoder.net:
+        x = layer(x)
+        if isinstance(layer, nn.ReLU):
+            alive = (x > 0).flatten(2).any(dim=2).any(dim=0)
+            shares.append(float(alive.float().mean()))
+    encoder.train(training)
+    return min(shares)
+
+
 def views_to_tensor(
     views: np.ndarray | torch.Tensor, device: torch.device | str | None = None
 ) -> torch.Tensor:

@@ -29,6 +29,7 @@ from roughnav.learned.controller.network import GoalQNetwork
 from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelReplay
 from roughnav.learned.controller.resume import Resume, rng_state_of, set_rng_state_of
 from roughnav.learned.device import resolve_device
+from roughnav.learned.encoder import live_channels
 from roughnav.learned.precision import resolve_precision
 from roughnav.learned.runtime import deterministic_torch
 from roughnav.maze import Maze
@@ -412,6 +413,8 @@ def _train(
         # One-step success with generated goals (the paper's Appendix D curve) exists only
         # when a generator made the goals; with true goals it has its own key.
         row["eval/one_step_success_true_goal"] = float(np.mean(true_rates))
+        # Channels alive in the deadest conv block, on (up to) the first 64 cells' panoramas.
+        row["train/encoder_live_channels"] = live_channels(network.encoder, panoramas[0][:64])
         if gen_rates:
             row["eval/one_step_success"] = float(np.mean(gen_rates))
 
