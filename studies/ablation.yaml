@@ -57,8 +57,8 @@ profiles:
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
   # measured bottleneck: docs/findings.md). The dynamic map is built fresh for each
-  # task (persist_deletions: false): kept, its false deletions left 16-31% of the tasks at
-  # d = 10..30 without a route, below open-loop following (docs/findings.md).
+  # task (persist_deletions: false): kept, its false deletions leave many of the far tasks
+  # without a route, below open-loop following (docs/findings.md).
   improved:
     seeds: [0, 1, 2]
     title: "Ablations of the topological map (improved: beyond the paper)"

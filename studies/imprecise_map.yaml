@@ -70,7 +70,7 @@ profiles:
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
   # measured bottleneck: docs/findings.md). The map may try believed walls when its
   # free cells have no route left (wall_cost 1000: a fallback; roughnav.planning.topomap): at
-  # flip 0.1 on this maze 58% of the d = 15 tasks have no route on the noisy map. The map is
+  # flip 0.1 on this maze most of the far tasks have no route on the noisy map. The map is
   # built fresh for each task (persist_deletions: false; the believed walls stand in for the
   # start and goal cells the authors' kept map collects), so one task's false deletions do
   # not cut the next task's route. Both chosen on noise realisations 1 and 2 (docs/findings.md), so of

@@ -59,8 +59,8 @@ profiles:
   # decoded: the true view of another maze's cell whose 5x5 rough-map window matches best,
   # drawn with temperature 2 (roughnav.planning.retrieval; the CVAE's decoded views were the
   # measured bottleneck: docs/findings.md). The map is built fresh for each task
-  # (persist_deletions: false): kept, its false deletions left 28% of the tasks at d = 20
-  # without a route (docs/findings.md).
+  # (persist_deletions: false): kept, its false deletions leave far tasks without a route
+  # (docs/findings.md).
   improved:
     title: "Unseen mazes (improved: beyond the paper)"
     seeds: [0, 1, 2]
