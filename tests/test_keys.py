@@ -63,6 +63,27 @@ def test_adopting_a_code_edit_keeps_finished_units_and_records_what_it_accepted(
     assert any("config evaluation.n_tasks: 4 -> 3" in a.reasons for a in blocked)
 
 
+def test_a_unit_written_another_way_to_the_same_config_is_adopted(finished, tmp_path):
+    from roughnav.pipeline.adopt import adopt
+
+    path, original, _ = finished
+    shutil.copytree(original.root / "units", tmp_path / "ws" / "units")
+    workspace = Workspace(tmp_path / "ws")
+    # As a tuning trial writes a study's default value out: the same config, one unit.
+    planner = {"name": "map-planner", "options": {"n_landmarks": 8}}
+    planner["train"] = {"map-planner": {"batch_size": 64}}  # the smoke config's own value
+    methods = [{"name": "random"}, {"name": "scripted"}, planner]
+    spelled = resolve_study(write_study(tmp_path, tiny_with(methods=methods)))
+    ours, theirs = unit_keys(spelled), unit_keys(resolve_study(path))
+    assert {n: k for n, k in ours.items() if n.startswith("train/")} == {
+        n: k for n, k in theirs.items() if n.startswith("train/")
+    }
+    edited = edited_packages("baselines")
+    done = adopt(spelled, PIPELINE, workspace, {"roughnav/baselines"}, fingerprint=edited)
+    trained = [a for a in done if a.unit.startswith("train/")]
+    assert trained and all(a.adopted for a in trained), [(a.unit, a.reasons) for a in trained]
+
+
 def test_a_second_adoption_follows_the_keys_of_the_first(finished, tmp_path):
     from roughnav.pipeline.adopt import adopt
 

@@ -78,7 +78,11 @@ def _blocking(
     old_inputs = {mapping.get(k, k) for k in old.get("inputs", [])}
     if old_inputs != set(unit.inputs):
         other.append("an input is not finished under its current key (adopt or run it first)")
-    if _mapped_spec(old.get("spec"), mapping) != as_stored(unit.spec) and not other:
+    # A stage with a resolved config is keyed by it, not by how its changes were written (a
+    # tuning trial's p = 0.5 and a study's default 0.5 are one unit): only the config counts.
+    keyed_by_spec = "config" not in unit.deps
+    spec_changed = _mapped_spec(old.get("spec"), mapping) != as_stored(unit.spec)
+    if keyed_by_spec and spec_changed and not other:
         other.append("spec changed")
     return code, other
 
