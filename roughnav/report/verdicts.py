@@ -64,6 +64,9 @@ def _pct(x: float | None) -> float | None:
 
 _ROUNDING = 1e-9
 
+#: The paper's baselines, as the rules that compare our method with them name them.
+BASELINES = ("her", "map-planner", "random")
+
 
 def _at_least(value: Any, bound: Any) -> bool:
     """``value >= bound`` (every element) for success rates, a rounding error short counting
@@ -120,7 +123,7 @@ def seen_ordering(table: pd.DataFrame) -> Verdict:
     every baseline's (her, map-planner, random); at 13x13 Map Planner's is at least ours."""
     rule = seen_ordering.__doc__ or ""
     sizes = sorted(_present(table).maze_size.unique())
-    baselines = [m for m in ("her", "map-planner", "random") if m in set(table.method)]
+    baselines = [m for m in BASELINES if m in set(table.method)]
     if "our-oracle" not in set(table.method) or not baselines:
         return _untestable("seen-ordering", rule, "needs our-oracle and the baselines")
     numbers, ok = {}, True
@@ -263,11 +266,10 @@ def continuous_her(table: pd.DataFrame) -> Verdict:
     ok = _at_most(her, 0.50) and _at_least(ours, her + 0.20)
     mean = _rates(table, "our-oracle").mean()
     numbers["our-oracle mean"] = _pct(mean)
-    for baseline in ("her", "map-planner", "random"):
-        if baseline in set(table.method):
-            theirs = _rates(table, baseline).mean()
-            numbers[f"{baseline} mean"] = _pct(theirs)
-            ok &= _at_least(mean, theirs)
+    for baseline in (m for m in BASELINES if m in set(table.method)):
+        theirs = _rates(table, baseline).mean()
+        numbers[f"{baseline} mean"] = _pct(theirs)
+        ok &= _at_least(mean, theirs)
     return _verdict("continuous-her", ok, rule, numbers)
 
 
