@@ -208,3 +208,39 @@ def test_the_greedy_actor_acts_as_the_network_does_with_its_goal_encoded_once():
     calls.clear()
     actor(panoramas[0], panoramas[7], (0, 7, 1))  # after an update, encoded again
     assert calls == [1, 1]
+
+
+def test_a_restored_learner_keeps_its_targets_frame_projections():
+    """A frame's projection depends, in its last bits, on the batch it was encoded with: a
+    resumed run keeps the cached ones (and the replay keeps their serials) instead of
+    encoding them again."""
+    panoramas = [default_cache().get(generate_maze(5, 0))]
+    shape = panoramas[0].shape[1:]
+    config = with_changes(CONTROLLER_CONFIGS["continuous"], precision="float32")
+
+    def setup(replay):
+        source = PanoramaSource(
+            panoramas, [None], replay.frames, frame_serials=replay.frame_serials
+        )
+        return source, Learner(config, source, "float32")
+
+    replay = PixelReplay(8, shape)
+    replay.start_episode(panoramas[0][0])
+    for c in (1, 2, 3):
+        replay.add(0, panoramas[0][c], 0, c, False)
+    _, learner = setup(replay)
+    nexts = key_codes([0, 0, 0], [1, 2, 3], FRAME)
+    goals = key_codes([0, 0, 0], [4, 5, 6], TRUE_VIEW)
+    first = learner.target_q(nexts, goals)
+    again_replay = PixelReplay(8, shape)
+    again_replay.load_state_dict(replay.state_dict())
+    source, again = setup(again_replay)
+    again.load_state_dict(learner.state_dict())
+    encoded = []
+    images = source.images
+    source.images = lambda codes: (
+        encoded.append(decode_codes(codes)[:, 2].tolist()) or images(codes)
+    )
+    resumed = again.target_q(nexts, goals)
+    assert all(FRAME not in slots for slots in encoded)  # no frame encoded again
+    assert torch.equal(resumed, first)

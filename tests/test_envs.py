@@ -130,6 +130,25 @@ def test_continuous_env_accelerates_collides_and_reaches():
         if terminated:
             break
     assert terminated and reward == 0.0 and env.distance_to_goal() <= 0.3
+    assert info["reached_cell"] == env.maze.index_of((1, 2))  # the tile whose centre it reached
+    env.close()
+
+
+def test_continuous_env_says_which_tile_centre_the_agent_is_within_reach_of():
+    env = ContinuousMazeEnv(maze=CORRIDOR, reach_radius=0.3)
+    _, info = env.reset(options={"start": (1, 1), "goal": (1, 4)})
+    assert info["reached_cell"] == env.maze.index_of((1, 1))  # at rest on the start's centre
+    seen = []
+    for _ in range(40):
+        _, _, terminated, _, info = env.step(3)
+        x = info["position"][0] - int(info["position"][0]) - 0.5  # offset from a centre
+        y = info["position"][1] - int(info["position"][1]) - 0.5
+        expected = env.maze.index_of(info["cell"]) if np.hypot(x, y) <= 0.3 else -1
+        assert info["reached_cell"] == expected
+        seen.append(info["reached_cell"])
+        if terminated:
+            break
+    assert -1 in seen and env.maze.index_of((1, 2)) in seen
     env.close()
 
 

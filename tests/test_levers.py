@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from roughnav.learned.controller import CONTROLLER_CONFIGS, generate_pool, train_controller
-from roughnav.learned.controller.replay import IndexReplay
-from roughnav.learned.controller.train import hindsight_goals
+from roughnav.learned.controller.replay import IndexReplay, PixelReplay
+from roughnav.learned.controller.train import FrameMemory, hindsight_frames, hindsight_goals
 from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator, collect_views
 from roughnav.maze import generate_maze
 from roughnav.roughmap import noisy_patches
@@ -71,24 +71,77 @@ def test_hindsight_relabels_moves_with_the_cell_reached():
     assert hindsight_goals(batch, 0.0, np.random.default_rng(2)) is batch
 
 
-def test_hindsight_training_runs_and_is_refused_in_the_continuous_env():
+def test_hindsight_frames_relabel_only_steps_that_arrived_at_a_tile_centre():
+    memory = FrameMemory(2000, (2,))
+    rng = np.random.default_rng(0)
+    frame = np.zeros(2, dtype=np.uint8)
+    memory.begin(frame, {"reached_cell": 3})  # an episode starts at a tile centre
+    stream = []
+    for _ in range(2000):
+        at = int(rng.choice([-1, -1, 5, 6]))
+        memory.add(0, int(rng.integers(4)), frame, {"reached_cell": at}, 9, False)
+        stream.append(at)
+    stored = memory.replay.state_dict()["ints"][:, 4]
+    previous = np.array([3, *stream[:-1]])
+    arrived = np.array(stream) != previous
+    # Arriving at a centre counts; staying within reach of it, or being between, does not.
+    assert np.array_equal(stored, np.where(arrived, stream, -1))
+    batch = memory.replay.sample(4000, np.random.default_rng(1))
+    out = hindsight_frames(batch, 0.5, np.random.default_rng(2))
+    changed = out.goal_cell != batch.goal_cell
+    assert np.all(out.goal_cell[changed] == batch.reached_cell[changed])
+    assert np.all(out.done[changed]) and np.all(out.reward[changed] == 0.0)
+    assert not np.any(changed & (batch.reached_cell < 0))
+    assert np.mean(changed[batch.reached_cell >= 0]) == pytest.approx(0.5, abs=0.04)
+    assert not np.any(out.done[~changed])  # the others keep their goal and reward
+    assert hindsight_frames(batch, 0.0, np.random.default_rng(2)) is batch
+
+
+def test_a_pixel_replay_state_saved_without_reached_cells_reads_as_none_reached():
+    replay = PixelReplay(8, (2,))
+    replay.start_episode(np.zeros(2, dtype=np.uint8))
+    for t in range(5):
+        replay.add(t % 4, np.full(2, t, dtype=np.uint8), 0, 1, False, reached_cell=t)
+    state = replay.state_dict()
+    state["ints"] = state["ints"][:, :4]  # as written before the column existed
+    again = PixelReplay(8, (2,))
+    again.load_state_dict(state)
+    batch = again.sample(20, np.random.default_rng(0))
+    assert np.all(batch.reached_cell == -1)
+    assert np.array_equal(batch.action, replay.sample(20, np.random.default_rng(0)).action)
+
+
+@pytest.mark.parametrize("env", ["discrete", "continuous"])
+def test_hindsight_training_relabels_in_both_envs(env, monkeypatch):
+    import roughnav.learned.controller.train as train
+
     maze = generate_maze(7, 0)
     config = replace(
-        CONTROLLER_CONFIGS["quick"],
+        CONTROLLER_CONFIGS["quick" if env == "discrete" else "continuous"],
         total_steps=100,
         learning_starts=40,
         eval_every=100,
-        eval_tasks=10,
-        batch_size=8,
+        eval_tasks=2,
+        batch_size=32,
+        update_every=4,
         relabel_proportion=0.0,
         hindsight=0.5,
         goal_distance=3,
+        episode_length=20,
         precision="float32",
     )
-    result = train_controller([maze], config)
+    relabelled = []
+    real = train._relabel_reached
+
+    def spy(batch, reached, proportion, rng):
+        out = real(batch, reached, proportion, rng)
+        relabelled.append(int(np.sum(out.goal_cell != batch.goal_cell)))
+        return out
+
+    monkeypatch.setattr(train, "_relabel_reached", spy)
+    result = train_controller([maze], config, env=env)
     assert result.history[-1]["train/updates"] > 0
-    with pytest.raises(ValueError, match="hindsight relabelling is for the discrete env"):
-        train_controller([maze], config, env="continuous")
+    assert len(relabelled) == result.history[-1]["train/updates"] and sum(relabelled) > 0
 
 
 @pytest.fixture(scope="module")

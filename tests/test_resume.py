@@ -119,6 +119,7 @@ def test_a_continuous_run_resumed_mid_episode_gives_the_uninterrupted_runs_bits(
             **dict(total_steps=150, learning_starts=40, batch_size=8, target_period=30),
             **dict(pool_refresh=50, pool_size=2, eval_every=100, eval_tasks=1),
             **dict(episode_length=12, switch_every=2, relabel_proportion=0.5, eps_fraction=1.0),
+            "hindsight": 0.5,
             "precision": "float32",
         },
     )

@@ -33,7 +33,8 @@ DEFAULT_REACH_RADIUS = 0.3
 
 
 class ContinuousMazeEnv(gym.Env):
-    """Acceleration control seen through panoramas; position and cell are in ``info``."""
+    """Acceleration control seen through panoramas; position and cell are in ``info``, and
+    ``reached_cell``: the tile whose centre the agent is within reach of (-1 between)."""
 
     metadata = {"render_modes": ["rgb_array"]}
     action_names = ACTION_NAMES
@@ -93,10 +94,22 @@ class ContinuousMazeEnv(gym.Env):
         x, y = self.physics.position
         return float(np.hypot(x - gx, y - gy))
 
+    def reached_cell(self) -> int:
+        """The free-cell index of the tile whose centre is within reach_radius, else -1."""
+        cell = self.cell
+        if not self.maze.is_free(cell):
+            return -1
+        cx, cy = cell_centre(self.maze, cell)
+        x, y = self.physics.position
+        if np.hypot(x - cx, y - cy) > self.reach_radius:
+            return -1
+        return int(self.maze.cell_index[cell])
+
     def _info(self) -> dict[str, Any]:
         reached = self.distance_to_goal() <= self.reach_radius
         return {
             "cell": self.cell,
+            "reached_cell": self.reached_cell(),
             "goal": self.goal,
             "position": tuple(float(v) for v in self.physics.position),
             "velocity": tuple(float(v) for v in self.physics.velocity),

@@ -251,6 +251,28 @@ class TargetProjector:
         self._codes = None
         self._frames = {}
 
+    def state_dict(self) -> dict[str, Any]:
+        """The replay frames' cached projections (for resuming training). A frame's projection
+        depends, in its last bits, on the batch it was encoded in, so a resumed run keeps the
+        ones it had rather than encoding them again in other company; the cells' and goals'
+        projections are rebuilt whole, as the uninterrupted run built them."""
+        codes = list(self._frames)
+        rows = [self._frames[c][1] for c in codes]
+        return {
+            "codes": np.asarray(codes, dtype=np.int64),
+            "serials": np.asarray([self._frames[c][0] for c in codes], dtype=np.int64),
+            "rows": torch.stack(rows).cpu() if rows else None,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned."""
+        rows = state["rows"]
+        rows = None if rows is None else rows.to(self.target.device)
+        self._frames = {
+            int(c): (int(s), rows[i])
+            for i, (c, s) in enumerate(zip(state["codes"], state["serials"], strict=True))
+        }
+
     def _frame_hits(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Which codes are replay frames with a cached projection, and every frame code's
         serial (0 for codes that are not frames)."""
@@ -428,18 +450,23 @@ class Learner:
         self.target_q.invalidate()
 
     def state_dict(self) -> dict[str, Any]:
-        """Networks, optimiser and update count (for resuming training)."""
+        """Networks, optimiser, update count and cached frame projections (for resuming
+        training)."""
         return {
             "network": self.network.state_dict(),
             "target": self.target.state_dict(),
             "optimiser": self.optimiser.state_dict(),
             "updates": self.updates,
+            "target_frames": self.target_q.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what ``state_dict`` returned; cached target projections are rebuilt."""
+        """Restore what ``state_dict`` returned; cached cell and goal projections are
+        rebuilt (a state without frame projections rebuilds those too)."""
         self.network.load_state_dict(state["network"])
         self.target.load_state_dict(state["target"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.updates = int(state["updates"])
         self.target_q.invalidate()
+        if "target_frames" in state:
+            self.target_q.load_state_dict(state["target_frames"])

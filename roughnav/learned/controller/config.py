@@ -64,8 +64,10 @@ class ControllerConfig:
     pool_retrieval_temperature: float = 2.0
     """pool_source retrieval: draw temperature (as the improved profiles' landmarks)."""
     hindsight: float = 0.0
-    """Hindsight relabelling (beyond the paper; discrete env): this proportion of
-    sampled transitions gets the cell the move reached as its goal (0 = the paper)."""
+    """Hindsight relabelling (beyond the paper): this proportion of sampled transitions gets
+    the tile the step reached as its goal, reward 0 and done (0 = the paper). Discrete env:
+    the cell a move entered; continuous env: the tile whose centre a step arrived within
+    ``reach_radius`` of (other steps are left alone)."""
     pool_size: int = 4
     """Generated panoramas kept per cell for relabelling."""
     pool_refresh: int = 10_000

@@ -92,10 +92,14 @@ class PixelBatch:
     goal_cell: np.ndarray
     reward: np.ndarray
     done: np.ndarray
+    reached_cell: np.ndarray
+    """The tile whose centre the step arrived within reach of (-1: none), for hindsight."""
 
 
 class PixelReplay:
     """Frames stored once, uint8; transitions index a frame and its successor."""
+
+    INTS = ("action", "maze", "goal_cell", "done", "reached_cell")
 
     def __init__(self, capacity: int, frame_shape: tuple[int, ...]) -> None:
         self.capacity = int(capacity)
@@ -109,7 +113,8 @@ class PixelReplay:
         self._serials = np.zeros(len(self._frames), dtype=np.int64)
         self._obs = np.zeros(self.capacity, dtype=np.int64)
         self._next_obs = np.zeros(self.capacity, dtype=np.int64)
-        self._ints = np.zeros((self.capacity, 4), dtype=np.int32)  # action, maze, goal, done
+        # action, maze, goal, done, reached cell
+        self._ints = np.zeros((self.capacity, len(self.INTS)), dtype=np.int32)
         self._frame = 0
         self._size = 0
         self._next = 0
@@ -122,7 +127,7 @@ class PixelReplay:
     def bytes_per_transition(self) -> float:
         """Memory per stored transition: frames written per transition, plus indices."""
         frames = min(self._frames_written, len(self._frames)) / max(self._size, 1)
-        return float(frames * self._frames[0].nbytes + 8 * 2 + 4 * 4)
+        return float(frames * self._frames[0].nbytes + 8 * 2 + 4 * len(self.INTS))
 
     def _store(self, frame: np.ndarray) -> int:
         slot = self._frame
@@ -136,14 +141,23 @@ class PixelReplay:
         """Store the first frame of an episode."""
         self._last_frame = self._store(obs)
 
-    def add(self, action: int, next_obs: np.ndarray, maze: int, goal_cell: int, done: bool) -> None:
-        """Store a step from the last frame to next_obs."""
+    def add(
+        self,
+        action: int,
+        next_obs: np.ndarray,
+        maze: int,
+        goal_cell: int,
+        done: bool,
+        reached_cell: int = -1,
+    ) -> None:
+        """Store a step from the last frame to next_obs (``reached_cell``: the tile whose
+        centre the step arrived within reach of, -1 if none)."""
         if self._last_frame is None:
             raise RuntimeError("call start_episode before add")
         nxt = self._store(next_obs)
         i = self._next
         self._obs[i], self._next_obs[i] = self._last_frame, nxt
-        self._ints[i] = (action, maze, goal_cell, int(done))
+        self._ints[i] = (action, maze, goal_cell, int(done), reached_cell)
         self._last_frame = nxt
         self._next = (i + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
@@ -155,6 +169,7 @@ class PixelReplay:
         n = self._size
         return {
             "frames": self._frames[:written].copy(),
+            "serials": self._serials[:written].copy(),
             "frames_written": self._frames_written,
             "obs": self._obs[:n].copy(),
             "next_obs": self._next_obs[:n].copy(),
@@ -169,11 +184,15 @@ class PixelReplay:
         frames = np.asarray(state["frames"])
         self._frames[: len(frames)] = frames
         self._frames_written = int(state["frames_written"])
-        # Serials restart from the frames written: distinct from every earlier one.
-        self._serials[: len(frames)] = self._frames_written - np.arange(len(frames))[::-1]
+        if "serials" in state:  # kept, so projections cached by serial stay valid
+            self._serials[: len(frames)] = state["serials"]
+        else:  # a state without them: numbered anew, distinct from every earlier serial
+            self._serials[: len(frames)] = self._frames_written - np.arange(len(frames))[::-1]
         n = len(state["obs"])
         self._obs[:n], self._next_obs[:n] = state["obs"], state["next_obs"]
-        self._ints[:n] = state["ints"]
+        ints = np.asarray(state["ints"])
+        self._ints[:n, : ints.shape[1]] = ints
+        self._ints[:n, ints.shape[1] :] = -1  # a state saved before a column existed
         self._size = n
         self._frame, self._next = int(state["frame"]), int(state["next"])
         last = state["last_frame"]
@@ -201,4 +220,5 @@ class PixelReplay:
             goal_cell=ints[:, 2],
             reward=np.where(done, 0.0, -1.0).astype(np.float32),
             done=done,
+            reached_cell=ints[:, 4],
         )

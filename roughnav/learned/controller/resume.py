@@ -6,8 +6,10 @@ preempted. Every ``every_s`` seconds the loop writes everything its next step de
 the online and target networks, Adam's moments, the update count, numpy's and torch's
 random states, the replay memory, each env's cell, goal and step count, the maze rotation
 and the curve so far. A resumed run then takes exactly the steps an uninterrupted one would
-have taken, to the bit (``tests/test_resume.py``). Cached target projections are rebuilt
-from the restored target network, and generated goal pools are made again rather than
+have taken, to the bit (``tests/test_resume.py``). Cached target projections of cells and
+pooled goals are rebuilt from the restored target network; those of replay frames are saved
+(encoded again in another batch, a frame's projection can differ in its last bits on some
+CPUs, e.g. AMD Zen 4), and generated goal pools are made again rather than
 stored (a pool is up to hundreds of MB): round 0 as at the start, the current round from the
 generator's random state before it. That state matters because ``CVAEGenerator.panoramas``
 draws z from the generator's own stream, not from the per-round seed ``generate_pool``

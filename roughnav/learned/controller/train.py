@@ -26,7 +26,7 @@ from roughnav.envs import ContinuousMazeEnv, DiscreteMazeEnv
 from roughnav.learned.controller.batches import KeyBatch, Learner, PanoramaSource, relabel_slots
 from roughnav.learned.controller.config import ControllerConfig
 from roughnav.learned.controller.network import GoalQNetwork
-from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelReplay
+from roughnav.learned.controller.replay import IndexBatch, IndexReplay, PixelBatch, PixelReplay
 from roughnav.learned.controller.resume import Resume, rng_state_of, set_rng_state_of
 from roughnav.learned.device import resolve_device
 from roughnav.learned.encoder import live_channels
@@ -251,11 +251,23 @@ class CellMemory:
 def hindsight_goals(batch: IndexBatch, proportion: float, rng: np.random.Generator) -> IndexBatch:
     """A proportion of a batch's moving transitions relabelled with the cell they reached as
     the goal (reward 0, done); a move into a wall is left alone."""
+    reached = np.where(batch.next_cell != batch.cell, batch.next_cell, -1)
+    return _relabel_reached(batch, reached, proportion, rng)
+
+
+def hindsight_frames(batch: PixelBatch, proportion: float, rng: np.random.Generator) -> PixelBatch:
+    """A proportion of a continuous batch's transitions that arrived within reach of a tile's
+    centre relabelled with that tile as the goal (reward 0, done); the rest are left alone."""
+    return _relabel_reached(batch, batch.reached_cell, proportion, rng)
+
+
+def _relabel_reached(batch: Any, reached: np.ndarray, proportion: float, rng: np.random.Generator):
+    """Rows drawn with this proportion whose ``reached`` cell is >= 0 take it as goal, done."""
     if proportion <= 0:
         return batch
-    pick = (rng.random(len(batch.cell)) < proportion) & (batch.next_cell != batch.cell)
-    goal = np.where(pick, batch.next_cell, batch.goal_cell)
-    done = batch.next_cell == goal
+    pick = (rng.random(len(reached)) < proportion) & (reached >= 0)
+    goal = np.where(pick, reached, batch.goal_cell)
+    done = batch.done | pick
     reward = np.where(done, 0.0, -1.0).astype(np.float32)
     return replace(batch, goal_cell=goal, done=done, reward=reward)
 
@@ -267,26 +279,34 @@ class FrameMemory:
         self.replay = PixelReplay(capacity, frame_shape)
         self.frames = self.replay.frames
         self.frame_serials = self.replay.frame_serials
+        self.at = -1
+        """The tile whose centre the last frame was within reach of (-1: none)."""
 
     def begin(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         self.replay.start_episode(obs)
+        self.at = int(info.get("reached_cell", -1))
 
     def add(self, maze: int, action: int, obs: np.ndarray, info: dict, goal: int, done: bool):
-        self.replay.add(action, obs, maze, goal, done)
+        # A step counts as reaching a tile when it arrives within reach of its centre, not
+        # while it stays there (as a discrete move into a wall reaches nothing).
+        now = int(info.get("reached_cell", -1))
+        self.replay.add(action, obs, maze, goal, done, now if now != self.at else -1)
+        self.at = now
 
     def sample(
         self, n: int, rng: np.random.Generator, p: float, pool: int, hindsight: float = 0.0
     ) -> KeyBatch:
-        batch = self.replay.sample(n, rng)
+        batch = hindsight_frames(self.replay.sample(n, rng), hindsight, rng)
         return KeyBatch.from_pixels(batch, relabel_slots(n, p, pool, rng))
 
     def state_dict(self) -> dict[str, Any]:
-        """The pixel replay (for resuming training)."""
-        return {"replay": self.replay.state_dict()}
+        """The pixel replay and the tile the last frame is at (for resuming training)."""
+        return {"replay": self.replay.state_dict(), "at": self.at}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what ``state_dict`` returned."""
         self.replay.load_state_dict(state["replay"])
+        self.at = int(state.get("at", -1))
 
 
 def _make_envs(env: str, mazes: Sequence[Maze], config: ControllerConfig) -> list[Any]:
@@ -326,8 +346,6 @@ def train_controller(
     check_env(env)
     if config.relabel_proportion > 0 and generator is None:
         raise ValueError("relabel_proportion > 0 needs a generator for the relabelled goals")
-    if config.hindsight > 0 and env == EnvKind.CONTINUOUS:
-        raise ValueError("hindsight relabelling is for the discrete env (0 in continuous)")
     with deterministic_torch():
         result = _train(mazes, config, generator, progress, env, resume, device)
     if resume is not None:
