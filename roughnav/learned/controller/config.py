@@ -170,14 +170,19 @@ CONTROLLER_CONFIGS: dict[str, ControllerConfig] = {
         pred=True,
         precision="float32",
     ),
-    # Continuous control (Section 5.5): several steps per landmark, pixels in replay.
+    # Continuous control (Section 5.5): several steps per landmark, pixels in replay. The
+    # paper's learning rate (a rate ten times larger let the encoder's conv blocks die),
+    # hindsight goals (a random policy rarely ends on its goal's centre, so terminal rewards
+    # are rare without them) and a target copied often enough for the value of a landmark
+    # several steps away to reach the start within the run.
     "continuous": ControllerConfig(
-        lr=1e-3,
+        lr=1e-4,
         total_steps=20_000,
         learning_starts=1_000,
         update_every=4,
         target_update="hard",
-        target_period=2_000,
+        target_period=500,
+        hindsight=0.5,
         buffer_size=20_000,
         eps_end=0.05,
         episode_length=20,
