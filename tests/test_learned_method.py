@@ -3,6 +3,7 @@
 import json
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from helpers import tiny_controller
 
@@ -197,6 +198,18 @@ def test_the_probe_counts_the_scripted_failures_and_splits_a_pred_edge(checkpoin
     assert len(sources) == len(found.step) and found.reach_at_goal is None
     expected = [(tuple(s), tuple(t)) not in failing for s, t in zip(sources, targets, strict=True)]
     assert found.step.tolist() == expected and 0 < found.summary()["step"] < 1
+    assert found.summary()["goal_dependent"] > 0.5  # it steers by the landmark
+
+    class OneAction:  # a controller that stopped seeing the goal: east, whatever it is
+        def act(self, obs, goals, keys):
+            return np.full(len(obs), 3)
+
+    blind = probe_landmarks(
+        OneAction(), GroundTruthGenerator(maze, panoramas), maze, exact, panoramas
+    )
+    _, _, moves = directed_edges(maze)
+    assert blind.summary()["goal_dependent"] == 0.0
+    assert blind.summary()["step"] == pytest.approx(np.mean(moves == 3))
     # Under noise the summary splits the edges by whether the landmark's patch is wrong.
     noisy = add_noise(exact, 0.3, "flip", seed=1)
     split = probe_landmarks(scripted, GroundTruthGenerator(maze, panoramas), maze, noisy, panoramas)

@@ -403,6 +403,7 @@ PROBE_COLUMNS = {
     "wrong_patch": "wrong patch",
     "edge_exact_patch": "edge exact",
     "edge_wrong_patch": "edge wrong",
+    "goal_dependent": "goal-dep.",
 }
 """``roughnav probe``'s summary keys and their short table headers."""
 

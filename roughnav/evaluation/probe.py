@@ -8,6 +8,11 @@ the controller is asked from the true view at n:
 - ``step``: does the greedy action from n move into c (one tile, the discrete env)?
 - ``reach_at_goal`` (pred): does the reach head say "reached" at c (above the threshold)?
 - ``reach_at_source`` (pred): does it say "reached" at n already (a false arrival)?
+- ``goal_dependent``: over the cells with two or more neighbours, the share where the greedy
+  action differs between neighbour landmarks. A controller whose Q-values have stopped
+  seeing the goal (a dead encoder, or a value learned without the goal-conditioned
+  advantage) picks one action whatever the landmark and reads 0 here, while its ``step``
+  rate can still sit near chance, or above it where the maze's corridors favour that action.
 
 A navigated edge needs all three to go right (a step into c, "reached" there, not before), so
 the probe separates what a success rate alone mixes: an oracle method's per-edge failures are
@@ -42,6 +47,21 @@ class ProbeResult:
     """(E,) bool, pred only: the reach head says reached at the source (too early)."""
     wrong_patch: np.ndarray
     """(E,) bool: the rough map's 3x3 patch of the target differs from the true one."""
+    action: np.ndarray | None = None
+    """(E,) the greedy action chosen at the source for the target's landmark."""
+
+    def goal_dependent(self) -> float:
+        """Share of sources with two or more edges whose greedy actions are not all one."""
+        if self.action is None:
+            return float("nan")
+        chosen: dict[tuple[int, int], set[int]] = {}
+        count: dict[tuple[int, int], int] = {}
+        pairs = zip(map(tuple, self.sources.tolist()), self.action.tolist(), strict=True)
+        for source, action in pairs:
+            chosen.setdefault(source, set()).add(int(action))
+            count[source] = count.get(source, 0) + 1
+        several = [s for s, n in count.items() if n >= 2]
+        return float(np.mean([len(chosen[s]) > 1 for s in several])) if several else float("nan")
 
     def summary(self) -> dict[str, float]:
         """Rates over the edges (and the edges whose landmark patch is wrong, under noise)."""
@@ -52,6 +72,8 @@ class ProbeResult:
             out["reach_at_source"] = float(self.reach_at_source.mean())
             crossed = self.step & self.reach_at_goal & ~self.reach_at_source
         out["edge"] = float(crossed.mean())
+        if self.action is not None:
+            out["goal_dependent"] = self.goal_dependent()
         out["wrong_patch"] = float(self.wrong_patch.mean())
         if self.wrong_patch.any() and not self.wrong_patch.all():
             out["edge_exact_patch"] = float(crossed[~self.wrong_patch].mean())
@@ -127,4 +149,7 @@ def probe_landmarks(
     wrong = np.array(
         [not np.array_equal(exact[r, c], roughmap.patches[r, c]) for r, c in targets], dtype=bool
     )
-    return ProbeResult(sources, targets, chosen == actions, reach_goal, reach_source, wrong)
+    chosen = np.asarray(chosen)
+    return ProbeResult(
+        sources, targets, chosen == actions, reach_goal, reach_source, wrong, action=chosen
+    )
