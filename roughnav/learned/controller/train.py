@@ -261,7 +261,9 @@ def hindsight_frames(batch: PixelBatch, proportion: float, rng: np.random.Genera
     return _relabel_reached(batch, batch.reached_cell, proportion, rng)
 
 
-def _relabel_reached(batch: Any, reached: np.ndarray, proportion: float, rng: np.random.Generator):
+def _relabel_reached(
+    batch: Any, reached: np.ndarray, proportion: float, rng: np.random.Generator
+) -> Any:
     """Rows drawn with this proportion whose ``reached`` cell is >= 0 take it as goal, done."""
     if proportion <= 0:
         return batch
