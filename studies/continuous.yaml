@@ -20,6 +20,8 @@ study:
     - {name: random}
   components:
     cvae: {config: default, changes: {epochs: 4}}
+    # The continuous config: the paper's learning rate with hindsight goals (beyond the
+    # paper; docs/deviations.md).
     controller: {config: continuous}
     her: {config: continuous-quick}
     map-planner: {config: continuous-quick}
