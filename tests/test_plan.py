@@ -174,3 +174,35 @@ def test_with_a_calibration_a_run_says_its_plan_once_and_an_early_error_stays_on
     assert main(["study", "run", str(path), "--workspace", str(tmp_path / "ws"), "-q"]) == 0
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("plan: ")]
     assert lines == ["plan: 5 units to compute, about 5 s of unit time, 5 s at 1 worker(s)"]
+
+
+def test_each_worker_count_is_timed_at_the_threads_its_units_would_get(
+    tmp_path, capsys, monkeypatch
+):
+    from helpers import UNTRAINED
+
+    from roughnav.cli import main
+    from roughnav.pipeline import plan as costs
+
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    # Four cores: one worker's units get 4 threads, two workers' units 2 each.
+    monkeypatch.setattr(costs, "default_threads", lambda study, workers=1: 4 // workers)
+    kinds = ("evaluate/random/discrete", "evaluate/scripted/discrete", "report")
+    fast, slow = {k: Line(1.0, 0.0) for k in kinds}, {k: Line(3.0, 0.0) for k in kinds}
+    costs.save_calibration(4, fast)
+    costs.save_calibration(2, slow)
+    path = write_study(tmp_path, UNTRAINED)
+    args = ["study", "plan", str(path), "--workspace", str(tmp_path / "ws"), "--json"]
+    assert main([*args, "--workers", "1", "--workers", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["threads"] == 4 and out["threads_at"] == {"1": 4, "2": 2}
+    study, ws = resolve_study(path), Workspace(tmp_path / "ws")
+    at_two = costs.plan_units(study, PIPELINE, ws, slow)
+    assert out["wall_seconds"]["2"] == pytest.approx(costs.wall_time(at_two, 2))
+    # Not the one-worker calibration divided over two workers.
+    assert out["wall_seconds"]["2"] > costs.wall_time(
+        costs.plan_units(study, PIPELINE, ws, fast), 2
+    )
+    assert out["seconds"] == pytest.approx(5.0)  # unit time at the first count's threads
+    assert main([*args[:-1], "--workers", "1", "--workers", "2"]) == 0
+    assert "at 2 workers (2 thread(s) a unit)" in capsys.readouterr().out

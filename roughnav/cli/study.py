@@ -406,19 +406,28 @@ def _plan(
     study = narrowed(study, method, seed)
     counts = sorted(set(workers or [1]))
     ws = _workspace(workspace)
-    threads_used = threads or costs.default_threads(study)
-    lines = costs.load_calibration(threads_used)
-    missing = costs.needed_kinds(study, pipeline, ws) - set(lines)
-    if recalibrate or missing:
-        _, smoke, _ = _load(name, "smoke")
-        typer.echo(
-            f"roughnav: calibrating on this machine ({threads_used} thread(s) a unit): the "
-            f"{study.name} study's smoke profile, twice; kept for the next plan",
-            err=True,
-        )
-        lines = {**lines, **costs.calibrate(smoke, pipeline, threads_used)}
-    planned = costs.plan_units(study, pipeline, ws, lines)
-    summary = costs.plan_summary(planned, counts)
+    # A run at n workers gives each unit its share of the cores (as `study run` does), so
+    # each worker count is timed with the calibration at its own thread count.
+    threads_at = {n: threads or costs.default_threads(study, n) for n in counts}
+    needed = costs.needed_kinds(study, pipeline, ws)
+    calibrations = {}
+    for count in sorted(set(threads_at.values()), reverse=True):
+        lines = costs.load_calibration(count)
+        if recalibrate or needed - set(lines):
+            _, smoke, _ = _load(name, "smoke")
+            typer.echo(
+                f"roughnav: calibrating on this machine ({count} thread(s) a unit): the "
+                f"{study.name} study's smoke profile, twice; kept for the next plan",
+                err=True,
+            )
+            lines = {**lines, **costs.calibrate(smoke, pipeline, count)}
+        calibrations[count] = lines
+    threads_used = threads_at[counts[0]]
+    planned = costs.plan_units(study, pipeline, ws, calibrations[threads_used])
+    summary = costs.plan_summary(planned, counts[:1])
+    for n in counts[1:]:
+        at_n = costs.plan_units(study, pipeline, ws, calibrations[threads_at[n]])
+        summary["wall_seconds"][str(n)] = costs.wall_time(at_n, n)
     if as_json:
         rows = [
             {
@@ -432,7 +441,12 @@ def _plan(
             }
             for u in planned
         ]
-        typer.echo(json.dumps({"units": rows, "threads": threads_used, **summary}))
+        threads_by = {str(n): t for n, t in threads_at.items()}
+        typer.echo(
+            json.dumps(
+                {"units": rows, "threads": threads_used, "threads_at": threads_by, **summary}
+            )
+        )
         return
     from roughnav.progress import format_seconds
 
@@ -446,6 +460,11 @@ def _plan(
     Console(width=200).print(table)
     walls = ", ".join(
         f"{format_seconds(v)} at {n} worker{'s' if n != '1' else ''}"
+        + (
+            ""
+            if threads_at[int(n)] == threads_used
+            else f" ({threads_at[int(n)]} thread(s) a unit)"
+        )
         for n, v in summary["wall_seconds"].items()
     )
     typer.echo(
