@@ -355,6 +355,37 @@ def test_two_tuning_processes_on_one_journal_never_share_a_trial_number(tmp_path
     assert sum(t.state.name == "COMPLETE" for t in trials) >= 4
 
 
+@pytest.mark.slow
+def test_tune_threads_sets_each_trial_units_threads(tmp_path, warm, capsys):
+    _, workspace = warm
+    grid = {
+        "space": {P: {"type": "categorical", "choices": [0.3]}},
+        "sampler": {"kind": "grid"},
+        "seeds_per_trial": 1,
+        "n_trials": 1,
+    }
+    path = write(tmp_path, grid)
+    args = ["tune", str(path), "--workspace", str(workspace.root), "--out", str(tmp_path)]
+    journal = ["--storage", f"journal:{tmp_path / 't.journal'}"]
+    assert main([*args, *journal, "--threads", "1"]) == 0
+    study = resolve_study(path)
+    trial = tune_trial_units(study)
+    assert [workspace.manifest(u)["provenance"]["threads"] for u in trial] == [1]
+    capsys.readouterr()
+    assert main([*args, "--threads", "0"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--threads" in err
+
+
+def tune_trial_units(study):
+    """The training units of a one-value search's trial."""
+    from roughnav.pipeline.tuning import trial_study
+    from roughnav.pipeline.units import expand
+
+    (value,) = study.tune.space[P].values
+    return [u for u in expand(trial_study(study, {P: value}), PIPELINE) if u.stage == "train"]
+
+
 @pytest.mark.parametrize(
     ("tune", "expected"),
     [

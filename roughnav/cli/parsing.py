@@ -15,6 +15,7 @@ __all__ = [
     "parse_int_list",
     "parse_maze_spec",
     "parse_seed_range",
+    "threads_option",
 ]
 
 
@@ -56,3 +57,14 @@ def parse_device(value: str | None, flag: str = "--device") -> str | None:
         return check_device(value)
     except RoughnavError as error:
         raise RoughnavError(f"{flag} {str(error).removeprefix('device ')}") from None
+
+
+def threads_option() -> typer.models.OptionInfo:
+    """The ``--threads`` option of the commands that run units."""
+    return typer.Option(
+        None,
+        "--threads",
+        min=1,
+        help="torch threads per unit (default: the study's execution.threads, else the cores"
+        " this process may use / workers); does not change results' keys.",
+    )

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 import roughnav
-from roughnav.cli.parsing import device_option, parse_device
+from roughnav.cli.parsing import device_option, parse_device, threads_option
 from roughnav.errors import RoughnavError
 
 study_app = typer.Typer(help="Declarative studies of the paper.", no_args_is_help=True)
@@ -130,13 +130,7 @@ def run(
     profile: str | None = typer.Option(None, "--profile", help=PROFILE_HELP),
     executor: str = typer.Option("local", "--executor", help="local | dask."),
     workers: int = typer.Option(1, "--workers", help="Local worker processes."),
-    threads: int | None = typer.Option(
-        None,
-        "--threads",
-        min=1,
-        help="torch threads per unit (default: the study's execution.threads, else the cores"
-        " this process may use / workers); does not change results' keys.",
-    ),
+    threads: int | None = threads_option(),
     address: str | None = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT."),
     force: list[str] | None = typer.Option(
         None, "--force", help="Recompute a stage (and the stages after it); repeatable."

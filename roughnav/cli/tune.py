@@ -8,6 +8,7 @@ from typing import Any
 
 import typer
 
+from roughnav.cli.parsing import threads_option
 from roughnav.errors import RoughnavError
 
 
@@ -32,6 +33,7 @@ def tune(
     ),
     executor: str = typer.Option("local", "--executor", help="local | dask."),
     workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    threads: int | None = threads_option(),
     address: str | None = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT."),
     workspace: Path | None = typer.Option(
         None, "--workspace", help="Caches, the MLflow store, the journal (default ./workspace)."
@@ -44,13 +46,14 @@ def tune(
 ) -> None:
     """Tune a study's component fields with Optuna: multi-seed trials as cached units."""
     from roughnav.cli.display import make_display
-    from roughnav.cli.study import _load, _workspace, sigterm_interrupts
+    from roughnav.cli.study import _load, _workspace, sigterm_interrupts, with_threads
     from roughnav.pipeline.tuning import tune_study
     from roughnav.report.tuning import write_tuning_report
 
     if n_trials is not None and n_trials < 1:
         raise RoughnavError(f"--n-trials {n_trials}: use 1 or more")
     _, study, pipeline = _load(name, profile)
+    study = with_threads(study, threads)
     if study.tune is None:
         raise RoughnavError(f"study {study.name!r} has no 'tune:' section to tune")
     ws = _workspace(workspace)
