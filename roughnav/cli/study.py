@@ -416,12 +416,13 @@ def _plan(
             )
             lines = {**lines, **costs.calibrate(smoke, pipeline, count)}
         calibrations[count] = lines
+    # One plan per thread count (worker counts that share it share the plan).
+    plans = {t: costs.plan_units(study, pipeline, ws, calibrations[t]) for t in calibrations}
     threads_used = threads_at[counts[0]]
-    planned = costs.plan_units(study, pipeline, ws, calibrations[threads_used])
+    planned = plans[threads_used]
     summary = costs.plan_summary(planned, counts[:1])
     for n in counts[1:]:
-        at_n = costs.plan_units(study, pipeline, ws, calibrations[threads_at[n]])
-        summary["wall_seconds"][str(n)] = costs.wall_time(at_n, n)
+        summary["wall_seconds"][str(n)] = costs.wall_time(plans[threads_at[n]], n)
     if as_json:
         rows = [
             {
