@@ -402,3 +402,23 @@ def test_a_bad_tune_section_exits_2_naming_the_key(tmp_path, capsys, tune, expec
     assert main(["tune", str(path), "--workspace", str(tmp_path / "ws")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "tune" in err and expected in err, err
+
+
+def test_the_report_reads_the_search_that_ended_last(tmp_path):
+    """Two processes searched side by side: the one that started later ended first, before
+    the other's last trial; the report reads the one that ended last, which saw every trial."""
+    from roughnav.report.tuning import tracked_tuning
+    from roughnav.tracking import _client, ensure_experiment, tracking_uri
+
+    uri = tracking_uri(tmp_path / "ws")
+    experiment = ensure_experiment(uri, "tiny", tmp_path / "ws")
+    client = _client(uri)
+    for name, start, end, trials in (("first", 1_000, 9_000, 4), ("second", 2_000, 5_000, 3)):
+        run = client.create_run(experiment, start_time=start, tags={"role": "tune"})
+        csv = tmp_path / name / "tiny-tuning.csv"
+        csv.parent.mkdir()
+        csv.write_text("trial\n" + "".join(f"{n}\n" for n in range(trials)))
+        client.log_artifact(run.info.run_id, str(csv), "tuning")
+        client.set_terminated(run.info.run_id, end_time=end)
+    found = tracked_tuning(uri, experiment, tmp_path / "read")
+    assert found is not None and list(found["table"]["trial"]) == [0, 1, 2, 3]

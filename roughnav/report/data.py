@@ -2,7 +2,7 @@
 
 A report is a function of its ``ReportData``: the episodes and missing distances of the
 evaluate units, the units without results, the provenance, the training curves and the
-newest tuning search. ``tracked_data`` reads it from a tracking store; ``write_export``
+tuning search that ended last. ``tracked_data`` reads it from a tracking store; ``write_export``
 writes it as plain files (``export.json``, Parquet tables, the tuning plots) that can be
 committed beside the report; ``read_export`` reads such a folder back, so that the report
 can be regenerated, and judged by today's code, without the workspace that ran it.

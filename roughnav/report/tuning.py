@@ -149,13 +149,14 @@ def write_tuning_report(result: Any, study: Any, out: Path) -> tuple[dict[str, P
 
 
 def tracked_tuning(uri: str, experiment_id: str, folder: Path) -> dict[str, Any] | None:
-    """The newest tuning invocation of an experiment, read back from MLflow: its best params
-    (tags ``best.*``), its trials table and its plots (the ``tuning/`` artifacts), or None."""
+    """The tuning invocation of an experiment that ended last, read back from MLflow: its best
+    params (tags ``best.*``), its trials table and its plots (the ``tuning/`` artifacts), or
+    None. Of several processes searching side by side, the last to end saw every trial."""
     from roughnav.tracking import _client
 
     client = _client(uri)
     runs = client.search_runs(
-        [experiment_id], "tags.role = 'tune'", order_by=["attributes.start_time DESC"]
+        [experiment_id], "tags.role = 'tune'", order_by=["attributes.end_time DESC"]
     )
     runs = [
         r for r in runs if any(a.path == "tuning" for a in client.list_artifacts(r.info.run_id))
