@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import PIPELINE, TUNING, study_copy, write_study
+from helpers import PIPELINE, TUNING, P, study_copy, write_study
 
 from roughnav.pipeline import Workspace, resolve_study
 from roughnav.pipeline.plan import Line, PlannedUnit, Work, samples, scaled, wall_time
@@ -206,3 +206,69 @@ def test_each_worker_count_is_timed_at_the_threads_its_units_would_get(
     assert out["seconds"] == pytest.approx(5.0)  # unit time at the first count's threads
     assert main([*args[:-1], "--workers", "1", "--workers", "2"]) == 0
     assert "at 2 workers (2 thread(s) a unit)" in capsys.readouterr().out
+
+
+def test_a_search_plan_has_each_grid_trials_units_and_shares_the_cvae(tmp_path):
+    from roughnav.pipeline.plan import EARLIER, plan_search, search_summary
+    from roughnav.pipeline.tune_schema import TuneSampler
+    from roughnav.pipeline.tuning import planned_params
+
+    grid = {"space": {P: {"type": "categorical", "choices": [0.0, 0.5, 1.0]}}}
+    doc = study_copy(TUNING, name="searched")
+    doc["study"]["tune"].update({**grid, "sampler": {"kind": "grid"}, "n_trials": 8})
+    study = resolve_study(write_study(tmp_path, doc))
+    assert planned_params(study.tune) == [{P: 0.0}, {P: 0.5}, {P: 1.0}]  # the grid, not 8
+    tpe = study.tune.model_copy(update={"sampler": TuneSampler(kind="tpe"), "n_trials": 2})
+    assert planned_params(tpe) == [{P: 0.0}, {P: 0.5}]  # TPE: the choices in turn
+
+    one_second = Line(fixed=1.0, per=0.0)
+    lines = {k: one_second for k in ("collect", "train-cvae", "train/controller/discrete")}
+    trials = plan_search(study, PIPELINE, Workspace(tmp_path / "ws"), lines)
+    assert [t.params for t in trials] == [{P: 0.0}, {P: 0.5}, {P: 1.0}]
+    stages = [[(u.stage, u.status) for u in t.units] for t in trials]
+    assert (
+        stages[0]
+        == [("collect", "to compute"), ("train-cvae", "to compute")] + [("train", "to compute")] * 2
+    )  # two seeds a trial; no evaluation (the objective is one-step success)
+    assert (
+        stages[1]
+        == stages[2]
+        == [("collect", EARLIER), ("train-cvae", EARLIER)] + [("train", "to compute")] * 2
+    )
+    summary = search_summary(trials, [1, 2])
+    assert summary["n_trials"] == 3 and summary["to_compute"] == 8 and summary["seconds"] == 8
+    # A trial at a time: at 2 workers trial 0 takes data, CVAE, then both seeds (3 s), each
+    # later trial its two seeds side by side (1 s).
+    assert summary["wall_seconds"] == {"1": 8.0, "2": 5.0}
+
+
+def test_study_plan_tune_plans_the_search_and_a_study_without_one_is_an_error(
+    tmp_path, monkeypatch
+):
+    from roughnav.pipeline.plan import save_calibration
+
+    # A calibration of a second a unit, in a cache of its own (nothing is timed here).
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    kinds = ("collect", "train-cvae", "train/controller/discrete")
+    save_calibration(1, {k: Line(fixed=1.0, per=0.0) for k in kinds})
+    doc = study_copy(TUNING, name="searched")
+    doc["study"]["tune"].update({"n_trials": 2})
+    path = write_study(tmp_path, doc)
+    plan = _roughnav("study", "plan", str(path), "--tune", "--json", cwd=tmp_path)
+    assert plan.returncode == 0, plan.stderr
+    assert "calibrating" not in plan.stderr
+    payload = json.loads(plan.stdout)
+    # TPE's draws are unknown before it runs: the range's two quantile midpoints stand in.
+    assert payload["trials"] == [
+        {"trial": 0, "params": {P: 0.25}},
+        {"trial": 1, "params": {P: 0.75}},
+    ]
+    trained = [u for u in payload["units"] if u["stage"] == "train"]
+    assert [u["trial"] for u in trained] == [0, 0, 1, 1]
+    assert payload["to_compute"] == 6 and payload["n_trials"] == 2 and payload["uncalibrated"] == []
+    assert payload["seconds"] == 6.0 and payload["wall_seconds"] == {"1": 6.0}
+    del doc["study"]["tune"]
+    plain = write_study(tmp_path, study_copy(doc, name="plain"))
+    bad = _roughnav("study", "plan", str(plain), "--tune", cwd=tmp_path)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "--tune" in bad.stderr and "no 'tune:' section" in bad.stderr

@@ -373,14 +373,20 @@ def plan(
     seed: list[int] | None = NARROW_SEED,
     device: str | None = device_option(),
     eval_device: str | None = device_option(evaluation=True),
+    search: bool = typer.Option(
+        False,
+        "--tune",
+        help="Plan the study's `roughnav tune` search instead: its trials, one at a time.",
+    ),
 ) -> None:
     """Every unit still to compute with its estimated time on this machine, the total, and
     the wall time at a number of workers; cached units are marked."""
     from roughnav.learned.device import using_device
 
     devices = parse_device(device), parse_device(eval_device, "--eval-device")
+    options = (workers, threads, workspace, recalibrate, as_json, method, seed, search)
     with using_device(*devices):
-        _plan(name, profile, workers, threads, workspace, recalibrate, as_json, method, seed)
+        _plan(name, profile, *options)
 
 
 def _plan(
@@ -393,17 +399,24 @@ def _plan(
     as_json: bool,
     method: list[str] | None,
     seed: list[int] | None,
+    search: bool = False,
 ) -> None:
     from roughnav.pipeline import plan as costs
 
     _, study, pipeline = _load(name, profile)
     study = narrowed(study, method, seed)
+    if search and study.tune is None:
+        raise RoughnavError(f"--tune: study {study.name!r} has no 'tune:' section to plan")
     counts = sorted(set(workers or [1]))
     ws = _workspace(workspace)
     # A run at n workers gives each unit its share of the cores (as `study run` does), so
     # each worker count is timed with the calibration at its own thread count.
     threads_at = {n: threads or costs.default_threads(study, n) for n in counts}
-    needed = costs.needed_kinds(study, pipeline, ws)
+    if search:
+        found = costs.plan_search(study, pipeline, ws, {})
+        needed = {u.work.kind for t in found for u in t.units if u.status == "to compute"}
+    else:
+        needed = costs.needed_kinds(study, pipeline, ws)
     calibrations = {}
     for count in sorted(set(threads_at.values()), reverse=True):
         lines = costs.load_calibration(count)
@@ -417,12 +430,25 @@ def _plan(
             lines = {**lines, **costs.calibrate(smoke, pipeline, count)}
         calibrations[count] = lines
     # One plan per thread count (worker counts that share it share the plan).
-    plans = {t: costs.plan_units(study, pipeline, ws, calibrations[t]) for t in calibrations}
     threads_used = threads_at[counts[0]]
-    planned = plans[threads_used]
-    summary = costs.plan_summary(planned, counts[:1])
-    for n in counts[1:]:
-        summary["wall_seconds"][str(n)] = costs.wall_time(plans[threads_at[n]], n)
+    trials: list[Any] = []
+    if search:
+        searches = {
+            t: costs.plan_search(study, pipeline, ws, calibrations[t]) for t in calibrations
+        }
+        trials = searches[threads_used]
+        planned = [u for t in trials for u in t.units]
+        summary = costs.search_summary(trials, counts[:1])
+        for n in counts[1:]:
+            wall = costs.search_summary(searches[threads_at[n]], [n])["wall_seconds"]
+            summary["wall_seconds"].update(wall)
+    else:
+        plans = {t: costs.plan_units(study, pipeline, ws, calibrations[t]) for t in calibrations}
+        planned = plans[threads_used]
+        summary = costs.plan_summary(planned, counts[:1])
+        for n in counts[1:]:
+            summary["wall_seconds"][str(n)] = costs.wall_time(plans[threads_at[n]], n)
+    trial_of = [i for i, t in enumerate(trials) for _ in t.units]
     if as_json:
         rows = [
             {
@@ -433,26 +459,37 @@ def _plan(
                 "measure": u.work.measure,
                 "status": u.status,
                 "seconds": u.seconds,
+                **({"trial": trial_of[i]} if search else {}),
             }
-            for u in planned
+            for i, u in enumerate(planned)
         ]
         threads_by = {str(n): t for n, t in threads_at.items()}
-        typer.echo(
-            json.dumps(
-                {"units": rows, "threads": threads_used, "threads_at": threads_by, **summary}
-            )
-        )
+        payload = {"units": rows, "threads": threads_used, "threads_at": threads_by, **summary}
+        if search:
+            payload["trials"] = [{"trial": i, "params": t.params} for i, t in enumerate(trials)]
+        typer.echo(json.dumps(payload))
         return
     from roughnav.progress import format_seconds
 
-    table = Table(title=f"{study.name} ({study.profile}): {threads_used} thread(s) a unit")
-    for column in ("unit", "work", "estimate", ""):
+    what = "search" if search else "plan"
+    title = f"{study.name} ({study.profile}) {what}: {threads_used} thread(s) a unit"
+    table = Table(title=title)
+    for column in (("trial",) if search else ()) + ("unit", "work", "estimate", ""):
         table.add_column(column, justify="right" if column == "estimate" else "left")
-    for u in planned:
+    for i, u in enumerate(planned):
         estimate = "?" if u.seconds is None else format_seconds(u.seconds)
         amount = f"{u.work.amount:,.0f} {u.work.measure}"
-        table.add_row(u.name, amount, "" if u.status == "cached" else estimate, u.status)
+        cells = [u.name, amount, "" if u.status != "to compute" else estimate, u.status]
+        if search:
+            first = i == 0 or trial_of[i] != trial_of[i - 1]
+            cells.insert(0, _trial_label(trial_of[i], trials[trial_of[i]].params) if first else "")
+        table.add_row(*cells)
     Console(width=200).print(table)
+    if search:
+        typer.echo(
+            f"the search: {summary['n_trials']} trials, one at a time in a `roughnav tune` "
+            "process (several processes side by side divide its wall time)"
+        )
     walls = ", ".join(
         f"{format_seconds(v)} at {n} worker{'s' if n != '1' else ''}"
         + (
@@ -468,6 +505,12 @@ def _plan(
     )
     if summary["uncalibrated"]:
         typer.echo(f"not calibrated (counted as 0): {', '.join(summary['uncalibrated'])}")
+
+
+def _trial_label(number: int, params: dict[str, Any]) -> str:
+    """'2: relabel_proportion=0.5' (each field without its component)."""
+    values = ", ".join(f"{key.rpartition('.')[2]}={value}" for key, value in params.items())
+    return f"{number}: {values}"
 
 
 @study_app.command("verify")

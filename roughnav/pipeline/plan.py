@@ -310,7 +310,7 @@ class PlannedUnit:
     stage: str
     work: Work
     status: str
-    """'to compute' or 'cached'."""
+    """'to compute', 'cached' or, in a search's plan, 'earlier trial'."""
     seconds: float | None
     """The estimate (None for a kind the calibration lacks; 0 for a cached unit)."""
     inputs: tuple[str, ...]
@@ -320,18 +320,75 @@ def plan_units(
     study: Study, pipeline: Pipeline, workspace: Workspace, lines: dict[str, Line]
 ) -> list[PlannedUnit]:
     """Every unit of a study with its work, whether it is cached and its estimated time."""
-    units = expand(study, pipeline)
+    return _plan_of(expand(study, pipeline), workspace, lines)
+
+
+def _plan_of(
+    units: list[Unit],
+    workspace: Workspace,
+    lines: dict[str, Line],
+    earlier: set[str] | frozenset[str] = frozenset(),
+) -> list[PlannedUnit]:
+    """Units with their work, status and estimate; those keyed in ``earlier`` are planned
+    already (status 'earlier trial', no time of their own)."""
     by_key = {u.key: u for u in units}
     planned = []
     for unit in units:
         job = work(unit, by_key)
-        cached = workspace.check(unit)[0] is not None
-        line = lines.get(job.kind)
-        seconds = 0.0 if cached else (line.seconds(job.amount) if line else None)
-        status = "cached" if cached else "to compute"
+        if unit.key in earlier:
+            status, seconds = EARLIER, 0.0
+        elif workspace.check(unit)[0] is not None:
+            status, seconds = "cached", 0.0
+        else:
+            line = lines.get(job.kind)
+            status, seconds = "to compute", line.seconds(job.amount) if line else None
         inputs = tuple(by_key[k].name for k in unit.inputs)
         planned.append(PlannedUnit(unit.name, unit.stage, job, status, seconds, inputs))
     return planned
+
+
+#: The status of a search's unit that an earlier trial computes (a shared CVAE, a value
+#: visited twice).
+EARLIER = "earlier trial"
+
+
+@dataclass(frozen=True)
+class PlannedTrial:
+    """One trial of a search's plan: its values and the units it runs."""
+
+    params: dict[str, Any]
+    units: list[PlannedUnit]
+
+
+def plan_search(
+    study: Study, pipeline: Pipeline, workspace: Workspace, lines: dict[str, Line]
+) -> list[PlannedTrial]:
+    """The trials a study's ``tune:`` search would run (``planned_params``), each with the
+    units it needs; a unit an earlier trial computes is marked so and costs nothing again."""
+    from roughnav.pipeline.runner import needed_units
+    from roughnav.pipeline.tuning import planned_params, trial_study, trial_targets
+
+    if study.tune is None:
+        raise RoughnavError(f"study {study.name!r} has no 'tune:' section to plan")
+    earlier: set[str] = set()
+    trials = []
+    for params in planned_params(study.tune):
+        units = needed_units(
+            expand(trial_study(study, params), pipeline), trial_targets(study.tune)
+        )
+        trials.append(PlannedTrial(params, _plan_of(units, workspace, lines, earlier)))
+        earlier.update(u.key for u in units)
+    return trials
+
+
+def search_summary(trials: list[PlannedTrial], workers: list[int]) -> dict[str, Any]:
+    """A search's totals (as ``plan_summary``'s, over its distinct units) with its wall time
+    at each worker count: one trial at a time, as a ``roughnav tune`` process runs them."""
+    units = [u for t in trials for u in t.units if u.status != EARLIER]
+    summary = plan_summary(units, [])
+    summary["n_trials"] = len(trials)
+    summary["wall_seconds"] = {str(n): sum(wall_time(t.units, n) for t in trials) for n in workers}
+    return summary
 
 
 def needed_kinds(study: Study, pipeline: Pipeline, workspace: Workspace) -> set[str]:

@@ -273,7 +273,7 @@ def run_study(
         resolve_device(device_setting(evaluation=True))
     units = expand(study, pipeline)
     if targets:
-        units = _needed(units, targets)
+        units = needed_units(units, targets)
     by_key = {u.key: u for u in units}
     if pool is None:
         check_executor(executor, workers)  # before anything is created
@@ -484,7 +484,7 @@ def _end_tracking(tracking: dict[str, Any], summary: RunSummary, outcome: str) -
         summary.untracked["(the invocation)"] = _short(error)
 
 
-def _needed(units: list[Unit], targets: tuple[str, ...]) -> list[Unit]:
+def needed_units(units: list[Unit], targets: tuple[str, ...]) -> list[Unit]:
     """The units of the target stages and every unit they need, in order."""
     by_key = {u.key: u for u in units}
     keep: set[str] = set()

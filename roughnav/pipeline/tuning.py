@@ -128,6 +128,36 @@ def suggest(trial: Any, key: str, param: SearchParam) -> Any:
     return trial.suggest_float(key, param.low, param.high, step=param.step, log=param.log)
 
 
+def trial_targets(tune: Tune) -> tuple[str, ...]:
+    """The stages a trial runs: training for the one-step objective, else evaluation."""
+    return ("train",) if tune.objective.kind == "one_step_success" else ("evaluate",)
+
+
+def planned_params(tune: Tune) -> list[dict[str, Any]]:
+    """The values of the trials a search would run, for its cost before it starts: a grid's
+    points (up to ``n_trials``); for TPE or random search, where the sampler goes is unknown
+    before it runs, so ``n_trials`` points spread evenly over the space stand in for its
+    draws (a range at its n quantile midpoints, categorical choices in turn)."""
+    import itertools
+
+    if tune.sampler.kind == "grid":
+        keys = list(tune.space)
+        grid = itertools.product(*(tune.space[k].values for k in keys))
+        return [dict(zip(keys, point, strict=True)) for point in grid][: tune.n_trials]
+    n = tune.n_trials
+    return [{k: _spread(p, i, n) for k, p in tune.space.items()} for i in range(n)]
+
+
+def _spread(param: SearchParam, i: int, n: int) -> Any:
+    """The i-th of n values spread over a parameter's range (or its choices in turn)."""
+    if param.type == "categorical":
+        return param.values[i % len(param.values)]
+    low, high = float(param.low or 0.0), float(param.high or 0.0)
+    q = (i + 0.5) / n
+    value = low * (high / low) ** q if param.log else low + q * (high - low)
+    return int(round(value)) if param.type == "int" else value
+
+
 def trial_study(study: Study, params: dict[str, Any]) -> Study:
     """The study a trial runs: the tuned method alone, its training changed by ``params``,
     seeds 0..seeds_per_trial-1 and, for a navigation objective, its mazes and distances."""
@@ -431,7 +461,7 @@ def tune_study(
         watch = TrialWatch(trial, workspace, tune, tune.seeds_per_trial, on_event)
         watch.beat(force=True)
         child = _start_trial_run(tracking, trial, params) if tracking else None
-        targets = ("train",) if tune.objective.kind == "one_step_success" else ("evaluate",)
+        targets = trial_targets(tune)
         state, value, values = "FAIL", None, {}
         try:
             summary = run_study(
