@@ -356,8 +356,16 @@ def test_two_tuning_processes_on_one_journal_never_share_a_trial_number(tmp_path
 
 
 @pytest.mark.slow
-def test_tune_threads_sets_each_trial_units_threads(tmp_path, warm, capsys):
+def test_tune_threads_sets_each_trial_units_threads_and_says_its_plan(
+    tmp_path, warm, capsys, monkeypatch
+):
+    from roughnav.pipeline.plan import Line, save_calibration
+
     _, workspace = warm
+    # A calibration of a second a unit at one thread, in a cache of its own.
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    kinds = ("collect", "train-cvae", "train/controller/discrete")
+    save_calibration(1, {k: Line(fixed=1.0, per=0.0) for k in kinds})
     grid = {
         "space": {P: {"type": "categorical", "choices": [0.3]}},
         "sampler": {"kind": "grid"},
@@ -365,13 +373,16 @@ def test_tune_threads_sets_each_trial_units_threads(tmp_path, warm, capsys):
         "n_trials": 1,
     }
     path = write(tmp_path, grid)
-    args = ["tune", str(path), "--workspace", str(workspace.root), "--out", str(tmp_path)]
+    args = ["tune", str(path), "--workspace", str(workspace.root), "--out", str(tmp_path), "-q"]
     journal = ["--storage", f"journal:{tmp_path / 't.journal'}"]
     assert main([*args, *journal, "--threads", "1"]) == 0
     study = resolve_study(path)
     trial = tune_trial_units(study)
     assert [workspace.manifest(u)["provenance"]["threads"] for u in trial] == [1]
-    capsys.readouterr()
+    said = [line for line in capsys.readouterr().err.splitlines() if line.startswith("plan: ")]
+    # The search's one controller to train (data and CVAE cached), a trial at a time.
+    plan = "plan: 1 units to compute, about 1 s of unit time, 1 s at 1 worker(s), "
+    assert said == [plan + "1 trials one at a time"]
     assert main([*args, "--threads", "0"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--threads" in err

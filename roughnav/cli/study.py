@@ -196,17 +196,17 @@ def _run(
     _warn_stranded(name, study, pipeline, ws)
     # Said as the first unit starts: after the workspace and tracking store were found usable
     # (an error before then stays one line).
-    plan_line = _plan_line(study, pipeline, ws, workers)
+    total = plan_line(study, pipeline, ws, workers)
     # Said once a unit that runs torch starts computing: a run whose units are all cached (or
     # whose only computed unit is the report) needs no threads.
     hint = oversubscription_warning(study, workers, ws) if executor == "local" else None
     with make_display(f"{study.name} ({study.profile})", quiet) as display:
 
         def on_event(kind: str, unit: Any, *rest: Any) -> None:
-            nonlocal hint, plan_line
-            if kind == "started" and plan_line:
-                display.message(plan_line)
-                plan_line = None
+            nonlocal hint, total
+            if kind == "started" and total:
+                display.message(total)
+                total = None
             if kind == "started" and hint and unit.stage not in THREADLESS_STAGES:
                 display.message(f"roughnav: warning: {hint}")
                 hint = None
@@ -267,9 +267,10 @@ def _run(
         raise typer.Exit(1)
 
 
-def _plan_line(study: Any, pipeline: Any, ws: Any, workers: int) -> str | None:
-    """The plan's total, where this machine kind has a calibration of every kind of unit
-    still to compute (``roughnav study plan`` makes one); else None."""
+def plan_line(study: Any, pipeline: Any, ws: Any, workers: int, search: bool = False) -> str | None:
+    """The plan's total (of the study's ``tune:`` search with ``search``, a trial at a
+    time), where this machine kind has a calibration of every kind of unit still to compute
+    (``roughnav study plan`` makes one); else None."""
     from roughnav.pipeline import plan as costs
     from roughnav.progress import format_seconds
 
@@ -277,14 +278,17 @@ def _plan_line(study: Any, pipeline: Any, ws: Any, workers: int) -> str | None:
     lines = costs.load_calibration(threads)
     if not lines:
         return None
-    planned = costs.plan_units(study, pipeline, ws, lines)
-    summary = costs.plan_summary(planned, [workers])
+    if search:
+        summary = costs.search_summary(costs.plan_search(study, pipeline, ws, lines), [workers])
+    else:
+        summary = costs.plan_summary(costs.plan_units(study, pipeline, ws, lines), [workers])
     if summary["uncalibrated"] or not summary["to_compute"]:
         return None
     return (
         f"plan: {summary['to_compute']} units to compute, about "
         f"{format_seconds(summary['seconds'])} of unit time, "
         f"{format_seconds(summary['wall_seconds'][str(workers)])} at {workers} worker(s)"
+        + (f", {summary['n_trials']} trials one at a time" if search else "")
     )
 
 

@@ -46,7 +46,7 @@ def tune(
 ) -> None:
     """Tune a study's component fields with Optuna: multi-seed trials as cached units."""
     from roughnav.cli.display import make_display
-    from roughnav.cli.study import _load, _workspace, sigterm_interrupts, with_threads
+    from roughnav.cli.study import _load, _workspace, plan_line, sigterm_interrupts, with_threads
     from roughnav.pipeline.tuning import tune_study
     from roughnav.report.tuning import write_tuning_report
 
@@ -57,10 +57,20 @@ def tune(
     if study.tune is None:
         raise RoughnavError(f"study {study.name!r} has no 'tune:' section to tune")
     ws = _workspace(workspace)
+    # The search's plan, said as its first unit starts (an error before then stays one line).
+    total = plan_line(study, pipeline, ws, workers, search=True)
     with (
         make_display(f"tune {study.name} ({study.profile})", quiet) as display,
         sigterm_interrupts(),
     ):
+
+        def on_event(kind: str, *rest: Any) -> None:
+            nonlocal total
+            if kind == "started" and total:
+                display.message(total)
+                total = None
+            display(kind, *rest)
+
         result = tune_study(
             study,
             pipeline,
@@ -70,7 +80,7 @@ def tune(
             workers,
             address,
             n_trials,
-            on_event=display,
+            on_event=on_event,
             on_trial=lambda row: display.message(trial_line(row)),
         )
     files, verdicts = write_tuning_report(result, study, out or Path("reports") / study.name)
