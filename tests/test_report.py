@@ -522,6 +522,33 @@ def test_every_committed_report_is_what_its_data_gives_today(export, tmp_path):
         )
 
 
+def test_a_study_with_a_tuning_search_judges_relabel_50_on_its_trials(tmp_path):
+    """The study run trains the default proportion only; the search trained all four."""
+    import pandas as pd
+
+    from roughnav.report.build import report_from_export
+    from roughnav.report.data import read_export, write_export
+
+    data = read_export(ROOT / "reports" / "relabel_tuning" / "quick")
+    table = pd.DataFrame(
+        {
+            "trial": [0, 1, 2, 3, 4],
+            "state": ["COMPLETE"] * 4 + ["FAIL"],
+            "controller.relabel_proportion": [0.0, 0.25, 0.5, 1.0, 0.5],
+            "value": [0.5, 0.6, 0.9, 0.7, "-"],
+        }
+    )
+    cases = (([0.5, 0.6, 0.9, 0.7], "reproduced"), ([0.5, 0.95, 0.9, 0.7], "not reproduced"))
+    for values, status in cases:
+        table["value"] = [*values, "-"]
+        data.tuning = {**data.tuning, "table": table}
+        folder = tmp_path / status.replace(" ", "-")
+        write_export(data, folder)
+        result = report_from_export(folder, tmp_path / "out" / folder.name)
+        found = {v.claim: v for v in result["verdicts"]}
+        assert found["relabel-50"].status == status
+
+
 def test_the_reports_index_and_the_front_page_results_are_generated_from_the_exports(tmp_path):
     import shutil
 

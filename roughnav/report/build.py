@@ -159,6 +159,11 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     if len(curves):  # Appendix D: one-step success during training, a line per controller
         curve_png = curves_figure(curves, title or study, out / f"{study}-training.png")
     final = final_success(curves) if len(curves) else None
+    if data.tuning is not None:  # relabel-50 from the search's trials: all four proportions
+        from roughnav.report.tuning import trials_final
+
+        from_trials = trials_final(data.tuning["table"])
+        final = final if from_trials is None else from_trials
     found = verdicts(table, list(claims or []), final) if len(table) else []
     seeds = per_seed(results, missing)
     seeds_verdicts = (

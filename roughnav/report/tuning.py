@@ -88,6 +88,20 @@ def tuning_figures(result: Any, study: Any, out: Path) -> dict[str, Path]:
     return files
 
 
+def trials_final(
+    table: pd.DataFrame, key: str = "controller.relabel_proportion"
+) -> pd.Series | None:
+    """Per relabel proportion, the mean value of a search's completed trials (its trials
+    table, as a report exports it), or None where the search did not tune ``key``."""
+    if not len(table) or key not in table or "state" not in table:
+        return None
+    done = table[table["state"] == "COMPLETE"]
+    if not len(done):
+        return None
+    values = pd.to_numeric(done["value"], errors="coerce")
+    return values.groupby(done[key].astype(float)).mean()
+
+
 def tuning_verdicts(result: Any, study: Any) -> list[Any]:
     """Claim relabel-50 judged from the trials: each proportion's value is the mean final
     one-step success over its trials' seeds (needs the paper's four proportions)."""
