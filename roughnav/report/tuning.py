@@ -110,11 +110,14 @@ def tuning_verdicts(result: Any, study: Any) -> list[Any]:
     key = "controller.relabel_proportion"
     if "relabel-50" not in study.claims or key not in study.tune.space:
         return []
-    complete = [t for t in result.trials if t["state"] == "COMPLETE"]
-    final = pd.Series(
-        [t["value"] for t in complete], index=[float(t["params"][key]) for t in complete]
+    table = pd.DataFrame(
+        [
+            {"state": t["state"], key: t["params"].get(key), "value": t["value"]}
+            for t in result.trials
+        ],
+        columns=["state", key, "value"],
     )
-    return [relabel_50(pd.DataFrame(), final.groupby(level=0).mean() if len(final) else None)]
+    return [relabel_50(pd.DataFrame(), trials_final(table, key))]
 
 
 def write_tuning_report(result: Any, study: Any, out: Path) -> tuple[dict[str, Path], list[Any]]:
