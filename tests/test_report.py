@@ -631,3 +631,45 @@ def test_each_verdict_says_the_seeds_it_rests_on_and_how_many_agree_alone():
     table = verdict_markdown(pooled, support)
     assert "| claim | verdict | rests on |" in table and "2 of 3 alone agree" in table
     assert "rests on" not in verdict_markdown(pooled)
+
+
+def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_they_agree(
+    tmp_path,
+):
+    """The same study and profile computed on two CPU kinds: the index says both verdicts."""
+    from roughnav.cli import main
+    from roughnav.report.data import read_export, write_export
+
+    source = tmp_path / "exports"
+    first = read_export(ROOT / "reports" / "ablation" / "quick")
+    write_export(first, source / "ablation" / "quick" / "data")
+    other = read_export(ROOT / "reports" / "ablation" / "quick")
+    table = {**other.provenance["table"], "CPU": "Other CPU", "precision": "bfloat16"}
+    other.provenance = {**other.provenance, "table": table}
+    results = other.results.copy()
+    write_export(other, source / "ablation" / "quick-other" / "data")
+
+    def index() -> str:
+        out = tmp_path / "out"
+        assert main(["report", "--all", "--from", str(source), "--out", str(out)]) == 0
+        return (out / "README.md").read_text()
+
+    text = index()
+    section = text.split("## Verdicts on each kind of machine")[1]
+    assert "`ablation` (ablation, quick): the same on all 2 kinds" in section
+    assert "on Other CPU, bfloat16 (seeds 0, 1, 2; 2 of 3 alone agree)" in section
+    assert "on Intel(R) Xeon(R) Processor @ 2.60GHz, float32 (seeds 0, 1, 2;" in section
+
+    # On the other CPU the full method fails every far task: the kinds disagree.
+    far = (results.method == "our-dyna-map") & (results.distance >= 10)
+    other.results = results.assign(success=results.success.where(~far, False))
+    write_export(other, source / "ablation" / "quick-other" / "data")
+    section = index().split("## Verdicts on each kind of machine")[1]
+    assert "(ablation, quick): **differs by kind of machine**" in section
+    assert "[not reproduced](ablation/quick-other/ablation-success.md) on Other CPU" in section
+
+    # One kind of machine only: no such section.
+    import shutil
+
+    shutil.rmtree(source / "ablation" / "quick-other")
+    assert "Verdicts on each kind of machine" not in index()

@@ -323,6 +323,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         "table": table,
         "failures": failures,
         "verdicts": found,
+        "support": support,
         "larger_mazes": larger,
         "html": html,
         "provenance": provenance,

@@ -57,7 +57,12 @@ def render_template(name: str, path: Path, context: dict[str, Any]) -> Path:
 
 def render_index(path: Path, reports: list[dict[str, Any]]) -> Path:
     """Write the index of every tracked study's report."""
+    from roughnav.report.index import across_kinds
     from roughnav.storage import atomic_write_text
 
-    html = _environment().get_template("index.html.j2").render(reports=reports)
+    html = (
+        _environment()
+        .get_template("index.html.j2")
+        .render(reports=reports, kinds=across_kinds(reports))
+    )
     return atomic_write_text(path, html)

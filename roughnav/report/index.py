@@ -34,7 +34,11 @@ def index_row(result: dict[str, Any], folder: Path, root: Path) -> dict[str, Any
         else (dates[0] if dates else "-"),
         "link": folder.relative_to(root).as_posix() + "/index.html",
         "markdown": folder.relative_to(root).as_posix() + f"/{result['study']}-success.md",
-        "verdicts": [v.to_dict() for v in result["verdicts"]],
+        "device": table.get("device", "cpu"),
+        "verdicts": [
+            {**v.to_dict(), "rests_on": result.get("support", {}).get(v.claim)}
+            for v in result["verdicts"]
+        ],
         "missing": len(result["failures"]),
     }
 
@@ -70,7 +74,74 @@ def index_markdown(rows: list[dict[str, Any]]) -> str:
             ]
         )
     columns = ["study", "profile", "verdicts", "commit", "CPU", "precision", "threads", "run"]
-    return "\n".join(intro) + "\n" + pipe_table(columns, body)
+    text = "\n".join(intro) + "\n" + pipe_table(columns, body)
+    kinds = across_kinds(rows)
+    if kinds:
+        text += "\n" + across_kinds_markdown(kinds)
+    return text
+
+
+def machine_kind(row: dict[str, Any]) -> str:
+    """The kind of machine a report's runs were computed on: CPU, precision, device."""
+    device = row.get("device", "cpu")
+    return f"{row['cpu']}, {row['precision']}" + ("" if device == "cpu" else f", {device}")
+
+
+def across_kinds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each claim one study and profile judged on more than one kind of machine: the
+    verdict on each kind (and what it rests on), and whether the kinds agree."""
+    groups: dict[tuple[str, str, str], list[tuple[dict[str, Any], dict[str, Any]]]] = {}
+    for row in rows:
+        for verdict in row["verdicts"]:
+            key = (row["study"], row["profile"], verdict["claim"])
+            groups.setdefault(key, []).append((row, verdict))
+    out = []
+    for (study, profile, claim), seen in sorted(groups.items()):
+        if len({machine_kind(row) for row, _ in seen}) < 2:
+            continue
+        statuses = {verdict["status"] for _, verdict in seen}
+        out.append(
+            {
+                "study": study,
+                "profile": profile,
+                "claim": claim,
+                "agree": len(statuses) == 1,
+                "kinds": [
+                    {
+                        "machine": machine_kind(row),
+                        "status": verdict["status"],
+                        "rests_on": verdict.get("rests_on") or "-",
+                        "markdown": row["markdown"],
+                        "link": row["link"],
+                    }
+                    for row, verdict in seen
+                ],
+            }
+        )
+    return out
+
+
+def across_kinds_markdown(kinds: list[dict[str, Any]]) -> str:
+    """The index's section on claims judged on several kinds of machine."""
+    lines = [
+        "## Verdicts on each kind of machine",
+        "",
+        "A claim one study and profile judged on more than one kind of machine (CPU and",
+        "precision): the verdict on each, what it rests on, and whether the kinds agree.",
+        "",
+    ]
+    for item in kinds:
+        held = (
+            f"the same on all {len(item['kinds'])} kinds"
+            if item["agree"]
+            else "**differs by kind of machine**"
+        )
+        lines.append(f"- `{item['claim']}` ({item['study']}, {item['profile']}): {held}")
+        lines += [
+            f"  - [{k['status']}]({k['markdown']}) on {k['machine']} ({k['rests_on']})"
+            for k in item["kinds"]
+        ]
+    return "\n".join(lines) + "\n"
 
 
 def results_markdown(rows: list[dict[str, Any]]) -> str:
@@ -95,7 +166,7 @@ def results_markdown(rows: list[dict[str, Any]]) -> str:
                     _cell(text),
                     _cell(ours or verdict["why"]) or "-",
                     verdict["status"],
-                    f"[{row['study']}]({row['markdown']}) ({row['profile']})",
+                    f"[{row['study']}]({row['markdown']}) ({row['profile']}; {machine_kind(row)})",
                 ]
             )
     if not body:
