@@ -62,9 +62,16 @@ def test_a_study_without_a_smoke_profile_cannot_be_calibrated(tmp_path):
     assert "smoke" in plan.stderr and len(plan.stderr.strip().splitlines()) == 1
 
 
-def test_lines_fall_back_to_the_origin_where_a_fit_would_slope_down():
+def test_lines_err_long_where_a_fit_would_cross_zero_or_slope_down():
     line = Line.through([(100, 2.0), (300, 4.0)])
     assert line.fixed == pytest.approx(1.0) and line.per == pytest.approx(0.01)
+    # Cost a unit rising with the amount (13.9 s, then 44.7 s for 2.5x the work): the fit's
+    # fixed cost is negative; the line keeps the slope, so a 17x larger unit is not planned
+    # short (the line through the origin would say 2.3 ms a unit, not 2.8).
+    steep = Line.through([(7255, 13.9), (18137, 44.7)])
+    assert steep.fixed == 0 and steep.per == pytest.approx(30.8 / 10882)
+    for amount, seconds in steep.points:
+        assert steep.seconds(amount) >= seconds
     flat = Line.through([(700, 3.6), (660, 3.7)])  # noise: more work took less time
     assert flat.fixed == 0 and flat.per == pytest.approx(7.3 / 1360)
     assert Line.through([(5, 2.0)]).seconds(10) == pytest.approx(4.0)

@@ -148,9 +148,12 @@ class Line:
 
     @classmethod
     def through(cls, points: list[tuple[float, float]]) -> Line:
-        """The least-squares line through (amount, seconds) points; where it would slope down
-        or cross zero (the points too close for the fixed cost to show, or noise), the line
-        through the origin instead, which errs long for larger amounts."""
+        """The least-squares line through (amount, seconds) points, erring long where the
+        points cannot give both costs: a line that would cross zero (the cost per amount
+        rising faster than the points' own ratio, as it does where a larger batch encodes
+        more slowly a panorama) keeps its slope and drops the negative fixed cost; one that
+        would slope down (the points too close for the cost per amount to show, or noise)
+        becomes the line through the origin."""
         points = [(float(x), float(y)) for x, y in points]
         xs = [x for x, _ in points]
         ys = [y for _, y in points]
@@ -159,8 +162,8 @@ class Line:
         if spread > 0:
             per = sum((x - mean_x) * (y - mean_y) for x, y in points) / spread
             fixed = mean_y - per * mean_x
-            if per > 0 and fixed >= 0:
-                return cls(fixed, per, tuple(points))
+            if per > 0:
+                return cls(max(fixed, 0.0), per, tuple(points))
         return cls(0.0, sum(ys) / sum(xs) if sum(xs) else 0.0, tuple(points))
 
 
