@@ -657,8 +657,9 @@ def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_t
     text = index()
     section = text.split("## Verdicts on each kind of machine")[1]
     assert "`ablation` (ablation, quick): the same on all 2 kinds" in section
-    assert "on Other CPU, bfloat16 (seeds 0, 1, 2; 2 of 3 alone agree)" in section
-    assert "on Intel(R) Xeon(R) Processor @ 2.60GHz, float32 (seeds 0, 1, 2;" in section
+    assert "on Other CPU, bfloat16 at `c9b7f7c93154` (seeds 0, 1, 2; 2 of 3 alone" in section
+    assert "on Intel(R) Xeon(R) Processor @ 2.60GHz, float32 at `c9b7f7c93154`" in section
+    assert "different commits" not in section
 
     # On the other CPU the full method fails every far task: the kinds disagree.
     far = (results.method == "our-dyna-map") & (results.distance >= 10)
@@ -666,6 +667,12 @@ def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_t
     write_export(other, source / "ablation" / "quick-other" / "data")
     section = index().split("## Verdicts on each kind of machine")[1]
     assert "(ablation, quick): **differs by kind of machine**" in section
+    # Computed at another commit as well: the index says code differs too.
+    table = {**table, "git commit": "1" * 40}
+    other.provenance = {**other.provenance, "table": table}
+    write_export(other, source / "ablation" / "quick-other" / "data")
+    section = index().split("## Verdicts on each kind of machine")[1]
+    assert "(computed at different commits: code as well as machine differ)" in section
     assert "[not reproduced](ablation/quick-other/ablation-success.md) on Other CPU" in section
 
     # One kind of machine only: no such section.

@@ -106,9 +106,12 @@ def across_kinds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "profile": profile,
                 "claim": claim,
                 "agree": len(statuses) == 1,
+                # Records from different commits differ in code as well as in machine.
+                "commits": len({row["commit"] for row, _ in seen}),
                 "kinds": [
                     {
                         "machine": machine_kind(row),
+                        "commit": row["commit"],
                         "status": verdict["status"],
                         "rests_on": verdict.get("rests_on") or "-",
                         "markdown": row["markdown"],
@@ -136,9 +139,12 @@ def across_kinds_markdown(kinds: list[dict[str, Any]]) -> str:
             if item["agree"]
             else "**differs by kind of machine**"
         )
+        if item["commits"] > 1:
+            held += " (computed at different commits: code as well as machine differ)"
         lines.append(f"- `{item['claim']}` ({item['study']}, {item['profile']}): {held}")
         lines += [
-            f"  - [{k['status']}]({k['markdown']}) on {k['machine']} ({k['rests_on']})"
+            f"  - [{k['status']}]({k['markdown']}) on {k['machine']} at `{k['commit']}` "
+            f"({k['rests_on']})"
             for k in item["kinds"]
         ]
     return "\n".join(lines) + "\n"
