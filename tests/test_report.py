@@ -672,7 +672,10 @@ def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_t
     other.provenance = {**other.provenance, "table": table}
     write_export(other, source / "ablation" / "quick-other" / "data")
     section = index().split("## Verdicts on each kind of machine")[1]
-    assert "(computed at different commits: code as well as machine differ)" in section
+    assert (
+        "(ablation, quick): **differs between records** (computed at different commits: "
+        "code as well as machine differ)"
+    ) in section
     assert "[not reproduced](ablation/quick-other/ablation-success.md) on Other CPU" in section
 
     # One kind of machine only: no such section.

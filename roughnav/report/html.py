@@ -57,12 +57,15 @@ def render_template(name: str, path: Path, context: dict[str, Any]) -> Path:
 
 def render_index(path: Path, reports: list[dict[str, Any]]) -> Path:
     """Write the index of every tracked study's report."""
-    from roughnav.report.index import across_kinds
+    from roughnav.report.index import across_kinds, differs
     from roughnav.storage import atomic_write_text
 
     html = (
         _environment()
         .get_template("index.html.j2")
-        .render(reports=reports, kinds=across_kinds(reports))
+        .render(
+            reports=reports,
+            kinds=[{**item, "held": differs(item)} for item in across_kinds(reports)],
+        )
     )
     return atomic_write_text(path, html)

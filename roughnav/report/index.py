@@ -124,6 +124,16 @@ def across_kinds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def differs(item: dict[str, Any]) -> tuple[str, str]:
+    """Whether one claim's records on several kinds of machine agree (a headline), and a
+    note where they were computed at different commits."""
+    n = len(item["kinds"])
+    if item["commits"] > 1:
+        headline = f"the same on all {n} records" if item["agree"] else "differs between records"
+        return headline, "computed at different commits: code as well as machine differ"
+    return (f"the same on all {n} kinds" if item["agree"] else "differs by kind of machine"), ""
+
+
 def across_kinds_markdown(kinds: list[dict[str, Any]]) -> str:
     """The index's section on claims judged on several kinds of machine."""
     lines = [
@@ -134,13 +144,9 @@ def across_kinds_markdown(kinds: list[dict[str, Any]]) -> str:
         "",
     ]
     for item in kinds:
-        held = (
-            f"the same on all {len(item['kinds'])} kinds"
-            if item["agree"]
-            else "**differs by kind of machine**"
-        )
-        if item["commits"] > 1:
-            held += " (computed at different commits: code as well as machine differ)"
+        headline, note = differs(item)
+        held = headline if item["agree"] else f"**{headline}**"
+        held += f" ({note})" if note else ""
         lines.append(f"- `{item['claim']}` ({item['study']}, {item['profile']}): {held}")
         lines += [
             f"  - [{k['status']}]({k['markdown']}) on {k['machine']} at `{k['commit']}` "
