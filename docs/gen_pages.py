@@ -4,6 +4,7 @@ study file, its claims and its committed reports."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import types
 import typing
@@ -193,8 +194,13 @@ def study_page(path: Path, images: list[tuple[Path, str]]) -> str:
         ]
     for export in reports:
         folder = export.parent.parent
-        profile = folder.name
-        lines += [f"### Profile `{profile}`", ""]
+        profile = folder.name  # the record's folder: the profile, or PROFILE-KIND beside it
+        table = json.loads(export.read_text())["provenance"]["table"]
+        machine = f"{table['CPU']}, {table['precision']}"
+        heading = f"Profile `{table['profile']}`"
+        if profile != table["profile"]:
+            heading += f" (record `{profile}`)"
+        lines += [f"### {heading}: {machine}", ""]
         figure = folder / f"{name}-success.png"
         if figure.is_file():
             target = f"studies/img/{name}-{profile}-success.png"
