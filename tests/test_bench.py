@@ -59,3 +59,45 @@ def test_the_training_bench_trains_our_side_as_the_config_does():
     assert info["replay_bytes_per_transition"] == 20
     assert info["encoder_work_ratio"] > 1
     steps(2)  # the real update runs
+
+
+def test_the_compile_bench_compares_rates_and_bits_of_two_runs_of_the_same_steps():
+    from roughnav.bench.compile import _compare
+    from roughnav.bench.train import Stepper
+
+    def make(compiled: bool, drift: float = 0.0) -> Stepper:
+        torch.manual_seed(0)
+        layer = torch.nn.Linear(4, 2)
+        optimiser = torch.optim.SGD(layer.parameters(), lr=0.1)
+        data = torch.randn(16, 4, generator=torch.Generator().manual_seed(1))
+
+        def run(n: int) -> None:
+            for _ in range(n):
+                optimiser.zero_grad()
+                (layer(data) ** 2).mean().backward()
+                if compiled and drift:  # a compiled kernel that rounds differently
+                    layer.weight.grad.add_(drift)
+                optimiser.step()
+
+        return Stepper(run, layer)
+
+    same = _compare(make, rounds=2, steps=3, warmup=2)
+    assert same["compiled_repeats_bits"] and same["compiled_equals_eager_bits"]
+    assert same["eager_per_s"] > 0 and same["compiled_per_s"] > 0 and same["compile_speedup"] > 0
+    assert same["first_compiled_call_s"] >= 0
+    other = _compare(lambda compiled: make(compiled, drift=1e-6), rounds=2, steps=3, warmup=2)
+    assert other["compiled_repeats_bits"] and not other["compiled_equals_eager_bits"]
+
+
+def test_the_compile_bench_compiles_the_encoders_and_trains_the_cvae():
+    from roughnav.bench.bits import state_digest
+    from roughnav.bench.compile import cvae_stepper
+    from roughnav.bench.train import ours_stepper
+    from roughnav.learned.cvae import collect_views
+
+    steps, _ = ours_stepper(5, "quick", "float32", compiled=True)
+    assert isinstance(steps.module.encoder, torch._dynamo.eval_frame.OptimizedModule)
+    cvae = cvae_stepper("cpu", False, collect_views(((5, 0),), 64, seed=0))
+    before = state_digest(cvae.module)
+    cvae(2)
+    assert state_digest(cvae.module) != before  # the step trains

@@ -27,12 +27,26 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
 from roughnav.maze import generate_maze
+
+
+@dataclass
+class Stepper:
+    """Runs n training steps when called; ``module`` is what they train (for its digest)."""
+
+    run: Callable[[int], None]
+    module: torch.nn.Module
+
+    def __call__(self, n: int) -> None:
+        """Run n steps."""
+        self.run(n)
+
 
 BATCH = 128
 RELABEL = 0.5
@@ -65,10 +79,10 @@ def _random_memory(maze: Any, config: Any, rng: np.random.Generator) -> Any:
 
 
 def ours_stepper(
-    size: int, config_name: str, precision: str, device: str = "cpu"
-) -> tuple[Callable, dict]:
-    """Runs n of our updates as ``config_name`` trains them on ``device``; its static
-    figures."""
+    size: int, config_name: str, precision: str, device: str = "cpu", compiled: bool = False
+) -> tuple[Stepper, dict]:
+    """Runs n of our updates as ``config_name`` trains them on ``device`` (``compiled``: the
+    encoders under ``torch.compile``); its static figures."""
     from roughnav.learned.controller import CONTROLLER_CONFIGS, generate_pool, with_changes
     from roughnav.learned.controller.batches import Learner, PanoramaSource, decode_codes
     from roughnav.learned.cvae import CVAE, CVAE_CONFIGS, CVAEGenerator
@@ -90,6 +104,9 @@ def ours_stepper(
     width = pool.shape[1]  # 1: the default CVAE decodes at z = 0 (a deterministic generator)
     source = PanoramaSource([default_cache().get(maze)], [pool], device=device)
     learner = Learner(config, source, precision)
+    if compiled:  # the network's and the target's encoder: an update's main work
+        for network in (learner.network, learner.target):
+            network.encoder = torch.compile(network.encoder)
     copy_every = max(1, config.target_period // config.update_every)
 
     def steps(n: int) -> None:
@@ -98,7 +115,7 @@ def ours_stepper(
                 learner.update(memory.sample(BATCH, rng, RELABEL, width))
                 if config.target_update == "hard" and learner.updates % copy_every == 0:
                     learner.copy_target()
-        _synchronize(device)
+        synchronize(device)
 
     batches = [memory.sample(BATCH, np.random.default_rng(i), RELABEL, width) for i in range(50)]
     relabelled = np.mean([decode_codes(b.goal)[:, 2] >= 0 for b in batches])
@@ -114,7 +131,7 @@ def ours_stepper(
     # next observation and goal for the target.
     ours_work = 3 * distinct + extra + target
     sb3_work = 3 * 2 * BATCH + 2 * BATCH
-    return steps, {
+    return Stepper(steps, learner.network), {
         "replay_bytes_per_transition": float(memory.replay.bytes_per_transition),
         "distinct_panoramas_per_batch": distinct,
         "relabelled_fraction_of_goals": float(relabelled),
@@ -123,7 +140,7 @@ def ours_stepper(
     }
 
 
-def _synchronize(device: str) -> None:
+def synchronize(device: str) -> None:
     """Wait for a GPU's queued work (a timing must not stop while kernels still run)."""
     if device.startswith("cuda"):
         torch.cuda.synchronize(device)
@@ -169,7 +186,7 @@ def sb3_stepper(size: int, precision: str, device: str = "cpu") -> tuple[Callabl
 
     def steps(n: int) -> None:
         model.train(gradient_steps=n, batch_size=BATCH)
-        _synchronize(device)
+        synchronize(device)
 
     return steps, {"sb3_replay_bytes_per_transition": stored / buffer.buffer_size}
 
@@ -255,16 +272,36 @@ def cvae_epoch_seconds(fraction: float, device: str = "cpu") -> dict[str, float]
     }
 
 
+def bench_setup(precision: str, device: str | None) -> tuple[str, str]:
+    """A training bench's two torch threads, and its device and precision resolved."""
+    from roughnav.learned.device import resolve_device
+    from roughnav.learned.precision import resolve_precision
+
+    torch.set_num_threads(2)
+    where = resolve_device(device)
+    return where, resolve_precision(precision, device=where)
+
+
+def machine_fields(device: str, setting: str, chosen: str) -> dict[str, Any]:
+    """What a training bench ran on: the precision asked for and chosen, threads, the
+    device and the CPU."""
+    from roughnav.learned.device import device_info
+    from roughnav.learned.precision import probe_cpu
+
+    return {
+        "precision_setting": setting,
+        "precision": chosen,
+        "threads": torch.get_num_threads(),
+        **device_info(device),
+        **probe_cpu().to_dict(),
+    }
+
+
 def bench_train(
     quick: bool = False, precision: str = "auto", size: int = 13, device: str | None = None
 ) -> dict[str, Any]:
     """All keys of the training benchmark, with the CPU, the device and the precision chosen."""
-    from roughnav.learned.device import device_info, resolve_device
-    from roughnav.learned.precision import probe_cpu, resolve_precision
-
-    torch.set_num_threads(2)
-    where = resolve_device(device)
-    chosen = resolve_precision(precision, device=where)
+    where, chosen = bench_setup(precision, device)
     rounds, updates, warmup = (2, 8, 5) if quick else (5, 16, 50)
     result: dict[str, Any] = compare_updates(size, rounds, updates, warmup, chosen, where)
     result["replay_fraction_of_sb3"] = (
@@ -276,11 +313,7 @@ def bench_train(
         maze_size=size,
         batch_size=BATCH,
         relabel_proportion=RELABEL,
-        precision_setting=precision,
-        precision=chosen,
-        threads=torch.get_num_threads(),
-        **device_info(where),
-        **probe_cpu().to_dict(),
+        **machine_fields(where, precision, chosen),
     )
     result["targets"] = {
         "speedup_vs_sb3": {"target": ">= 3 (stretch 5)", "met": result["speedup_vs_sb3"] >= 3},

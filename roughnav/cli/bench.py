@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -43,26 +44,52 @@ def sim(
     print_result("roughnav bench sim", bench_sim(quick=quick), as_json)
 
 
+def _training_bench(
+    title: str, run: Any, quick: bool, precision: str, size: int, device: str | None, as_json: bool
+) -> None:
+    """Check a training bench's flags, run it and print its result."""
+    from roughnav.learned.precision import check_precision
+    from roughnav.maze import check_size
+
+    check_precision(precision)
+    check_size(size)
+    result = run(quick=quick, precision=precision, size=size, device=parse_device(device))
+    print_result(title, result, as_json)
+
+
+PRECISION_HELP = "auto | float32 | bfloat16 (auto: bf16 only if native)."
+
+
 @bench_app.command("train")
 def train(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     quick: bool = typer.Option(False, "--quick", help="Fewer updates; CVAE epoch extrapolated."),
-    precision: str = typer.Option(
-        "auto", "--precision", help="auto | float32 | bfloat16 (auto: bf16 only if native)."
-    ),
+    precision: str = typer.Option("auto", "--precision", help=PRECISION_HELP),
     size: int = typer.Option(13, "--size", help="Maze size."),
     device: str | None = device_option(),
 ) -> None:
     """Controller updates/s (quick and paper configs) and replay bytes against SB3 DQN + HER,
     both on the device; on a GPU our updates on the CPU too."""
     from roughnav.bench.train import bench_train
-    from roughnav.learned.precision import check_precision
-    from roughnav.maze import check_size
 
-    check_precision(precision)
-    check_size(size)
-    result = bench_train(quick=quick, precision=precision, size=size, device=parse_device(device))
-    print_result("roughnav bench train", result, as_json)
+    _training_bench("roughnav bench train", bench_train, quick, precision, size, device, as_json)
+
+
+@bench_app.command("compile")
+def compile_(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    quick: bool = typer.Option(False, "--quick", help="A few steps a row (a smoke check)."),
+    precision: str = typer.Option("auto", "--precision", help=PRECISION_HELP),
+    size: int = typer.Option(13, "--size", help="Maze size of the controller's batches."),
+    device: str | None = device_option(),
+) -> None:
+    """torch.compile against eager: the controller's update and the CVAE's step, speed-up,
+    compile time and whether compiled runs repeat their bits."""
+    from roughnav.bench.compile import bench_compile
+
+    _training_bench(
+        "roughnav bench compile", bench_compile, quick, precision, size, device, as_json
+    )
 
 
 @bench_app.command("bits")
