@@ -62,7 +62,7 @@ def test_the_training_bench_trains_our_side_as_the_config_does():
 
 
 def test_the_compile_bench_compares_rates_and_bits_of_two_runs_of_the_same_steps():
-    from roughnav.bench.compile import _compare
+    from roughnav.bench.compile import _compare, compare_part
     from roughnav.bench.train import Stepper
 
     def make(compiled: bool, drift: float = 0.0) -> Stepper:
@@ -87,6 +87,18 @@ def test_the_compile_bench_compares_rates_and_bits_of_two_runs_of_the_same_steps
     assert same["first_compiled_call_s"] >= 0
     other = _compare(lambda compiled: make(compiled, drift=1e-6), rounds=2, steps=3, warmup=2)
     assert other["compiled_repeats_bits"] and not other["compiled_equals_eager_bits"]
+
+    def failing(compiled: bool) -> Stepper:  # compiled numbers the loss rejects
+        stepper = make(False)
+        if compiled:
+            stepper.run = lambda n: torch.nn.functional.binary_cross_entropy(
+                torch.tensor([1.5]), torch.tensor([1.0])
+            )
+        return stepper
+
+    assert compare_part(failing, rounds=2, steps=3, warmup=2) == {
+        "compile_error": "RuntimeError: all elements of input should be between 0 and 1"
+    }
 
 
 def test_the_compile_bench_compiles_the_encoders_and_trains_the_cvae():

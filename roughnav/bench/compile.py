@@ -3,11 +3,13 @@
 The controller's update (the ``quick`` config's, as ``roughnav bench train`` times it: batch
 128, relabelling from a generated pool, the chosen precision) with its encoder compiled, in
 the network and in the target, and the CVAE's training step (the ``default`` config: a batch
-of views, the ELBO, Adam; float32) with the whole model compiled. Eager and compiled rows are
-timed in alternating rounds and a speed-up is the median of the per-round ratios; the first
-compiled call, the compilation itself, is timed on its own. Beside the speed, the bits: a
-compiled run repeated from the same seed in the same process (``*_compiled_repeats_bits``),
-and against the eager run of the same updates (``*_compiled_equals_eager_bits``).
+of views, the ELBO with the decoded mean's term, Adam; float32) with the model compiled.
+Eager and compiled rows are timed in alternating rounds and a speed-up is the median of the
+per-round ratios; the first compiled call, the compilation itself, is timed on its own.
+Beside the speed, the bits: a compiled run repeated from the same seed in the same process
+(``*_compiled_repeats_bits``), and against the eager run of the same updates
+(``*_compiled_equals_eager_bits``). A step that fails compiled (a backend error, compiled
+numbers a loss rejects) gives ``*_compile_error`` instead, its last line.
 
 roughnav trains eagerly; this command is how a machine (a CPU kind, a GPU) shows whether
 compiling would pay there.
@@ -21,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from roughnav.bench.train import (
     Stepper,
@@ -42,6 +45,7 @@ def cvae_stepper(device: str, compiled: bool, views: Any) -> Stepper:
     model = CVAE(config.arch).to(device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     forward = torch.compile(model) if compiled else model
+    decode = torch.compile(model.decode) if compiled else model.decode
     rng = np.random.default_rng(0)
     generator = torch.Generator().manual_seed(0)
 
@@ -53,8 +57,13 @@ def cvae_stepper(device: str, compiled: bool, views: Any) -> Stepper:
             c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs)).to(device)
             recon, mu, logvar = forward(x, c, generator=generator)
             rec, kl = elbo_terms(recon, x, mu, logvar)
+            loss = rec + config.beta * kl  # the KL weight past its warm-up
+            if config.mean_weight > 0:  # the decoded mean's own term, as training adds it
+                at_zero = decode(torch.zeros_like(mu), c)
+                mean_term = F.binary_cross_entropy(at_zero, x, reduction="none").flatten(1)
+                loss = loss + config.mean_weight * mean_term.sum(1).mean()
             optimiser.zero_grad(set_to_none=True)
-            (rec + kl).backward()
+            loss.backward()
             optimiser.step()
         synchronize(device)
 
@@ -91,6 +100,15 @@ def _compare(make: Callable[[bool], Stepper], rounds: int, steps: int, warmup: i
     }
 
 
+def compare_part(make: Callable[[bool], Stepper], rounds: int, steps: int, warmup: int) -> dict:
+    """``_compare``'s figures, or ``compile_error`` (its last line) where a step fails."""
+    try:
+        return _compare(make, rounds, steps, warmup)
+    except Exception as error:  # noqa: BLE001 - a step that fails compiled is a result
+        lines = str(error).strip().splitlines() or [""]
+        return {"compile_error": f"{type(error).__name__}: {lines[-1]}"}
+
+
 def bench_compile(
     quick: bool = False, precision: str = "auto", size: int = 13, device: str | None = None
 ) -> dict[str, Any]:
@@ -107,7 +125,7 @@ def bench_compile(
         "cvae": lambda compiled: cvae_stepper(where, compiled, views),
     }
     for part, make in parts.items():
-        for key, value in _compare(make, rounds, steps, warmup).items():
+        for key, value in compare_part(make, rounds, steps, warmup).items():
             result[f"{part}_{key}"] = round(value, 4) if isinstance(value, float) else value
     result.update(
         maze_size=size,
