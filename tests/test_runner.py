@@ -163,7 +163,7 @@ def test_report_all_from_exports_rebuilds_each_and_writes_the_index(finished, tm
     front = readme.read_text()
     assert "old" not in front and front.endswith("after\n")
     assert "| `seen-random` | The random policy has success <= 10% at distance 10. |" in front
-    assert "[tiny](reports/tiny/smoke/tiny-success.md) (smoke) |" in front
+    assert "[tiny](reports/tiny/smoke/tiny-success.md) (smoke; " in front  # and its machine
     # Bad input: one line, exit 2, nothing written.
     capsys.readouterr()
     assert main(["report", "--all", "--from", str(tmp_path / "none")]) == 2
