@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from roughnav.bench.train import (
     Stepper,
@@ -37,13 +36,14 @@ from roughnav.bench.train import (
 def cvae_stepper(device: str, compiled: bool, views: Any) -> Stepper:
     """Runs n of the ``default`` CVAE's training steps on random batches of ``views``."""
     from roughnav.learned.cvae import CVAE, CVAE_CONFIGS
-    from roughnav.learned.cvae.model import condition_vector, elbo_terms
+    from roughnav.learned.cvae.model import condition_vector
+    from roughnav.learned.cvae.train import cvae_optimiser, cvae_step
     from roughnav.learned.encoder import views_to_tensor
 
     config = CVAE_CONFIGS["default"]
     torch.manual_seed(0)
     model = CVAE(config.arch).to(device)
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    optimiser = cvae_optimiser(model, config)
     forward = torch.compile(model) if compiled else model
     decode = torch.compile(model.decode) if compiled else model.decode
     rng = np.random.default_rng(0)
@@ -55,16 +55,8 @@ def cvae_stepper(device: str, compiled: bool, views: Any) -> Stepper:
             batch, patches, dirs = views.batch(idx, config.patch_noise, rng)
             x = views_to_tensor(batch, device)
             c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs)).to(device)
-            recon, mu, logvar = forward(x, c, generator=generator)
-            rec, kl = elbo_terms(recon, x, mu, logvar)
-            loss = rec + config.beta * kl  # the KL weight past its warm-up
-            if config.mean_weight > 0:  # the decoded mean's own term, as training adds it
-                at_zero = decode(torch.zeros_like(mu), c)
-                mean_term = F.binary_cross_entropy(at_zero, x, reduction="none").flatten(1)
-                loss = loss + config.mean_weight * mean_term.sum(1).mean()
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
+            # The KL weight past its warm-up.
+            cvae_step(forward, decode, optimiser, config, x, c, config.beta, generator)
         synchronize(device)
 
     return Stepper(run, model)

@@ -55,9 +55,9 @@ def render_template(name: str, path: Path, context: dict[str, Any]) -> Path:
     return atomic_write_text(path, _environment().get_template(name).render(**context))
 
 
-def render_index(path: Path, reports: list[dict[str, Any]]) -> Path:
-    """Write the index of every tracked study's report."""
-    from roughnav.report.index import across_kinds, differs
+def render_index(path: Path, reports: list[dict[str, Any]], kinds: list[dict[str, Any]]) -> Path:
+    """Write the index of every tracked study's report, with its claims judged on each kind."""
+    from roughnav.report.index import differs
     from roughnav.storage import atomic_write_text
 
     html = (
@@ -65,7 +65,7 @@ def render_index(path: Path, reports: list[dict[str, Any]]) -> Path:
         .get_template("index.html.j2")
         .render(
             reports=reports,
-            kinds=[{**item, "held": differs(item)} for item in across_kinds(reports)],
+            kinds=[{**item, "held": differs(item)} for item in kinds],
         )
     )
     return atomic_write_text(path, html)

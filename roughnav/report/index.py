@@ -43,8 +43,11 @@ def index_row(result: dict[str, Any], folder: Path, root: Path) -> dict[str, Any
     }
 
 
-def index_markdown(rows: list[dict[str, Any]]) -> str:
-    """The reports folder's README: a row per report with its verdicts and provenance."""
+def index_markdown(rows: list[dict[str, Any]], kinds: list[dict[str, Any]] | None = None) -> str:
+    """The reports folder's README: a row per report with its verdicts and provenance.
+
+    ``kinds`` is ``across_kinds(rows)`` where the caller has it already.
+    """
     intro = [
         "# Reports",
         "",
@@ -75,7 +78,7 @@ def index_markdown(rows: list[dict[str, Any]]) -> str:
         )
     columns = ["study", "profile", "verdicts", "commit", "CPU", "precision", "threads", "run"]
     text = "\n".join(intro) + "\n" + pipe_table(columns, body)
-    kinds = across_kinds(rows)
+    kinds = across_kinds(rows) if kinds is None else kinds
     if kinds:
         text += "\n" + across_kinds_markdown(kinds)
     return text
@@ -205,9 +208,10 @@ def write_index(root: Path, rows: list[dict[str, Any]]) -> list[Path]:
     from roughnav.report.html import render_index
 
     rows = sorted(rows, key=lambda r: (r["study"], r["profile"]))
+    kinds = across_kinds(rows)
     return [
-        atomic_write_text(root / "README.md", index_markdown(rows)),
-        render_index(root / "index.html", rows),
+        atomic_write_text(root / "README.md", index_markdown(rows, kinds)),
+        render_index(root / "index.html", rows, kinds),
     ]
 
 

@@ -288,6 +288,39 @@ def train_cvae(
     return result
 
 
+def cvae_optimiser(model: CVAE, config: CVAEConfig) -> torch.optim.Adam:
+    """The CVAE's optimiser: Adam at the config's learning rate and weight decay."""
+    return torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+
+
+def cvae_step(
+    forward: Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
+    decode: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    optimiser: torch.optim.Optimizer,
+    config: CVAEConfig,
+    x: torch.Tensor,
+    c: torch.Tensor,
+    kl_weight: float,
+    generator: torch.Generator,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One training step on a batch: the ELBO (with the decoded mean's term), backward, Adam.
+
+    ``forward`` and ``decode`` are the model and its decoder, or compiled forms of them (as
+    ``roughnav bench compile`` times them); returns the batch's reconstruction and KL terms.
+    """
+    recon, mu, logvar = forward(x, c, generator=generator)
+    rec, kl = elbo_terms(recon, x, mu, logvar)
+    loss = rec + kl_weight * kl
+    if config.mean_weight > 0:  # the decoder's output at z = 0 trained to the view itself
+        at_zero = decode(torch.zeros_like(mu), c)
+        mean_term = F.binary_cross_entropy(at_zero, x, reduction="none").flatten(1)
+        loss = loss + config.mean_weight * mean_term.sum(1).mean()
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    optimiser.step()
+    return rec, kl
+
+
 def _train_cvae(
     dataset: ViewDataset,
     config: CVAEConfig,
@@ -300,7 +333,7 @@ def _train_cvae(
     rng = np.random.default_rng(config.seed)
     sample_gen = torch.Generator().manual_seed(config.seed)
     model = CVAE(config.arch).to(device)  # initialised on the CPU: the same first weights
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    optimiser = cvae_optimiser(model, config)
     history: list[dict[str, float]] = []
     updates = 0
     per_epoch = int(np.ceil(len(dataset) / config.batch_size))
@@ -340,16 +373,8 @@ def _train_cvae(
             views, patches, dirs = dataset.batch(idx, config.patch_noise, rng)
             x = views_to_tensor(views, device)
             c = condition_vector(torch.as_tensor(patches), torch.as_tensor(dirs)).to(device)
-            recon, mu, logvar = model(x, c, generator=sample_gen)
-            rec, kl = elbo_terms(recon, x, mu, logvar)
-            loss = rec + config.kl_weight(epoch, b / per_epoch) * kl
-            if config.mean_weight > 0:
-                at_zero = model.decode(torch.zeros_like(mu), c)
-                mean_term = F.binary_cross_entropy(at_zero, x, reduction="none").flatten(1)
-                loss = loss + config.mean_weight * mean_term.sum(1).mean()
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
+            kl_weight = config.kl_weight(epoch, b / per_epoch)
+            rec, kl = cvae_step(model, model.decode, optimiser, config, x, c, kl_weight, sample_gen)
             sums["rec"] += float(rec.detach())
             sums["kl"] += float(kl.detach())
             batches += 1
