@@ -433,3 +433,55 @@ def test_the_report_reads_the_search_that_ended_last(tmp_path):
         client.set_terminated(run.info.run_id, end_time=end)
     found = tracked_tuning(uri, experiment, tmp_path / "read")
     assert found is not None and list(found["table"]["trial"]) == [0, 1, 2, 3]
+
+
+def test_the_slice_plot_legends_the_trials_and_seeds_and_not_optunas_empty_series(
+    tmp_path, monkeypatch
+):
+    """Optuna's slice plot carries an empty "Infeasible Trial" series (for constrained
+    searches); the report's legend names the trials' means and the seeds' values only."""
+    from types import SimpleNamespace
+
+    from roughnav.pipeline.tune_schema import SearchParam
+    from roughnav.report import tuning
+
+    key = "controller.relabel_proportion"
+    search = optuna.create_study(direction="maximize")
+    trials = []
+    for number, (p, seeds) in enumerate(((0.0, [0.8, 0.9]), (0.5, [0.95, 1.0]))):
+        value = sum(seeds) / len(seeds)
+        search.add_trial(
+            optuna.trial.create_trial(
+                params={key: p},
+                distributions={key: optuna.distributions.CategoricalDistribution([0.0, 0.5])},
+                value=value,
+            )
+        )
+        trials.append(
+            {
+                "number": number,
+                "state": "COMPLETE",
+                "params": {key: p},
+                "value": value,
+                "seed_values": dict(enumerate(seeds)),
+                "intermediate": {},
+            }
+        )
+    space = {key: SearchParam(type="categorical", choices=[0.0, 0.5])}
+    study = SimpleNamespace(name="tiny", tune=SimpleNamespace(space=space))
+    legends = {}
+
+    def keep(figure, path):
+        legends[path.name] = [
+            t.get_text() for ax in figure.axes if ax.get_legend() for t in ax.get_legend().texts
+        ]
+        return path
+
+    monkeypatch.setattr(tuning, "save_figure", keep)
+    result = SimpleNamespace(optuna_study=search, trials=trials)
+    files = tuning.tuning_figures(result, study, tmp_path)
+    assert files[f"slice {key}"].name == "tiny-tuning-controller-relabel_proportion.png"
+    assert legends["tiny-tuning-controller-relabel_proportion.png"] == [
+        "a trial's value (mean over its seeds)",
+        "a seed's value",
+    ]

@@ -75,8 +75,12 @@ def tuning_figures(result: Any, study: Any, out: Path) -> dict[str, Path]:
                 for v in (t.get("seed_values") or {}).values():
                     xs.append(x)
                     ys.append(float(v))
-            axis.scatter(xs, ys, s=14, c="grey", marker="x", label="per-seed value", zorder=1)
-            axis.legend(loc="lower right", fontsize=8)
+            seeds = axis.scatter(xs, ys, s=14, c="grey", marker="x", label="a seed's value")
+            seeds.set_zorder(1)
+            trials = [c for c in axis.collections if c.get_label() != "Infeasible Trial"][0]
+            trials.set_label("a trial's value (mean over its seeds)")
+            # Optuna's empty "Infeasible Trial" series (a search with constraints) is left out.
+            axis.legend(handles=[trials, seeds], loc="lower right", fontsize=8)
             slug = key.replace(".", "-")
             files[f"slice {key}"] = save_figure(_figure(ax), out / f"{name}-tuning-{slug}.png")
         if any(t["intermediate"] for t in result.trials):
