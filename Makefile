@@ -52,7 +52,7 @@ browser:
 
 test: lint docs browser
 	ROUGHNAV_REQUIRE_BROWSER=$$(command -v apt-get >/dev/null 2>&1 && echo 1 || echo 0) \
-	  $(VENV)/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
+	  $(VENV)/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal --durations 15
 
 clean:
 	rm -rf $(VENV) demo site .pytest_cache .ruff_cache
