@@ -428,6 +428,37 @@ def test_imprecise_map_gets_figure_5_per_flip_proportion_and_the_appendix_e_scen
     assert [a.title.endswith(note) for a in labelled] == [True, True]
 
 
+def test_the_multi_maze_rule_judges_17x17_far_and_near_where_the_study_ran_it():
+    """13x13 five mazes 20 points up; 17x17 as the paper says (little change near, +30 far)
+    is reproduced; no gain far, or a large change near, is not."""
+    from roughnav.report.verdicts import verdicts
+
+    def table(one_far, five_far, one_near, five_near):
+        rows = [_r("our-oracle", 13, 5, 0.5, group="one-13")]
+        rows += [_r("our-oracle", 13, 5, 0.7, group="five-13")]
+        for group, near, far in (("one-17", one_near, one_far), ("five-17", five_near, five_far)):
+            rows += [_r("our-oracle", 17, d, near, group=group) for d in (1, 5, 10)]
+            rows += [_r("our-oracle", 17, d, 0.5, group=group) for d in (15, 20, 25)]
+            rows += [_r("our-oracle", 17, d, far, group=group) for d in (30, 35)]
+        return _rows(*rows)
+
+    (paper,) = verdicts(table(0.2, 0.5, 0.9, 0.92), ["multi-maze"])
+    assert paper.status == "reproduced"
+    assert paper.numbers["five mazes 17x17 d>=30"] == 50.0
+    assert paper.numbers["one maze 17x17 d<=10"] == 90.0
+    (no_gain,) = verdicts(table(0.2, 0.3, 0.9, 0.92), ["multi-maze"])
+    (near_moved,) = verdicts(table(0.2, 0.5, 0.6, 0.9), ["multi-maze"])
+    assert no_gain.status == near_moved.status == "not reproduced"
+    (thirteen_only,) = verdicts(
+        _rows(*table(0.2, 0.3, 0.6, 0.9).query("maze_size == 13").to_dict("records")),
+        ["multi-maze"],
+    )
+    assert (
+        thirteen_only.status == "reproduced"
+        and "five mazes 17x17 d>=30" not in thirteen_only.numbers
+    )
+
+
 def test_multi_maze_sets_five_training_mazes_against_one(tmp_path):
     from roughnav.report.artefacts import paper_artefacts
 

@@ -275,14 +275,32 @@ def continuous_her(table: pd.DataFrame) -> Verdict:
 
 def multi_maze(table: pd.DataFrame) -> Verdict:
     """At 13x13 the controller trained on five mazes is at least 10 points better on average
-    than the one trained on one maze (groups named one-13 and five-13)."""
+    than the one trained on one maze (groups one-13 and five-13; the paper: about 20). Where
+    the study ran 17x17 (groups one-17 and five-17), five mazes are also at least 15 points
+    better on average at distances >= 30 (the paper: about 30) and within 10 points of one
+    maze at distances <= 10 (the paper: little change at short distance)."""
     rule = multi_maze.__doc__ or ""
     if "group" not in table or not {"one-13", "five-13"} <= set(table.group):
         return _untestable("multi-maze", rule, "needs the groups one-13 and five-13")
     one = _rates(table, "our-oracle", group="one-13").mean()
     five = _rates(table, "our-oracle", group="five-13").mean()
     numbers = {"one maze 13x13": _pct(one), "five mazes 13x13": _pct(five)}
-    return _verdict("multi-maze", _at_least(five, one + 0.10), rule, numbers)
+    ok = _at_least(five, one + 0.10)
+    if {"one-17", "five-17"} <= set(table.group):
+        one17 = _rates(table, "our-oracle", group="one-17")
+        five17 = _rates(table, "our-oracle", group="five-17")
+        far = [d for d in one17.index if d >= 30 and d in five17.index]
+        near = [d for d in one17.index if d <= 10 and d in five17.index]
+        if far:
+            numbers["one maze 17x17 d>=30"] = _pct(one17[far].mean())
+            numbers["five mazes 17x17 d>=30"] = _pct(five17[far].mean())
+            ok &= _at_least(five17[far].mean(), one17[far].mean() + 0.15)
+        if near:
+            gap = abs(five17[near].mean() - one17[near].mean())
+            numbers["one maze 17x17 d<=10"] = _pct(one17[near].mean())
+            numbers["five mazes 17x17 d<=10"] = _pct(five17[near].mean())
+            ok &= _at_most(gap, 0.10)
+    return _verdict("multi-maze", ok, rule, numbers)
 
 
 def larger_mazes(table: pd.DataFrame) -> Verdict:
