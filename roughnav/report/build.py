@@ -29,6 +29,7 @@ from roughnav.report.tables import (
     seed_verdicts,
     success_figure,
     summarise,
+    summary_keys,
 )
 from roughnav.storage import atomic_write_text
 
@@ -116,6 +117,7 @@ def report_from_export(folder: str | Path, out_dir: str | Path | None = None) ->
 def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     """Write a study's report (figures, CSV, Markdown, HTML) from its ``ReportData``."""
     from roughnav.evaluation import write_table
+    from roughnav.report.stability import verdict_stability
     from roughnav.report.verdicts import seed_support, verdict_markdown, verdicts
 
     study, profile, uri, parent = data.study, data.profile, data.tracking, data.parent_run_id
@@ -175,14 +177,21 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         else []
     )
     support = seed_support(found, trained_seeds, seeds_verdicts)
+    stability = (
+        verdict_stability(results, missing, found, summary_keys(results)) if len(results) else {}
+    )
+    for claim, held in stability.items():
+        support[claim] = "; ".join([*filter(None, [support.get(claim)]), held.phrase()])
     if found:
         ptable = provenance["table"]
         text += "\n## Claims\n\n" + verdict_markdown(found, support or None)
         text += (
             f"\nJudged on runs computed on: CPU {ptable['CPU']}, precision "
             f'{ptable["precision"]}, device {ptable.get("device", "cpu")}. "Rests on" names '
-            "the training seeds pooled and how many of them, judged alone, give the same "
-            "verdict.\n"
+            "the training seeds pooled, how many of them, judged alone, give the same "
+            "verdict, and in how many redraws of the seeds, mazes and tasks (drawn with "
+            "replacement, shared by every method) the verdict holds: near 100% the data "
+            "settle it, near 50% another draw would likely overturn it.\n"
         )
     short = None
     if "unseen-short" in (claims or []) and len(results) and (results.distance <= 3).any():
@@ -252,7 +261,14 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     md = atomic_write_text(out / f"{study}-success.md", text)
     judged = {
         "study": study,
-        "verdicts": [{**v.to_dict(), "rests_on": support.get(v.claim)} for v in found],
+        "verdicts": [
+            {
+                **v.to_dict(),
+                "rests_on": support.get(v.claim),
+                **({"stability": stability[v.claim].to_dict()} if v.claim in stability else {}),
+            }
+            for v in found
+        ],
         "seeds": {
             str(seed): [v.to_dict() for v in on_seed]
             for seed, on_seed in (seeds_verdicts or {}).items()

@@ -30,9 +30,14 @@ def _label(row: pd.Series, varying: list[str]) -> str:
     return ", ".join(parts)
 
 
+def summary_keys(results: pd.DataFrame) -> tuple[str, ...]:
+    """The columns a summary row is per (besides the distance): the series and maze size."""
+    return tuple(c for c in SERIES if c in results.columns) + ("maze_size",)
+
+
 def summarise(results: pd.DataFrame, missing: pd.DataFrame) -> pd.DataFrame:
     """Success per (series, maze size, distance): mean, 95% interval, basis, episodes."""
-    by = tuple(c for c in SERIES if c in results.columns) + ("maze_size",)
+    by = summary_keys(results)
     table = success_by_distance(results, missing if len(missing) else None, by=by)
     # 95% bootstrap intervals over seeds, else mazes, else tasks (roughnav.report.intervals).
     table = table.merge(success_intervals(results, by), on=[*by, "distance"], how="left")
