@@ -71,20 +71,13 @@ class Redraws:
         self.seed_values = np.sort(r.train_seed[self.varied].unique())
         self.seed = np.searchsorted(self.seed_values, r.train_seed.to_numpy())
         self.cell_seed = pd.factorize(pd.Series(list(zip(self.cell, r.train_seed, strict=True))))[0]
-        first = pd.DataFrame({"cs": self.cell_seed, "cell": self.cell}).drop_duplicates("cs")
-        self.cs_cell = first.sort_values("cs").cell.to_numpy()
-        self.cs_varied = (
-            pd.DataFrame({"cs": self.cell_seed, "v": self.varied})
-            .drop_duplicates("cs")
-            .sort_values("cs")
-            .v.to_numpy()
+        # Per (cell, seed): its cell, whether its seed is redrawn, and which seed it is.
+        per = pd.DataFrame(
+            {"cs": self.cell_seed, "cell": self.cell, "v": self.varied, "s": self.seed}
         )
-        self.cs_seed = (
-            pd.DataFrame({"cs": self.cell_seed, "s": self.seed})
-            .drop_duplicates("cs")
-            .sort_values("cs")
-            .s.to_numpy()
-        )
+        per = per.drop_duplicates("cs").sort_values("cs")
+        self.cs_cell, self.cs_varied = per.cell.to_numpy(), per.v.to_numpy()
+        self.cs_seed = per.s.to_numpy()
         # Mazes: one draw per maze size and set of mazes, shared by the groups that have it.
         by_group = [c for c in ("maze_size", "group") if c in r]
         sets = r.groupby(by_group, sort=True).maze.transform(lambda m: "|".join(sorted(set(m))))
