@@ -83,3 +83,36 @@ def test_not_testable_verdicts_and_the_relabel_claim_are_not_redrawn():
     results = _episodes({"our-oracle": [0.5] * 3})
     found, held = _stability(results, ["ablation"])
     assert found[0].status == "not testable here" and held == {}
+
+
+def test_the_relabel_claim_is_redrawn_over_each_proportions_seeds():
+    from roughnav.report.stability import relabel_stability
+    from roughnav.report.tuning import trials_seed_values
+    from roughnav.report.verdicts import relabel_50
+
+    table = pd.DataFrame(
+        {
+            "state": ["COMPLETE"] * 4 + ["FAIL"],
+            "controller.relabel_proportion": [0.0, 0.25, 0.5, 1.0, 0.5],
+            "per-seed values": [
+                "0.800, 0.820, 0.780",
+                "0.940, 1.000, 0.960",
+                "1.000, 0.940, 0.960",
+                "0.900, 0.920, 0.880",
+                "-",
+            ],
+        }
+    )
+    values = trials_seed_values(table)
+    assert values == {0.0: [0.8, 0.82, 0.78], 0.25: [0.94, 1.0, 0.96], 0.5: [1.0, 0.94, 0.96],
+                      1.0: [0.9, 0.92, 0.88]}  # fmt: skip
+
+    def held(values):
+        final = pd.Series({p: float(np.mean(v)) for p, v in values.items()})
+        return relabel_stability(values, relabel_50(pd.DataFrame(), final))
+
+    tie = held(values)  # 0.25 and 0.5 both 96.7: a redraw tips it either way
+    assert tie.over == ("seeds",) and 0.2 < tie.share < 0.8
+    clear = held({**values, 0.5: [1.0, 1.0, 1.0]})  # no redraw of the others beats it
+    assert clear.share == 1.0
+    assert held({p: v[:1] for p, v in values.items()}) is None  # one seed a proportion

@@ -180,6 +180,17 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     stability = (
         verdict_stability(results, missing, found, summary_keys(results)) if len(results) else {}
     )
+    relabel = next((v for v in found if v.claim == "relabel-50"), None)
+    if relabel is not None:  # the controllers' last one-step success, per proportion
+        from roughnav.report.curves import final_values
+        from roughnav.report.stability import relabel_stability
+        from roughnav.report.tuning import trials_seed_values
+
+        values = trials_seed_values(data.tuning["table"]) if data.tuning is not None else None
+        values = values or (final_values(curves) if len(curves) else {})
+        held = relabel_stability(values, relabel)
+        if held is not None:
+            stability[relabel.claim] = held
     for claim, held in stability.items():
         support[claim] = "; ".join([*filter(None, [support.get(claim)]), held.phrase()])
     if found:

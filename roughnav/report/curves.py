@@ -50,13 +50,23 @@ def training_curves(uri: str, parent_run_id: str, experiment_id: str) -> pd.Data
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
+def _last(curves: pd.DataFrame) -> pd.DataFrame:
+    generated = curves[curves.metric == METRICS[0]]
+    return generated.sort_values("step").groupby("unit").tail(1)
+
+
 def final_success(curves: pd.DataFrame) -> pd.Series:
     """Per relabel proportion: the last one-step success with generated goals (mean of units)."""
-    generated = curves[curves.metric == METRICS[0]]
-    if generated.empty:
+    last = _last(curves)
+    if last.empty:
         return pd.Series(dtype=float)
-    last = generated.sort_values("step").groupby("unit").tail(1)
     return last.groupby("p")["value"].mean()
+
+
+def final_values(curves: pd.DataFrame) -> dict[float, list[float]]:
+    """Per relabel proportion: each unit's last one-step success with generated goals."""
+    last = _last(curves)
+    return {float(p): list(rows["value"].astype(float)) for p, rows in last.groupby("p")}
 
 
 def curves_figure(curves: pd.DataFrame, title: str, path: Path) -> Path:

@@ -17,7 +17,8 @@ rate pools its mazes and tasks; a cell's mean is over seeds), computed as weight
 episodes rather than as copies of them, and every rule is judged on it. "holds in 64% of 200
 redraws" means 128 gave the pooled verdict: near 100% the data settle the verdict; near 50%
 (or below) another draw of seeds or tasks would likely overturn it. The relabel claim reads
-the training curves, not episodes, and is not redrawn.
+the controllers' last one-step success, not episodes: its redraws draw each proportion's
+seeds (units, or a search's per-seed values) again (``relabel_stability``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from roughnav.evaluation import success_by_distance
 
 #: Redraws a report makes per study (a share's standard error is at most 3.5 points).
 REDRAWS = 200
-#: The claims judged on something other than episodes (the training curves).
+#: The claims judged on something other than episodes (the training curves): redrawn by
+#: ``relabel_stability``.
 NOT_REDRAWN = ("relabel-50",)
 
 
@@ -179,3 +181,26 @@ def verdict_stability(
             agree[pooled.claim] += again.status == pooled.status
     over = index.levels()
     return {c: Stability(agree[c] / redraws, redraws, over) for c in claims}
+
+
+def relabel_stability(
+    values: dict[float, list[float]], pooled: Any, redraws: int = REDRAWS, seed: int = 0
+) -> Stability | None:
+    """The relabel claim's share of redraws of each proportion's seeds (the last one-step
+    success of each of its controllers) that give ``pooled``, the claim's pooled verdict;
+    None where no proportion has two seeds to draw from or the verdict is not testable."""
+    from roughnav.report.verdicts import NOT_TESTABLE, relabel_50
+
+    if pooled.status == NOT_TESTABLE or all(len(v) < 2 for v in values.values()):
+        return None
+    rng = np.random.default_rng(seed)
+    arrays = {p: np.asarray(v, dtype=float) for p, v in sorted(values.items())}
+    agree = 0
+    for _ in range(redraws):
+        final = pd.Series({p: float(_redrawn(v, rng).mean()) for p, v in arrays.items()})
+        agree += relabel_50(pd.DataFrame(), final).status == pooled.status
+    return Stability(agree / redraws, redraws, ("seeds",))
+
+
+def _redrawn(values: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    return values if len(values) < 2 else rng.choice(values, len(values))

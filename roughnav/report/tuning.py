@@ -106,6 +106,20 @@ def trials_final(
     return values.groupby(done[key].astype(float)).mean()
 
 
+def trials_seed_values(
+    table: pd.DataFrame, key: str = "controller.relabel_proportion"
+) -> dict[float, list[float]] | None:
+    """Per relabel proportion, every seed's value in the search's completed trials (its
+    trials table's ``per-seed values``), or None where the search did not tune ``key``."""
+    if not len(table) or key not in table or "per-seed values" not in table:
+        return None
+    done = table[table["state"] == "COMPLETE"]
+    out: dict[float, list[float]] = {}
+    for p, text in zip(done[key].astype(float), done["per-seed values"].astype(str), strict=True):
+        out.setdefault(float(p), []).extend(float(v) for v in text.split(",") if v.strip() != "-")
+    return out or None
+
+
 def tuning_verdicts(result: Any, study: Any) -> list[Any]:
     """Claim relabel-50 judged from the trials: each proportion's value is the mean final
     one-step success over its trials' seeds (needs the paper's four proportions)."""
