@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import PIPELINE, TUNING, P, study_copy, write_study
+from helpers import PIPELINE, TINY, TUNING, P, study_copy, write_study
 
 from roughnav.pipeline import Workspace, resolve_study
 from roughnav.pipeline.plan import Line, PlannedUnit, Work, samples, scaled, wall_time
@@ -139,6 +139,43 @@ def test_controller_work_counts_the_distinct_panoramas_its_updates_encode(tmp_pa
         assert job.measure == "panoramas" and job.kind == "train/controller/discrete"
         amounts[size] = job.amount
     assert amounts[13] > 1.2 * amounts[7]
+
+
+def test_an_evaluation_is_planned_at_the_episode_lengths_finished_evaluations_took(
+    tmp_path, monkeypatch, finished
+):
+    """Before any evaluation of its kind finished, an evaluation is planned at its budget
+    ('at most'); after, at the mean steps episodes took at each distance and budget. A
+    distance longer than a maze's longest path has no episode."""
+    import pandas as pd
+
+    from roughnav.pipeline import plan
+    from roughnav.pipeline.units import expand
+
+    # The session's finished tiny study recorded its evaluations' lengths.
+    seen = plan.load_episode_steps()
+    assert set(seen["evaluate/random/discrete"][10]) == {1, 2}
+    assert 1 <= seen["evaluate/random/discrete"][10][1] <= 10
+
+    monkeypatch.setenv("ROUGHNAV_CACHE_DIR", str(tmp_path / "cache"))
+    doc = study_copy(TINY, name="lengths")
+    doc["study"]["methods"] = [{"name": "random"}]
+    doc["study"]["seeds"] = [0]
+    doc["study"]["evaluation"] = {"distances": [1, 2, 40], "n_tasks": 4, "budget": 10}
+    units = expand(resolve_study(write_study(tmp_path, doc)), PIPELINE)
+    by_key = {u.key: u for u in units}
+    (unit,) = [u for u in units if u.stage == "evaluate"]
+    before = plan.work(unit, by_key, plan.load_episode_steps())
+    # Two mazes, d = 1 and 2 (no pair 40 apart in a 5x5 maze), 4 tasks each, budget 10.
+    assert (before.amount, before.measure) == (2 * 2 * 4 * 10, "episode steps at most")
+    results = pd.DataFrame({"distance": [1, 1, 2, 2], "steps": [1, 3, 4, 30]})
+    plan.record_episode_steps("evaluate/random/discrete", 10, results)
+    plan.record_episode_steps("evaluate/random/discrete", 50, results.assign(steps=50))
+    lengths = plan.load_episode_steps()
+    assert lengths["evaluate/random/discrete"] == {10: {1: 2.0, 2: 17.0}, 50: {1: 50.0, 2: 50.0}}
+    after = plan.work(unit, by_key, lengths)
+    # Mean 2 steps at d = 1; 17 at d = 2 is over the budget of 10, so 10.
+    assert (after.amount, after.measure) == (2 * 4 * (2 + 10), "episode steps")
 
 
 def test_a_calibration_whose_smoke_unit_fails_is_a_one_line_error(tmp_path, monkeypatch, capsys):

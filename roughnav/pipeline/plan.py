@@ -4,8 +4,11 @@ this machine, the total, and the wall time at a number of workers.
 A unit's work is counted in its stage's own measure (``work``): views collected, samples a
 training run learns from (CVAE: epochs times views; the baselines: updates times the batch
 size), panoramas the controller's updates encode (each batch encodes its distinct panoramas
-once, so an update costs more in a larger maze: ``encoded_panoramas``), episodes times their
-step budget of an evaluation. Seconds per measure come from a calibration on this machine
+once, so an update costs more in a larger maze: ``encoded_panoramas``), the steps an
+evaluation's episodes take: at each distance its mazes have, the episodes times the mean
+length episodes of that kind of evaluation took at that distance in the evaluations finished
+on this machine (``record_episode_steps``), or times the step budget, the most they can take,
+where none has finished yet. Seconds per measure come from a calibration on this machine
 (``calibrate``): the study's own ``smoke`` profile run twice in a scratch workspace, at its
 size and at twice its steps, epochs, views and tasks, so each kind of unit gives a fixed cost
 (start-up, a first evaluation) and a cost per measure (a line through its points).
@@ -13,8 +16,8 @@ Calibrations are kept per machine kind (CPU model, torch capability, threads, pr
 the cache directory; a study whose kinds of unit are all calibrated plans at once.
 
 An estimate is a straight line through a small calibration: panoramas of mazes not yet
-rendered, evaluation episodes that end early and a machine busy with other work all move the
-measured time; it is meant to tell minutes from hours from days.
+rendered, episodes longer or shorter than the ones seen before and a machine busy with other
+work all move the measured time; it is meant to tell minutes from hours from days.
 """
 
 from __future__ import annotations
@@ -103,12 +106,78 @@ def _free_cells(refs: tuple[str, ...]) -> int:
     return sum(len(m.free_cells) for m in resolve_mazes(list(refs)))
 
 
-def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
+@functools.lru_cache(maxsize=256)
+def _diameters(refs: tuple[str, ...]) -> tuple[int, ...]:
+    """The longest shortest path of each maze the references name."""
+    from roughnav.pipeline.registry import resolve_mazes
+
+    return tuple(
+        int(m.distances[np.isfinite(m.distances)].max()) for m in resolve_mazes(list(refs))
+    )
+
+
+def evaluation_kind(spec: dict[str, Any]) -> str:
+    """What calibrates an evaluate unit: 'evaluate/METHOD/ENV'."""
+    method = spec["method"]
+    return f"evaluate/{method.get('method') or method['name']}/{spec['env']}"
+
+
+def episode_steps_path() -> Path:
+    """Where the episode lengths of finished evaluations are kept (any machine kind)."""
+    from roughnav.storage import cache_dir
+
+    return cache_dir() / "calibration" / "episode-steps.json"
+
+
+def load_episode_steps() -> dict[str, dict[int, dict[int, float]]]:
+    """Per kind of evaluation, step budget and distance, the mean steps its finished
+    episodes took (``record_episode_steps``)."""
+    try:
+        data = json.loads(episode_steps_path().read_text())
+    except (OSError, ValueError):
+        return {}
+    return {
+        kind: {
+            int(budget): {int(d): total / count for d, (total, count) in by_d.items() if count}
+            for budget, by_d in by_budget.items()
+        }
+        for kind, by_budget in data.items()
+    }
+
+
+def record_episode_steps(kind: str, budget: int, results: Any) -> None:
+    """Add a finished evaluation's episodes (``steps`` per row, at each ``distance``) to the
+    lengths plans read for its kind and step budget; a lock keeps two evaluations that
+    finish together from losing one's."""
+    from filelock import FileLock
+
+    from roughnav.storage import atomic_write_text
+
+    path = episode_steps_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(path) + ".lock", timeout=30):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            data = {}
+        by_d = data.setdefault(kind, {}).setdefault(str(int(budget)), {})
+        for d, rows in results.groupby("distance"):
+            total, count = by_d.get(str(int(d)), [0.0, 0])
+            by_d[str(int(d))] = [total + float(rows.steps.sum()), count + int(len(rows))]
+        atomic_write_text(path, json.dumps(data, indent=1, sort_keys=True))
+
+
+def work(
+    unit: Unit,
+    by_key: dict[str, Unit],
+    lengths: dict[str, dict[int, dict[int, float]]] | None = None,
+) -> Work:
     """A unit's kind and amount of work (see the module's docstring).
 
-    An evaluation's amount is its episodes times their step budget, the most it can take (a
-    calibration counts the steps its episodes took)."""
-    from roughnav.pipeline.registry import count_mazes
+    An evaluation's amount is the steps its episodes are expected to take: at each distance
+    its mazes have, the episodes times the mean length in ``lengths`` (``load_episode_steps``)
+    at its budget, or the budget where ``lengths`` has none; such a bound says
+    'at most' in its measure (a calibration counts the steps its episodes took)."""
 
     config = unit.deps.get("config") or {}
     if unit.stage == "collect":
@@ -125,12 +194,18 @@ def work(unit: Unit, by_key: dict[str, Unit]) -> Work:
             return Work(kind, amount, "panoramas")
         return Work(kind, samples(config), "samples")
     if unit.stage == "evaluate":
-        method = unit.spec["method"]
         evaluation = unit.spec["evaluation"]
-        mazes = count_mazes(unit.spec["mazes"])
-        episodes = mazes * len(evaluation["distances"]) * evaluation["n_tasks"]
-        kind = f"evaluate/{method.get('method') or method['name']}/{unit.spec['env']}"
-        return Work(kind, float(episodes * evaluation["budget"]), "episode steps")
+        kind = evaluation_kind(unit.spec)
+        budget = evaluation["budget"]
+        seen = (lengths or {}).get(kind, {}).get(budget, {})
+        steps, bound = 0.0, False
+        for diameter in _diameters(tuple(unit.spec["mazes"])):
+            for d in evaluation["distances"]:
+                if d > diameter:  # no pair of cells that far apart: no episode
+                    continue
+                bound |= d not in seen
+                steps += evaluation["n_tasks"] * min(budget, seen.get(d, budget))
+        return Work(kind, steps, "episode steps" + (" at most" if bound else ""))
     return Work(unit.stage, 1.0, f"{unit.stage}s")
 
 
@@ -335,9 +410,10 @@ def _plan_of(
     """Units with their work, status and estimate; those keyed in ``earlier`` are planned
     already (status 'earlier trial', no time of their own)."""
     by_key = {u.key: u for u in units}
+    lengths = load_episode_steps()
     planned = []
     for unit in units:
-        job = work(unit, by_key)
+        job = work(unit, by_key, lengths)
         if unit.key in earlier:
             status, seconds = EARLIER, 0.0
         elif workspace.check(unit)[0] is not None:

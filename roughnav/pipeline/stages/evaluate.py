@@ -69,6 +69,7 @@ def evaluate(
     write_table(results, out / "results.parquet")
     write_table(missing, out / "missing.parquet")
     write_table(result.edges.assign(**extra), out / "edges.parquet")
+    _learn_lengths(spec, results)
     summary = success_by_distance(results, missing, by=("method",))
     metrics = {
         f"success/d{int(r.distance)}": float(r["mean"])
@@ -88,3 +89,16 @@ def evaluate(
         # Checkpoints run at their config's precision (auto) resolved on this CPU.
         "runtime": runtime_info(resolve_precision("auto")) if checkpoints else {},
     }
+
+
+def _learn_lengths(spec: dict[str, Any], results: Any) -> None:
+    """Tell later plans how long this kind of evaluation's episodes were (a cache that
+    cannot be written costs a plan its estimate, never the unit its result)."""
+    from filelock import Timeout
+
+    from roughnav.pipeline.plan import evaluation_kind, record_episode_steps
+
+    try:
+        record_episode_steps(evaluation_kind(spec), spec["evaluation"]["budget"], results)
+    except (OSError, Timeout):
+        pass
