@@ -33,6 +33,14 @@ from roughnav.report.tables import (
 )
 from roughnav.storage import atomic_write_text
 
+#: What a verdict's "rests on" says, under every report's claims.
+RESTS_ON = (
+    '"Rests on" names the training seeds pooled, how many of them, judged alone, give the '
+    "same verdict, and in how many redraws of the seeds, mazes and tasks (drawn with "
+    "replacement, shared by every method) the verdict holds: near 100% the data settle it, "
+    "near 50% another draw would likely overturn it."
+)
+
 #: Profiles whose methods go beyond the paper: their reports say so at the top.
 BEYOND_PAPER = {"improved"}
 
@@ -198,11 +206,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         text += "\n## Claims\n\n" + verdict_markdown(found, support or None)
         text += (
             f"\nJudged on runs computed on: CPU {ptable['CPU']}, precision "
-            f'{ptable["precision"]}, device {ptable.get("device", "cpu")}. "Rests on" names '
-            "the training seeds pooled, how many of them, judged alone, give the same "
-            "verdict, and in how many redraws of the seeds, mazes and tasks (drawn with "
-            "replacement, shared by every method) the verdict holds: near 100% the data "
-            "settle it, near 50% another draw would likely overturn it.\n"
+            f"{ptable['precision']}, device {ptable.get('device', 'cpu')}. {RESTS_ON}\n"
         )
     short = None
     if "unseen-short" in (claims or []) and len(results) and (results.distance <= 3).any():
@@ -303,6 +307,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
             "parent_run_id": parent,
             "verdicts": found,
             "support": support,
+            "rests_on_note": RESTS_ON,
             "computed_on": {
                 "cpu": provenance["table"]["CPU"],
                 "precision": provenance["table"]["precision"],
