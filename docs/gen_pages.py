@@ -175,6 +175,7 @@ def study_page(path: Path, images: list[tuple[Path, str]]) -> str:
         mark = " (default)" if profile == doc.default_profile else ""
         lines.append(
             f"| `{profile}`{mark} | {total}: {by_stage} | "
+            f"{'seed' if len(resolved.seeds) == 1 else 'seeds'} "
             f"{', '.join(map(str, resolved.seeds))} | {resolved.report_title} |"
         )
     lines += [
