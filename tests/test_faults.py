@@ -3,6 +3,7 @@ nothing wrong is served, nothing interrupted reads as finished, every fault is o
 
 import json
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -194,7 +195,11 @@ def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_unint
     else:
         assert proc.returncode == 130, err
         assert "interrupted:" in err and "units stored, rerun to resume" in err
-        assert len(err.strip().splitlines()) <= 3, err  # no traceback
+        # No traceback: a line per unit that finished before the signal, then the one-line
+        # interruption (how many units finish first depends on the machine's load).
+        lines = err.strip().splitlines()
+        assert lines[-1].startswith("roughnav: interrupted:"), err
+        assert all(re.match(r"\[\d+/\d+\] computed ", line) for line in lines[:-1]), err
         assert not list((workspace / "failures").glob("*.json"))  # interrupted is not failed
     report = cli("report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r"))
     assert report.returncode == 1, report.stderr  # nothing ended whole: named, non-zero
