@@ -29,7 +29,6 @@ from roughnav.report.tables import (
     seed_verdicts,
     success_figure,
     summarise,
-    summary_keys,
 )
 from roughnav.storage import atomic_write_text
 
@@ -125,7 +124,7 @@ def report_from_export(folder: str | Path, out_dir: str | Path | None = None) ->
 def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     """Write a study's report (figures, CSV, Markdown, HTML) from its ``ReportData``."""
     from roughnav.evaluation import write_table
-    from roughnav.report.stability import verdict_stability
+    from roughnav.report.stability import report_stability
     from roughnav.report.verdicts import seed_support, verdict_markdown, verdicts
 
     study, profile, uri, parent = data.study, data.profile, data.tracking, data.parent_run_id
@@ -185,20 +184,8 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         else []
     )
     support = seed_support(found, trained_seeds, seeds_verdicts)
-    stability = (
-        verdict_stability(results, missing, found, summary_keys(results)) if len(results) else {}
-    )
-    relabel = next((v for v in found if v.claim == "relabel-50"), None)
-    if relabel is not None:  # the controllers' last one-step success, per proportion
-        from roughnav.report.curves import final_values
-        from roughnav.report.stability import relabel_stability
-        from roughnav.report.tuning import trials_seed_values
-
-        values = trials_seed_values(data.tuning["table"]) if data.tuning is not None else None
-        values = values or (final_values(curves) if len(curves) else {})
-        held = relabel_stability(values, relabel)
-        if held is not None:
-            stability[relabel.claim] = held
+    search = data.tuning["table"] if data.tuning is not None else None
+    stability = report_stability(results, missing, found, curves, search)
     for claim, held in stability.items():
         support[claim] = "; ".join([*filter(None, [support.get(claim)]), held.phrase()])
     if found:

@@ -204,3 +204,28 @@ def relabel_stability(
 
 def _redrawn(values: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return values if len(values) < 2 else rng.choice(values, len(values))
+
+
+def report_stability(
+    results: pd.DataFrame,
+    missing: pd.DataFrame,
+    found: list[Any],
+    curves: pd.DataFrame,
+    search: pd.DataFrame | None = None,
+) -> dict[str, Stability]:
+    """A report's verdicts' stability: those judged on episodes redrawn over seeds, mazes and
+    tasks; the relabel claim over each proportion's seeds (a tuning search's per-seed
+    values in ``search``, its trials table, else each controller's training curve)."""
+    from roughnav.report.curves import final_values
+    from roughnav.report.tables import summary_keys
+    from roughnav.report.tuning import trials_seed_values
+
+    held = verdict_stability(results, missing, found, summary_keys(results)) if len(results) else {}
+    relabel = next((v for v in found if v.claim == "relabel-50"), None)
+    if relabel is not None:
+        values = trials_seed_values(search) if search is not None else None
+        values = values or (final_values(curves) if len(curves) else {})
+        firm = relabel_stability(values, relabel)
+        if firm is not None:
+            held[relabel.claim] = firm
+    return held
