@@ -6,8 +6,12 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from roughnav.learned.huge_pages import request_huge_pages
+
 if TYPE_CHECKING:
     import pandas as pd
+
+request_huge_pages()  # before torch's first allocation (roughnav.learned.huge_pages)
 
 __version__ = "0.3.0"
 

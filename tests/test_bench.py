@@ -61,6 +61,18 @@ def test_the_training_bench_trains_our_side_as_the_config_does():
     steps(2)  # the real update runs
 
 
+def test_the_continuous_bench_update_trains_on_replay_frames():
+    from roughnav.bench.bits import state_digest
+    from roughnav.bench.train import ours_stepper
+
+    steps, info = ours_stepper(5, "continuous", "float32")
+    # Pixels in replay: about a frame (8 views of 32x32x3 bytes) a transition, not a cell key.
+    assert info["replay_bytes_per_transition"] > 8 * 32 * 32 * 3 / 2
+    before = state_digest(steps.module)
+    steps(1)
+    assert state_digest(steps.module) != before
+
+
 def test_the_compile_bench_compares_rates_and_bits_of_two_runs_of_the_same_steps():
     from roughnav.bench.compile import _compare, compare_part
     from roughnav.bench.train import Stepper

@@ -51,21 +51,16 @@ class Stepper:
 BATCH = 128
 RELABEL = 0.5
 FILL = 5_000
+FILL_FRAMES = 2_000  # the continuous env renders each frame (about 150-400 a second)
 
 
-def _random_memory(maze: Any, config: Any, rng: np.random.Generator) -> Any:
-    """The training loop's cell memory, filled by random-policy local tasks."""
-    from roughnav.envs import DiscreteMazeEnv
-    from roughnav.learned.controller.train import CellMemory, TaskSampler
-    from roughnav.sim import default_cache
+def _random_tasks(env: Any, memory: Any, maze: Any, config: Any, rng: np.random.Generator) -> Any:
+    """A training loop's memory filled to its capacity by random-policy local tasks on env."""
+    from roughnav.learned.controller.train import TaskSampler
 
-    env = DiscreteMazeEnv(
-        maze=maze, panoramas=default_cache().get(maze), max_steps=config.episode_length
-    )
     sampler = TaskSampler(maze, config.goal_distance)
-    memory = CellMemory(FILL)
     cells = maze.free_cells
-    while len(memory.replay) < FILL:
+    while len(memory.replay) < memory.replay.capacity:
         start, goal = sampler.sample(rng)
         obs, info = env.reset(options={"start": tuple(cells[start]), "goal": tuple(cells[goal])})
         memory.begin(obs, info)
@@ -76,6 +71,29 @@ def _random_memory(maze: Any, config: Any, rng: np.random.Generator) -> Any:
             if terminated or truncated:
                 break
     return memory
+
+
+def _random_memory(maze: Any, config: Any, rng: np.random.Generator) -> Any:
+    """The training loop's cell memory, filled by random-policy local tasks."""
+    from roughnav.envs import DiscreteMazeEnv
+    from roughnav.learned.controller.train import CellMemory
+    from roughnav.sim import default_cache
+
+    panoramas = default_cache().get(maze)
+    env = DiscreteMazeEnv(maze=maze, panoramas=panoramas, max_steps=config.episode_length)
+    return _random_tasks(env, CellMemory(FILL), maze, config, rng)
+
+
+def _random_frames(maze: Any, config: Any, rng: np.random.Generator) -> Any:
+    """The continuous training loop's frame memory, filled by random-policy local tasks."""
+    from roughnav.envs import ContinuousMazeEnv
+    from roughnav.learned.controller.train import FrameMemory
+
+    env = ContinuousMazeEnv(
+        maze=maze, max_steps=config.episode_length, reach_radius=config.reach_radius
+    )
+    memory = FrameMemory(FILL_FRAMES, env.panoramas.shape[1:])
+    return _random_tasks(env, memory, maze, config, rng)
 
 
 def ours_stepper(
@@ -97,12 +115,18 @@ def ours_stepper(
     )
     maze = generate_maze(size, 0)
     rng = np.random.default_rng(0)
-    memory = _random_memory(maze, config, rng)
+    continuous = config_name == "continuous"
+    if continuous:  # pixels in replay: observations are frames, not cached panoramas
+        memory: Any = _random_frames(maze, config, rng)
+    else:
+        memory = _random_memory(maze, config, rng)
     torch.manual_seed(0)
     cvae = CVAE_CONFIGS["default"]
     pool = generate_pool(CVAEGenerator(CVAE(cvae.arch), cvae), maze, config.pool_size, seed=0)
     width = pool.shape[1]  # 1: the default CVAE decodes at z = 0 (a deterministic generator)
-    source = PanoramaSource([default_cache().get(maze)], [pool], device=device)
+    frames = {"frames": memory.frames, "frame_serials": memory.frame_serials} if continuous else {}
+    source = PanoramaSource([default_cache().get(maze)], [pool], device=device, **frames)
+    hindsight = {"hindsight": config.hindsight} if continuous else {}
     learner = Learner(config, source, precision)
     if compiled:  # the network's and the target's encoder: an update's main work
         for network in (learner.network, learner.target):
@@ -112,7 +136,7 @@ def ours_stepper(
     def steps(n: int) -> None:
         with deterministic_torch():
             for _ in range(n):
-                learner.update(memory.sample(BATCH, rng, RELABEL, width))
+                learner.update(memory.sample(BATCH, rng, RELABEL, width, **hindsight))
                 if config.target_update == "hard" and learner.updates % copy_every == 0:
                     learner.copy_target()
         synchronize(device)
@@ -284,8 +308,9 @@ def bench_setup(precision: str, device: str | None) -> tuple[str, str]:
 
 def machine_fields(device: str, setting: str, chosen: str) -> dict[str, Any]:
     """What a training bench ran on: the precision asked for and chosen, threads, the
-    device and the CPU."""
+    device, the CPU and whether large tensors sat on huge pages."""
     from roughnav.learned.device import device_info
+    from roughnav.learned.huge_pages import huge_pages_state
     from roughnav.learned.precision import probe_cpu
 
     return {
@@ -294,6 +319,7 @@ def machine_fields(device: str, setting: str, chosen: str) -> dict[str, Any]:
         "threads": torch.get_num_threads(),
         **device_info(device),
         **probe_cpu().to_dict(),
+        "huge_pages": huge_pages_state(),
     }
 
 

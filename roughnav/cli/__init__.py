@@ -43,7 +43,10 @@ def world(
     ),
 ) -> None:
     """Hierarchical robot navigation with rough 2-D maps: mazes, studies and reports."""
+    from roughnav.learned.huge_pages import huge_pages_setting
     from roughnav.sim import RenderSettings, render_defaults
+
+    huge_pages_setting()  # ROUGHNAV_HUGE_PAGES, checked before any work
 
     try:  # RenderSettings checks the value and names what is allowed
         settings = RenderSettings(wall_textures=wall_textures)

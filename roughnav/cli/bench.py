@@ -92,6 +92,31 @@ def compile_(
     )
 
 
+@bench_app.command("huge-pages")
+def huge_pages(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    quick: bool = typer.Option(False, "--quick", help="A few updates a round (a smoke check)."),
+    precision: str = typer.Option("auto", "--precision", help=PRECISION_HELP),
+    size: int = typer.Option(13, "--size", help="Maze size."),
+    config: str = typer.Option(
+        "quick", "--config", help="The controller config: quick | paper | continuous."
+    ),
+) -> None:
+    """Our update with large tensors on transparent huge pages against the same update
+    without (two processes, alternating rounds): speed-up and whether the bits agree."""
+    from roughnav.bench.huge_pages import bench_huge_pages
+    from roughnav.errors import RoughnavError
+    from roughnav.learned.precision import check_precision
+    from roughnav.maze import check_size
+
+    check_precision(precision)
+    check_size(size)
+    if config not in ("quick", "paper", "continuous"):
+        raise RoughnavError(f"--config {config!r}: use quick, paper or continuous")
+    result = bench_huge_pages(quick=quick, precision=precision, size=size, config=config)
+    print_result("roughnav bench huge-pages", result, as_json)
+
+
 @bench_app.command("bits")
 def bits(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
     """Parameter digests of short seeded HER and controller trainings, with the kernel ISA."""

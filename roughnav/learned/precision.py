@@ -125,7 +125,10 @@ def check_precision(setting: str) -> str:
 
 
 def runtime_info(precision: str, device: str = "cpu") -> dict[str, str]:
-    """The precision chosen, the device it ran on and the CPU, for a unit's records."""
+    """The precision chosen, the device it ran on, the CPU and whether large tensors sat on
+    huge pages, for a unit's records."""
     from roughnav.learned.device import device_info
+    from roughnav.learned.huge_pages import huge_pages_state
 
-    return {"precision": precision, **device_info(device), **probe_cpu().to_dict()}
+    info = {"precision": precision, **device_info(device), **probe_cpu().to_dict()}
+    return {**info, "huge_pages": huge_pages_state()}
