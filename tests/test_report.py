@@ -688,8 +688,9 @@ def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_t
     text = index()
     section = text.split("## Verdicts on each kind of machine")[1]
     assert "`ablation` (ablation, quick): the same on all 2 kinds" in section
-    assert "on Other CPU, bfloat16 at `c9b7f7c93154` (seeds 0, 1, 2; 2 of 3 alone" in section
-    assert "on Intel(R) Xeon(R) Processor @ 2.60GHz, float32 at `c9b7f7c93154`" in section
+    assert "on Other CPU (AVX512 kernels), bfloat16 at `c9b7f7c93154` (seeds 0, 1, 2" in section
+    intel = "Intel(R) Xeon(R) Processor @ 2.60GHz (AVX512 kernels), float32"
+    assert f"on {intel} at `c9b7f7c93154`" in section
     assert "different commits" not in section
 
     # On the other CPU the full method fails every far task: the kinds disagree.
@@ -708,6 +709,14 @@ def test_a_claim_judged_on_two_kinds_of_machine_shows_each_verdict_and_whether_t
         "code as well as machine differ)"
     ) in section
     assert "[not reproduced](ablation/quick-other/ablation-success.md) on Other CPU" in section
+
+    # The same CPU and precision with torch's kernels capped at AVX2: another kind.
+    capped = {**first.provenance["table"], "torch CPU capability": "AVX2"}
+    other.provenance = {**first.provenance, "table": capped}
+    write_export(other, source / "ablation" / "quick-other" / "data")
+    section = index().split("## Verdicts on each kind of machine")[1]
+    assert f"on {intel.replace('AVX512', 'AVX2')} at `c9b7f7c93154`" in section
+    assert f"on {intel} at `c9b7f7c93154`" in section
 
     # One kind of machine only: no such section.
     import shutil

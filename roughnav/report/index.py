@@ -27,6 +27,7 @@ def index_row(result: dict[str, Any], folder: Path, root: Path) -> dict[str, Any
         "commit": table["git commit"][:12],
         "dirty": table["uncommitted changes"],
         "cpu": table["CPU"],
+        "kernels": table.get("torch CPU capability", ""),
         "precision": table["precision"],
         "threads": table["threads"],
         "dates": f"{dates[0]} to {dates[-1]}"
@@ -85,9 +86,12 @@ def index_markdown(rows: list[dict[str, Any]], kinds: list[dict[str, Any]] | Non
 
 
 def machine_kind(row: dict[str, Any]) -> str:
-    """The kind of machine a report's runs were computed on: CPU, precision, device."""
+    """The kind of machine a report's runs were computed on: CPU, torch's kernels for it
+    (one CPU capped at AVX2 computes other numbers than at AVX-512), precision, device."""
     device = row.get("device", "cpu")
-    return f"{row['cpu']}, {row['precision']}" + ("" if device == "cpu" else f", {device}")
+    kernels = f" ({row['kernels']} kernels)" if row.get("kernels") else ""
+    where = f"{row['cpu']}{kernels}, {row['precision']}"
+    return where + ("" if device == "cpu" else f", {device}")
 
 
 def across_kinds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
