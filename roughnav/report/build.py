@@ -121,6 +121,12 @@ def report_from_export(folder: str | Path, out_dir: str | Path | None = None) ->
     return write_report(data, out_dir)
 
 
+def cpu_with_kernels(table: dict[str, str]) -> str:
+    """A provenance table's CPU with torch's kernels for it, 'AMD EPYC (AVX2 kernels)'."""
+    kernels = table.get("torch CPU capability")
+    return table["CPU"] + (f" ({kernels} kernels)" if kernels else "")
+
+
 def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
     """Write a study's report (figures, CSV, Markdown, HTML) from its ``ReportData``."""
     from roughnav.evaluation import write_table
@@ -192,7 +198,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
         ptable = provenance["table"]
         text += "\n## Claims\n\n" + verdict_markdown(found, support or None)
         text += (
-            f"\nJudged on runs computed on: CPU {ptable['CPU']}, precision "
+            f"\nJudged on runs computed on: CPU {cpu_with_kernels(ptable)}, precision "
             f"{ptable['precision']}, device {ptable.get('device', 'cpu')}. {RESTS_ON}\n"
         )
     short = None
@@ -296,7 +302,7 @@ def write_report(data: Any, out_dir: str | Path) -> dict[str, Any]:
             "support": support,
             "rests_on_note": RESTS_ON,
             "computed_on": {
-                "cpu": provenance["table"]["CPU"],
+                "cpu": cpu_with_kernels(provenance["table"]),
                 "precision": provenance["table"]["precision"],
                 "device": provenance["table"].get("device", "cpu"),
             },

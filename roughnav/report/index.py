@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from roughnav.report.build import cpu_with_kernels
 from roughnav.report.markdown import pipe_table
 from roughnav.storage import atomic_write_text
 
@@ -26,8 +27,7 @@ def index_row(result: dict[str, Any], folder: Path, root: Path) -> dict[str, Any
         "profile": table["profile"] + (f", {narrowed} only" if narrowed else ""),
         "commit": table["git commit"][:12],
         "dirty": table["uncommitted changes"],
-        "cpu": table["CPU"],
-        "kernels": table.get("torch CPU capability", ""),
+        "cpu": cpu_with_kernels(table),
         "precision": table["precision"],
         "threads": table["threads"],
         "dates": f"{dates[0]} to {dates[-1]}"
@@ -86,12 +86,10 @@ def index_markdown(rows: list[dict[str, Any]], kinds: list[dict[str, Any]] | Non
 
 
 def machine_kind(row: dict[str, Any]) -> str:
-    """The kind of machine a report's runs were computed on: CPU, torch's kernels for it
+    """The kind of machine a report's runs were computed on: CPU with torch's kernels for it
     (one CPU capped at AVX2 computes other numbers than at AVX-512), precision, device."""
     device = row.get("device", "cpu")
-    kernels = f" ({row['kernels']} kernels)" if row.get("kernels") else ""
-    where = f"{row['cpu']}{kernels}, {row['precision']}"
-    return where + ("" if device == "cpu" else f", {device}")
+    return f"{row['cpu']}, {row['precision']}" + ("" if device == "cpu" else f", {device}")
 
 
 def across_kinds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
