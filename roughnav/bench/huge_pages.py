@@ -2,9 +2,10 @@
 huge pages against the same update without (``roughnav.learned.huge_pages``).
 
 PyTorch reads its switch once a process, so the two sides are two child processes, one with
-``ROUGHNAV_HUGE_PAGES=auto`` and one with ``off``, each building the same seeded ``quick`` (or
-``paper``) update as ``roughnav bench train`` does. The parent times them in alternating rounds
-(this machine's speed drifts over minutes); the speed-up is the median of per-round ratios.
+``ROUGHNAV_HUGE_PAGES=auto`` and one with ``off``, each building the same seeded ``quick``,
+``paper`` or ``continuous`` update as ``roughnav bench train`` builds its own. The parent
+times them in alternating rounds (this machine's speed drifts over minutes); the speed-up is
+the median of per-round ratios.
 Both sides run the same updates in the same order, so their networks' digests must be equal:
 huge pages change where memory lies, not what is computed.
 """
@@ -31,17 +32,22 @@ def serve(size: int, config: str, precision: str, threads: int) -> None:
     from roughnav.bench.train import ours_stepper
     from roughnav.learned.huge_pages import huge_pages_state
 
+    # Answers go to the parent on a copy of stdout; anything else written there (a library's
+    # own prints, from Python or C) goes to stderr instead.
+    answers = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
     torch.set_num_threads(threads)
     stepper, _ = ours_stepper(size, config, precision)
-    print(huge_pages_state(), flush=True)
+    print(huge_pages_state(), file=answers)
     for line in sys.stdin:
         word = line.strip()
         if word == "digest":
-            print(state_digest(stepper.module), flush=True)
+            print(state_digest(stepper.module), file=answers)
             continue
         start = time.perf_counter()
         stepper(int(word))
-        print(time.perf_counter() - start, flush=True)
+        print(time.perf_counter() - start, file=answers)
 
 
 class _Side:
