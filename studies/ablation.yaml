@@ -32,12 +32,12 @@ profiles:
       controller: {config: quick, changes: {total_steps: 300, learning_starts: 100, eval_every: 300}}
     cvae_data: {views: 1600, mazes: ["5:0-1", "7:0-2"], held_out: ["7:3"]}
     evaluation: {distances: [1, 3], n_tasks: 5, budget: 30}
-  quick: {seeds: [0, 1, 2]}  # three training seeds
+  quick: {seeds: [0, 1, 2, 3, 4]}  # the paper's five training seeds
   # quick with the dynamic map built fresh for each task (persist_deletions: false), the rest
   # as quick: the authors' navigator keeps its deletions across a block's 50 tasks, and in a
   # seen maze with an exact map every deletion is false (docs/findings.md).
   quick-fresh:
-    seeds: [0, 1, 2]
+    seeds: [0, 1, 2, 3, 4]
     title: "Ablations of the topological map (a fresh map per task)"
     methods:
       - {name: our-dyna-map, method: our-oracle, options: {planner: dynamic, persist_deletions: false}}
