@@ -4,6 +4,7 @@ nothing wrong is served, nothing interrupted reads as finished, every fault is o
 import json
 import os
 import re
+import shutil
 import signal
 import stat
 import subprocess
@@ -73,17 +74,33 @@ def report_text(folder: Path) -> str:
     return (folder / "faults-success.md").read_text()
 
 
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory) -> Path:
+    """A finished run of the untrained study and its report, made once a module and worker,
+    in fresh processes (so this process's MLflow holds nothing of its runs)."""
+    folder = tmp_path_factory.mktemp("pristine")
+    path = write(folder, UNTRAINED)
+    workspace = folder / "ws"
+    run = cli("study", "run", str(path), "--workspace", str(workspace), "-q")
+    assert run.returncode == 0, run.stderr
+    report = cli("report", str(path), "--workspace", str(workspace), "--out", str(folder / "r"))
+    assert report.returncode == 0, report.stderr
+    return folder
+
+
 @pytest.fixture()
-def ran(tmp_path):
-    """A finished run of the quick study: (study file, workspace, its report's Markdown)."""
-    path = write(tmp_path, UNTRAINED)
-    workspace = tmp_path / "ws"
-    assert main(["study", "run", str(path), "--workspace", str(workspace), "-q"]) == 0
-    assert (
-        main(["report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r")])
-        == 0
-    )
-    return path, workspace, report_text(tmp_path / "r")
+def ran(pristine, tmp_path):
+    """A copy of a finished run of the untrained study: (study file, workspace, its report's
+    Markdown). A copied workspace points its store at its own artifacts (tested below)."""
+    from mlflow.tracking._tracking_service import utils
+
+    for name in ("faults.yaml", "ws", "r"):
+        source = pristine / name
+        (shutil.copytree if source.is_dir() else shutil.copy2)(source, tmp_path / name)
+    # Every copy has the same run ids: MLflow's per-process cache of a run's artifact place
+    # would send one copy's reads and writes to another's.
+    utils._artifact_repos_cache.clear()
+    return tmp_path / "faults.yaml", tmp_path / "ws", report_text(tmp_path / "r")
 
 
 # -- 1. a report built while an input had failed ------------------------------------------------
@@ -165,7 +182,7 @@ def _wait_for(workspace: Path, n: int, proc: subprocess.Popen, deadline_s: float
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "kill-9"])
 def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_uninterrupted_one(
-    ran, tmp_path, how
+    ran, tmp_path, capsys, how
 ):
     _, _, uninterrupted = ran
     doc = study_doc(seeds=[0, 1, 2, 3, 4, 5])
@@ -201,9 +218,12 @@ def test_an_interrupted_run_never_reads_as_finished_and_a_rerun_matches_an_unint
         assert lines[-1].startswith("roughnav: interrupted:"), err
         assert all(re.match(r"\[\d+/\d+\] computed ", line) for line in lines[:-1]), err
         assert not list((workspace / "failures").glob("*.json"))  # interrupted is not failed
-    report = cli("report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r"))
-    assert report.returncode == 1, report.stderr  # nothing ended whole: named, non-zero
-    assert "report incomplete" in report.stderr
+    capsys.readouterr()
+    report = main(
+        ["report", str(path), "--workspace", str(workspace), "--out", str(tmp_path / "r")]
+    )
+    assert report == 1  # nothing ended whole: named, non-zero
+    assert "report incomplete" in capsys.readouterr().err
     text = report_text(tmp_path / "r")
     expected = "never finished" if how == "kill-9" else "never started"
     assert "Missing units" in text and expected in text
@@ -641,18 +661,33 @@ def test_a_wheel_carries_every_study_file_and_stage_graph(tmp_path):
             assert f"roughnav/{folder}/{path.name}" in names
 
 
-def test_a_moved_workspace_reports_and_runs_in_its_new_place(ran, tmp_path):
+def _files(folder: Path) -> set[Path]:
+    return {p.relative_to(folder) for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("how", ["moved", "copied"])
+def test_a_moved_or_copied_workspace_reports_and_runs_in_its_new_place(ran, tmp_path, how):
     path, workspace, before = ran
-    moved = tmp_path / "elsewhere" / "ws"
-    moved.parent.mkdir()
-    workspace.rename(moved)
-    out = tmp_path / "after-move"
+    elsewhere = tmp_path / "elsewhere" / "ws"
+    elsewhere.parent.mkdir()
+    if how == "moved":
+        workspace.rename(elsewhere)
+    else:
+        shutil.copytree(workspace, elsewhere)
+        original = _files(workspace)
+    out = tmp_path / "after"
     # fresh processes, as a user's next commands are (MLflow caches a run's artifact place)
-    assert cli("report", str(path), "--workspace", str(moved), "--out", str(out)).returncode == 0
+    report = cli("report", str(path), "--workspace", str(elsewhere), "--out", str(out))
+    assert report.returncode == 0, report.stderr
     assert report_text(out) == before
-    assert cli("study", "run", str(path), "--workspace", str(moved), "-q").returncode == 0
-    assert not workspace.exists()  # nothing written back to where it was
-    assert list((moved / "mlartifacts").rglob("results.parquet"))
+    artifacts = _files(elsewhere / "mlartifacts")
+    args = ["--workspace", str(elsewhere), "--force", "report", "-q"]
+    assert cli("study", "run", str(path), *args).returncode == 0  # new runs, new artifacts
+    if how == "moved":
+        assert not workspace.exists()  # nothing written back to where it was
+    else:
+        assert _files(workspace) == original  # nor into the folder it was copied from
+    assert len(_files(elsewhere / "mlartifacts")) > len(artifacts)
 
 
 def test_a_narrowed_run_says_so_in_its_report(ran, tmp_path):

@@ -46,6 +46,17 @@ class _WorkerProcess(multiprocessing.context.SpawnProcess):
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
+    def run(self) -> None:
+        """Serve units until the pool says stop, then leave without the interpreter's
+        teardown: tearing down torch, MLflow and SQLAlchemy takes a second or more, which the
+        run would wait for after its last unit. Nothing is lost: every unit's files and
+        MLflow rows are committed before its result is sent, and the result queue writes
+        without a feeder thread."""
+        super().run()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
 
 class WorkerContext(multiprocessing.context.SpawnContext):
     """The multiprocessing context of a local pool: spawned workers deaf to Ctrl-C."""

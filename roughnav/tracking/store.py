@@ -49,16 +49,20 @@ def relocate_store(uri: str) -> int:
     """Point a moved workspace's embedded store at its own artifacts; how many rows changed.
 
     MLflow records absolute ``file:`` artifact locations (``OLD/mlartifacts/...``). When the
-    workspace folder is moved or copied elsewhere and the old folder is gone, every artifact
-    read would fail and every write would recreate the old folder; the locations under a
-    missing ``mlartifacts`` are rewritten to the store's own folder's."""
+    workspace folder is moved elsewhere, every artifact read would fail and every write would
+    recreate the old folder; when it is copied, the copy's new runs would write their
+    artifacts into the original's folder (lost to the copy once the original goes). The
+    locations under an ``mlartifacts`` that is not the store's own folder's (missing, or
+    another folder) are rewritten to it; the same folder reached by another path (a mount,
+    a symlink) is left alone."""
     import sqlite3
     from urllib.parse import unquote, urlparse
 
     store = _sqlite_path(uri)
     if store is None or not store.is_file():
         return 0
-    here = (store.parent.resolve() / "mlartifacts").as_uri()
+    own = store.parent.resolve() / "mlartifacts"
+    here = own.as_uri()
     changed = 0
     with contextlib.closing(sqlite3.connect(store)) as db, db:
         roots = set()
@@ -69,7 +73,7 @@ def relocate_store(uri: str) -> int:
             if "mlartifacts" in recorded.parts:
                 index = len(recorded.parts) - 1 - recorded.parts[::-1].index("mlartifacts")
                 root = Path(*recorded.parts[: index + 1])
-                if not root.exists() and root.as_uri() != here:
+                if root.as_uri() != here and not _same_folder(root, own):
                     roots.add(root.as_uri())
         for old in sorted(roots):
             for table, column in (("experiments", "artifact_location"), ("runs", "artifact_uri")):
@@ -80,6 +84,14 @@ def relocate_store(uri: str) -> int:
                 )
                 changed += cursor.rowcount
     return changed
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    """Whether two paths name one existing folder."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # either is missing
+        return False
 
 
 def _client(uri: str) -> Any:
