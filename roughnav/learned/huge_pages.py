@@ -17,6 +17,7 @@ the user is left as it is. What took effect is recorded in each unit's runtime.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -79,9 +80,11 @@ def huge_pages_state() -> str:
     return f"on ({mode})"
 
 
+@functools.cache
 def _page_aligned() -> bool:
     """Whether torch page-aligns large blocks, as it does only with the variable read as on
-    (glibc's own large blocks sit 16 bytes into a page)."""
+    (glibc's own large blocks sit 16 bytes into a page); fixed for a process once torch has
+    read the variable, so asked once."""
     import torch
 
     blocks = [torch.empty(2**20) for _ in range(3)]  # 4 MB each
